@@ -1,0 +1,1 @@
+"""Benchmarks that measure, never gate; each writes its figures and environment under results/."""

@@ -1,0 +1,65 @@
+"""`mpbench data info`: what a source holds, how regular it is, and what was skipped and why."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+from tabulate import tabulate
+
+from mpbench.data.bulk import LoadResult
+
+
+def _counts(values) -> str:
+    """'MIA 1,864 · PIT 1,650' for the distinct values, most common first."""
+    return " · ".join(f"{v} {n:,}" for v, n in Counter(values).most_common()) or "-"
+
+
+def summary_rows(result: LoadResult, split: str) -> list[tuple[str, str]]:
+    scenes = result.scenes
+    agents = np.array([s.n_agents for s in scenes]) if scenes else np.zeros(0, int)
+    irregular = [s for s in scenes if s.timing.irregular]
+    share = len(irregular) / len(scenes) if scenes else 0.0
+    timing = "-"
+    if scenes:
+        gaps = max(s.timing.max_gap for s in scenes)
+        spans = [s.timing.span for s in scenes]
+        timing = (
+            f"{share:.1%} ({len(irregular):,} scenes); largest gap {gaps:.2f} s; "
+            f"span median {np.median(spans):.2f} s, max {max(spans):.2f} s"
+        )
+    return [
+        ("source", result.spec),
+        ("split", split),
+        ("files read", f"{result.n_files:,}"),
+        ("files rejected", f"{len(result.rejected):,}"),
+        ("scenes", f"{len(scenes):,}"),
+        ("cities", _counts(s.city for s in scenes)),
+        (
+            "agents per scene (min / median / max)",
+            f"{agents.min()} / {np.median(agents):g} / {agents.max()}" if scenes else "-",
+        ),
+        ("observed steps (scenes)", _counts(s.t_obs for s in scenes)),
+        ("future steps (scenes)", _counts(s.t_fut for s in scenes)),
+        ("time step", _counts(f"{s.dt:g} s" for s in scenes)),
+        ("irregular timing (a step off by > 50 %)", timing),
+        ("load time", f"{result.seconds:.2f} s"),
+        ("cache", f"{result.cache} (key {result.content_hash[:12]})"),
+    ]
+
+
+def rejection_rows(result: LoadResult) -> list[tuple[str, int, str]]:
+    first: dict[str, str] = {}
+    for e in result.rejected:
+        first.setdefault(e.kind, str(e))
+    return [(kind, n, first[kind]) for kind, n in result.rejected_by_kind().most_common()]
+
+
+def render(result: LoadResult, split: str) -> str:
+    out = tabulate(summary_rows(result, split), headers=["", "value"], tablefmt="github")
+    rows = rejection_rows(result)
+    if rows:
+        out += "\n\nRejected files by reason:\n" + tabulate(
+            rows, headers=["reason", "files", "first example"], tablefmt="github"
+        )
+    return out
