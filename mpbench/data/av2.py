@@ -7,6 +7,7 @@ and checks the file, so a bad one fails as a one-line `DataError`, never a libra
 
 from __future__ import annotations
 
+import json
 import pathlib
 
 import numpy as np
@@ -24,6 +25,7 @@ T_FUT = 60  #: future steps (absent in the test split)
 DT = 0.1  #: seconds per step
 SCENARIO_GLOB = "scenario_*.parquet"
 MAP_GLOB = "log_map_archive_*.json"
+MAP_LAYERS = ("drivable_areas", "lane_segments")
 AV_TRACK_ID = "AV"
 NS_PER_S = 1e9
 CITIES = frozenset(
@@ -122,6 +124,25 @@ def _map_ref(name: str, scenario_id: str) -> str | None:
     return str(maps[0]) if len(maps) == 1 else None
 
 
+def _check_map(name: str, map_ref: str | None) -> None:
+    """The map archive must be a JSON object with the layers the maps module reads."""
+    if map_ref is None:
+        return
+    base = pathlib.Path(map_ref).name
+    try:
+        archive = json.loads(pathlib.Path(map_ref).read_bytes())
+    except (OSError, ValueError) as e:
+        raise DataError(name, "corrupt map JSON", f"map {base}: {_brief(e)}") from None
+    missing = [k for k in MAP_LAYERS if not isinstance(archive, dict) or k not in archive]
+    if missing:
+        raise DataError(name, "corrupt map JSON", f"map {base} has no {', '.join(missing)}")
+
+
+def companion_maps(path: pathlib.Path) -> list[pathlib.Path]:
+    """The map archives a scenario file may refer to: part of its cache key."""
+    return sorted(path.parent.glob(MAP_GLOB))
+
+
 def parse_av2_parquet(name: str, data: bytes) -> Scene:
     """One scenario file's bytes -> a Scene (agents in order of first appearance)."""
     table = _read_table(name, data)
@@ -175,7 +196,8 @@ def parse_av2_parquet(name: str, data: bytes) -> Scene:
             name, "focal not observed", f"focal track {focal_id!r} missing at step {T_OBS - 1}"
         )
     av = np.flatnonzero(track_ids == AV_TRACK_ID)
-
+    map_ref = _map_ref(name, scenario_id)
+    _check_map(name, map_ref)
     return Scene(
         source="av2",
         scene_id=scenario_id,
@@ -190,7 +212,7 @@ def parse_av2_parquet(name: str, data: bytes) -> Scene:
         av=int(av[0]) if len(av) else -1,
         timestamps=_timestamps(name, start_ns, end_ns, num, t),
         dt=DT,
-        map_ref=_map_ref(name, scenario_id),
+        map_ref=map_ref,
     )
 
 
@@ -198,4 +220,13 @@ def parse_av2_parquet(name: str, data: bytes) -> Scene:
 def load_av2(arg: str, opts: LoadOptions) -> LoadResult:
     """`av2:PATH`: a folder of `scenario_*.parquet` files (searched recursively), or one."""
     parse = per_file(parse_av2_parquet)
-    return load_files(f"av2:{arg}", "av2", pathlib.Path(arg), ".parquet", parse, opts, "scenario_*")
+    return load_files(
+        f"av2:{arg}",
+        "av2",
+        pathlib.Path(arg),
+        ".parquet",
+        parse,
+        opts,
+        "scenario_*",
+        companions=companion_maps,
+    )

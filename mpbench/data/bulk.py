@@ -51,15 +51,12 @@ class LoadResult:
     """What a load produced, and what it had to skip."""
 
     spec: str
-    scenes: list[Scene]
+    scenes: list[Scene]  #: after the split, if one was chosen
     rejected: list[DataError] = field(default_factory=list)
+    n_files: int = 0  #: files read, before any split
     seconds: float = 0.0
     cache: str = "off"  #: "hit", "miss" (parsed, then saved) or "off"
     content_hash: str = ""  #: digest of the source's contents: the cache key
-
-    @property
-    def n_files(self) -> int:
-        return len(self.scenes) + len(self.rejected)
 
     def rejected_by_kind(self) -> Counter:
         return Counter(e.kind for e in self.rejected)
@@ -177,23 +174,32 @@ def load_files(
     parse: BatchParser,
     opts: LoadOptions,
     pattern: str = "*",
+    companions: Callable[[Path], list[Path]] | None = None,
 ) -> LoadResult:
-    """Load a folder, a single file, or (for `suffix` members) a tar archive of a file format."""
+    """Load a folder, a single file, or (for `suffix` members) a tar archive of a file format.
+
+    `companions(file)` names other files that a file's parse reads (an Argoverse 2 scenario's
+    map archive): their contents join the cache key.
+    """
     start = time.perf_counter()
     cache = SceneCache(opts.cache_dir) if opts.cache else None
     if is_archive(path):
         if not path.is_file():
             raise DataError(str(path), "not found", "no such archive")
-        key = cache_key(scheme, "archive", digest_file(path))
+        # The archive's name is in every item name, so it joins the key beside the contents.
+        key = cache_key(scheme, "archive", path.name, digest_file(path))
         items: Iterable[Item] = (
-            (f"{path.name}:{name}", data) for name, data in iter_archive(path, suffix)
+            (f"{path.name}/{name}", data) for name, data in iter_archive(path, suffix, pattern)
         )
         total = None
     else:
         files = list_files(path, suffix, pattern)
         # Without a cache no key is needed, so the contents are not hashed.
-        digests = digest_files(files) if cache else ["-"] * len(files)
-        key = cache_key(scheme, *(f"{f}:{d}" for f, d in zip(files, digests, strict=True)))
+        keyed = files
+        if cache and companions:
+            keyed = files + sorted({c for f in files for c in companions(f)})
+        digests = digest_files(keyed) if cache else ["-"] * len(keyed)
+        key = cache_key(scheme, *(f"{f}:{d}" for f, d in zip(keyed, digests, strict=True)))
         items = [(str(f), f) for f in files]
         total = len(files)
 
@@ -209,10 +215,13 @@ def load_files(
         if cache:
             cache.save(key, scenes, rejected)
             state = "miss"
+    if not scenes and not rejected:
+        raise DataError(str(path), "no data files", f"no {pattern}{suffix} files in this archive")
     return LoadResult(
         spec=spec,
         scenes=scenes,
         rejected=rejected,
+        n_files=len(scenes) + len(rejected),
         seconds=time.perf_counter() - start,
         cache=state,
         content_hash=key,

@@ -6,7 +6,9 @@ as a stream (never unpacking to disk) is a real use case, not a convenience.
 
 from __future__ import annotations
 
+import bz2
 import fnmatch
+import gzip
 import hashlib
 import lzma
 import os
@@ -15,6 +17,7 @@ import zlib
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import BinaryIO
 
 from mpbench.errors import DataError
 
@@ -27,18 +30,27 @@ def is_archive(path: Path) -> bool:
     return path.name.lower().endswith(ARCHIVE_SUFFIXES)
 
 
+def _matches(name: str, suffix: str, pattern: str = "*") -> bool:
+    """Does the base name of `name` match `pattern + suffix` (the suffix in any case)?"""
+    base = name.rsplit("/", 1)[-1]
+    return base.lower().endswith(suffix.lower()) and fnmatch.fnmatchcase(
+        base[: len(base) - len(suffix)], pattern
+    )
+
+
 def list_files(path: Path, suffix: str, pattern: str = "*") -> list[Path]:
     """The files ending in `suffix` at `path`: the file itself, or all below a folder, sorted."""
     if not path.exists():
         raise DataError(str(path), "not found", "no such file or folder")
     if path.is_file():
-        if not path.name.lower().endswith(suffix):
+        if not _matches(path.name, suffix):
             raise DataError(str(path), "wrong file type", f"not a {suffix} file or a folder")
         return [path]
     files = sorted(
         Path(root) / name
         for root, _, names in os.walk(path)
-        for name in fnmatch.filter(names, pattern + suffix)
+        for name in names
+        if _matches(name, suffix, pattern)
     )
     if not files:
         raise DataError(str(path), "no data files", f"no {pattern}{suffix} files in this folder")
@@ -46,8 +58,13 @@ def list_files(path: Path, suffix: str, pattern: str = "*") -> list[Path]:
 
 
 def digest_file(path: Path) -> str:
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, HASH).hexdigest()
+    """The content digest of a file; an unreadable one gets a marker, and is then reported as
+    unreadable by the parse that follows, not here."""
+    try:
+        with open(path, "rb") as f:
+            return hashlib.file_digest(f, HASH).hexdigest()
+    except OSError as e:
+        return f"unreadable:{e.errno}"
 
 
 def digest_files(paths: list[Path]) -> list[str]:
@@ -66,20 +83,60 @@ def digest_files(paths: list[Path]) -> list[str]:
     return out
 
 
-def iter_archive(path: Path, suffix: str) -> Iterator[tuple[str, bytes]]:
-    """(member name, bytes) of each regular member ending in `suffix`, in archive order.
+class _Counted:
+    """A read-only stream that counts the bytes it hands out."""
 
-    The archive is read as a stream (compression detected from its contents); a corrupt or
-    truncated archive raises DataError naming it.
+    def __init__(self, f: BinaryIO):
+        self.f, self.n = f, 0
+
+    def read(self, size: int = -1) -> bytes:
+        b = self.f.read(size)
+        self.n += len(b)
+        return b
+
+
+def _decompressed(raw: BinaryIO) -> BinaryIO:
+    """The decompressed stream of an archive, by its magic bytes. Unlike tarfile's own stream,
+    these readers raise at the end of a truncated file instead of stopping quietly."""
+    magic = raw.read(6)
+    raw.seek(0)
+    for prefix, opener in _COMPRESSION.items():
+        if magic.startswith(prefix):
+            return opener(raw)
+    return raw
+
+
+_COMPRESSION = {b"\xfd7zXZ\x00": lzma.open, b"\x1f\x8b": gzip.open, b"BZh": bz2.open}
+_END_OF_ARCHIVE = 2 * tarfile.BLOCKSIZE  #: the two zero blocks every tar writer ends with
+
+
+def iter_archive(path: Path, suffix: str, pattern: str = "*") -> Iterator[tuple[str, bytes]]:
+    """(member name, bytes) of each regular member whose base name matches `pattern + suffix`,
+    in archive order, as `list_files` matches files in a folder.
+
+    The archive is read as a stream, never unpacked to disk. A corrupt or truncated archive
+    (including one cut off between members, which tarfile alone accepts as complete) raises
+    DataError naming it.
     """
     if not path.is_file():
         raise DataError(str(path), "not found", "no such archive")
     try:
-        with tarfile.open(path, mode="r|*") as tar:
-            for member in tar:
-                if member.isfile() and member.name.lower().endswith(suffix):
-                    f = tar.extractfile(member)
-                    yield member.name, f.read() if f else b""
+        with open(path, "rb") as raw:
+            stream = _Counted(_decompressed(raw))
+            with tarfile.open(fileobj=stream, mode="r|") as tar:  # type: ignore[call-overload]
+                for member in tar:
+                    if member.isfile() and _matches(member.name, suffix, pattern):
+                        f = tar.extractfile(member)
+                        yield member.name, f.read() if f else b""
+                end = tar.offset
+            while stream.read(1 << 20):  # to the end: a truncated compressed stream raises here
+                pass
     except (tarfile.TarError, lzma.LZMAError, zlib.error, EOFError, OSError) as e:
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise DataError(str(path), "corrupt archive", f"corrupt archive: {reason}") from None
+    if stream.n - end < _END_OF_ARCHIVE:
+        raise DataError(
+            str(path),
+            "corrupt archive",
+            "corrupt archive: it ends without the end-of-archive marker (truncated?)",
+        )

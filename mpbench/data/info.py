@@ -11,8 +11,8 @@ from mpbench.data.bulk import LoadResult
 
 
 def _counts(values) -> str:
-    """'MIA 1,864 · PIT 1,650' for the distinct values, most common first."""
-    return " · ".join(f"{v} {n:,}" for v, n in Counter(values).most_common()) or "-"
+    """'MIA (1,864) · PIT (1,650)': the distinct values with their counts, most common first."""
+    return " · ".join(f"{v} ({n:,})" for v, n in Counter(values).most_common()) or "-"
 
 
 def summary_rows(result: LoadResult, split: str) -> list[tuple[str, str]]:
@@ -34,14 +34,14 @@ def summary_rows(result: LoadResult, split: str) -> list[tuple[str, str]]:
         ("files read", f"{result.n_files:,}"),
         ("files rejected", f"{len(result.rejected):,}"),
         ("scenes", f"{len(scenes):,}"),
-        ("cities", _counts(s.city for s in scenes)),
+        ("cities (scenes)", _counts(s.city for s in scenes)),
         (
             "agents per scene (min / median / max)",
             f"{agents.min()} / {np.median(agents):g} / {agents.max()}" if scenes else "-",
         ),
         ("observed steps (scenes)", _counts(s.t_obs for s in scenes)),
         ("future steps (scenes)", _counts(s.t_fut for s in scenes)),
-        ("time step", _counts(f"{s.dt:g} s" for s in scenes)),
+        ("time step (scenes)", _counts(f"{s.dt:g} s" for s in scenes)),
         ("irregular timing (a step off by > 50 %)", timing),
         ("load time", f"{result.seconds:.2f} s"),
         ("cache", f"{result.cache} (key {result.content_hash[:12]})"),

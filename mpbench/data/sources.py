@@ -10,7 +10,7 @@ import importlib
 from collections.abc import Callable
 
 from mpbench.data.bulk import LoadOptions, LoadResult
-from mpbench.data.splits import select_split
+from mpbench.data.splits import check_split, select_split
 from mpbench.errors import MpbenchError
 
 Loader = Callable[[str, LoadOptions], LoadResult]
@@ -47,6 +47,7 @@ def _loader(scheme: str, spec: str) -> Loader:
 
 def load_source(spec: str, split: str = "all", options: LoadOptions | None = None) -> LoadResult:
     """Load the scenes of a source spec such as `av1:/data/train.tar.gz`, then select a split."""
+    check_split(split)
     scheme, _, arg = spec.partition(":")
     loader = _loader(scheme, spec)
     if scheme in _USAGE and _USAGE[scheme].endswith("PATH") and not arg:

@@ -30,9 +30,13 @@ def split_of(scene_id: str, seed: str = SPLIT_SEED) -> str:
     return SPLITS[-1]
 
 
+def check_split(split: str) -> None:
+    if split != ALL and split not in SPLITS:
+        raise MpbenchError(f"--split {split!r}: choose one of {', '.join((*SPLITS, ALL))}")
+
+
 def select_split(scenes: list[Scene], split: str) -> list[Scene]:
+    check_split(split)
     if split == ALL:
         return scenes
-    if split not in SPLITS:
-        raise MpbenchError(f"--split {split!r}: choose one of {', '.join((*SPLITS, ALL))}")
     return [s for s in scenes if split_of(s.scene_id) == split]

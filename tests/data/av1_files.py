@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import io
+import tarfile
+from pathlib import Path
+
 import numpy as np
 
 from mpbench.data.av1 import DT
@@ -59,3 +63,34 @@ def render(rows: list[Row], header: str = HEADER, *, newline: str = "\n") -> byt
 
 def av1_csv(**kw) -> bytes:
     return render(av1_rows(**kw))
+
+
+# ---------------------------------------------------------------- files on disk
+
+
+def write_files(folder: Path, files: dict[str, bytes]) -> list[Path]:
+    """Write `files` (relative name -> bytes) below `folder`; their paths, sorted."""
+    paths = []
+    for name, data in files.items():
+        path = folder / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+        paths.append(path)
+    return sorted(paths)
+
+
+def write_tar(path: Path, members: list[tuple[str, bytes | None]]) -> Path:
+    """A tar archive of `members` (name, bytes; None for a folder) in that order, compressed as
+    its suffix says: `.tar`, `.tar.gz` or `.tar.xz`."""
+    mode = {".gz": "w:gz", ".xz": "w:xz"}.get(path.suffix, "w")
+    with tarfile.open(path, mode) as tar:
+        for name, data in members:
+            info = tarfile.TarInfo(name)
+            info.mtime = 1_577_836_800
+            if data is None:
+                info.type = tarfile.DIRTYPE
+                tar.addfile(info)
+            else:
+                info.size = len(data)
+                tar.addfile(info, io.BytesIO(data))
+    return path

@@ -168,16 +168,45 @@ def test_test_split_and_no_av():
     assert scene.timestamps.shape == (T_OBS,)
 
 
+MAP_JSON = '{"drivable_areas": {}, "lane_segments": {}, "pedestrian_crossings": {}}'
+
+
 def test_map_ref(tmp_path):
     path = _write(tmp_path / "a", _columns())
-    (tmp_path / "a" / "log_map_archive_other.json").write_text("{}")
+    (tmp_path / "a" / "log_map_archive_other.json").write_text(MAP_JSON)
     assert parse_av2_parquet(str(path), path.read_bytes()).map_ref.endswith("other.json")
-    (tmp_path / "a" / "log_map_archive_s-1.json").write_text("{}")
+    (tmp_path / "a" / "log_map_archive_s-1.json").write_text(MAP_JSON)
     assert parse_av2_parquet(str(path), path.read_bytes()).map_ref.endswith("_s-1.json")
     path = _write(tmp_path / "b", _columns())
     for k in "xy":
-        (tmp_path / "b" / f"log_map_archive_{k}.json").write_text("{}")
+        (tmp_path / "b" / f"log_map_archive_{k}.json").write_text(MAP_JSON)
     assert parse_av2_parquet(str(path), path.read_bytes()).map_ref is None
+
+
+@pytest.mark.parametrize(
+    "text", ['{"drivable_areas": {', "[1, 2]", '{"lane_segments": {}}', ""], ids=str
+)
+def test_corrupt_map_json(tmp_path, text):
+    path = _write(tmp_path, _columns())
+    (tmp_path / "log_map_archive_s-1.json").write_text(text)
+    with pytest.raises(DataError) as e:
+        parse_av2_parquet(str(path), path.read_bytes())
+    assert e.value.kind == "corrupt map JSON"
+    assert "log_map_archive_s-1.json" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_map_edit_misses_the_cache(tmp_path):
+    """A scenario's map archive is part of its cache key: a broken map is noticed on reload."""
+    from mpbench.data.bulk import LoadOptions
+    from mpbench.data.sources import load_source
+
+    path = _write(tmp_path / "d", _columns())
+    (path.parent / "log_map_archive_s-1.json").write_text(MAP_JSON)
+    opts = LoadOptions(cache_dir=tmp_path / "cache", progress=False)
+    assert load_source(f"av2:{tmp_path / 'd'}", options=opts).cache == "miss"
+    (path.parent / "log_map_archive_s-1.json").write_text("{oops")
+    again = load_source(f"av2:{tmp_path / 'd'}", options=opts)
+    assert again.cache == "miss" and again.rejected_by_kind() == {"corrupt map JSON": 1}
 
 
 def test_list_files(tmp_path):
