@@ -68,6 +68,14 @@ def _timed(fn) -> float:
     return time.perf_counter() - t
 
 
+def _touch(result) -> float:
+    """Read every array of every scene once (pages a memory-mapped pack in)."""
+    return sum(
+        float(np.nansum(s.xy)) + int(s.valid.sum()) + float(s.timestamps.sum()) + len(s.track_ids)
+        for s in result.scenes
+    )
+
+
 def measure(data: Path, cache_root: Path) -> dict:
     folder = unpacked(data, cache_root) if is_archive(data) else data
     files = list_files(folder, ".csv")
@@ -88,6 +96,10 @@ def measure(data: Path, cache_root: Path) -> dict:
         cached = LoadOptions(cache_dir=Path(tmp), progress=False)
         first = load_source(spec, options=cached)
         reload = [load_source(spec, options=cached) for _ in range(REPEATS)]
+        # Packs are memory-mapped: time a reload that then reads every array once, too.
+        touched = [
+            _timed(lambda: _touch(load_source(spec, options=cached))) for _ in range(REPEATS)
+        ]
         if first.cache != "miss" or any(r.cache != "hit" for r in reload):
             raise RuntimeError("the cache did not behave: expected one miss, then hits")
         arch = {}
@@ -114,6 +126,7 @@ def measure(data: Path, cache_root: Path) -> dict:
         "speedup_parallel": ref_ms / par_ms,
         "parallel_load_s": parallel,
         "cached_reload_s": [r.seconds for r in reload],
+        "cached_reload_and_read_s": touched,
         **arch,
     }
 
