@@ -55,8 +55,9 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def environment() -> dict:
-    """A JSON-ready description of this machine and checkout."""
+def environment(command: str | None = None) -> dict:
+    """A JSON-ready description of this machine and checkout, and of the command that ran
+    (default: this process's arguments)."""
     versions = {}
     for name in PACKAGES:
         try:
@@ -72,5 +73,5 @@ def environment() -> dict:
         "cpu": cpu_model(),
         "cores": usable_cores(),
         "packages": versions,
-        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "command": command or " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
     }

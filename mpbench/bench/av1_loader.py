@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import shutil
 import statistics
+import sys
 import tarfile
 import tempfile
 import time
@@ -147,6 +148,10 @@ def render(r: dict, env: dict) -> str:
             f"cached reload of the folder, s (median of {len(r['cached_reload_s'])})",
             f"{med(r['cached_reload_s']):.3f}",
         ),
+        (
+            "cached reload, then one read of every array, s (median)",
+            f"{med(r['cached_reload_and_read_s']):.3f}",
+        ),
     ]
     if "archive_stream_load_s" in r:
         rows += [
@@ -174,7 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cache-root", type=Path, default=default_cache_dir() / "bench")
     args = p.parse_args(argv)
     args.cache_root.mkdir(parents=True, exist_ok=True)
-    env = environment()
+    env = environment(
+        f"python -m {__spec__.name} " + " ".join(sys.argv[1:] if argv is None else argv)
+    )
     result = measure(args.data, args.cache_root)
     atomic_write_json(args.out / "result.json", {"environment": env, "result": result})
     text = render(result, env)

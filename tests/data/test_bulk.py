@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from mpbench.data import bulk
@@ -15,6 +14,7 @@ from mpbench.data.sources import load_source
 from mpbench.errors import DataError
 from mpbench.scene import Scene
 from tests.data.av1_files import av1_csv, av1_rows, render, write_files, write_tar
+from tests.scenes import assert_same_scenes
 
 OPTS = LoadOptions(cache=False, workers=1, progress=False)
 
@@ -72,17 +72,6 @@ def _ids(result: LoadResult) -> list[str]:
     return [s.scene_id for s in result.scenes]
 
 
-def _assert_same_scenes(a: list[Scene], b: list[Scene]) -> None:
-    assert [s.scene_id for s in a] == [s.scene_id for s in b]
-    for x, y in zip(a, b, strict=True):
-        assert (x.city, x.t_obs, x.focal, x.av) == (y.city, y.t_obs, y.focal, y.av)
-        np.testing.assert_array_equal(x.xy, y.xy)  # NaN where invalid, equal to NaN
-        np.testing.assert_array_equal(x.valid, y.valid)
-        np.testing.assert_array_equal(x.timestamps, y.timestamps)
-        assert list(x.track_ids) == list(y.track_ids)
-        assert list(x.object_types) == list(y.object_types)
-
-
 # ---------------------------------------------------------------- a folder
 
 
@@ -100,13 +89,13 @@ def test_folder_skips_and_counts(mixed):
 
 def test_folder_scenes_equal_one_by_one(mixed, contents):
     expected = [parse_av1_csv(str(mixed / n), contents[n]) for n in GOOD]
-    _assert_same_scenes(_load(mixed).scenes, sorted(expected, key=lambda s: s.scene_id))
+    assert_same_scenes(_load(mixed).scenes, sorted(expected, key=lambda s: s.scene_id))
 
 
 def test_load_source_equals_load_files(mixed):
     via_source = load_source(f"av1:{mixed}", options=OPTS)
     direct = _load(mixed)
-    _assert_same_scenes(via_source.scenes, direct.scenes)
+    assert_same_scenes(via_source.scenes, direct.scenes)
     assert via_source.rejected_by_kind() == direct.rejected_by_kind()
 
 
@@ -141,7 +130,7 @@ def test_workers_2_equals_workers_1(tmp_path, monkeypatch):
     parallel = _load(tmp_path, opts=LoadOptions(cache=False, workers=2, progress=False))
     assert pools == [(2,)]  # the parallel load did use worker processes
     assert len(serial.scenes) == n - 1
-    _assert_same_scenes(parallel.scenes, serial.scenes)
+    assert_same_scenes(parallel.scenes, serial.scenes)
     assert [(e.path, e.kind) for e in parallel.rejected] == [
         (str(tmp_path / "050.csv"), "empty file")
     ]
@@ -159,7 +148,7 @@ def test_archive_equals_folder(tmp_path, mixed, contents, ext):
     archive = write_tar(tmp_path / f"sample{ext}", [("av1-sample/", None), *members])
     from_archive = _load(archive)
     folder = _load(mixed)
-    _assert_same_scenes(from_archive.scenes, folder.scenes)
+    assert_same_scenes(from_archive.scenes, folder.scenes)
     assert _ids(from_archive) == GOOD_IDS  # scene ids are the members' stems
     assert from_archive.rejected_by_kind() == folder.rejected_by_kind()
     for e, name in zip(from_archive.rejected, BROKEN, strict=True):
@@ -214,7 +203,7 @@ def buggy_file(name: str, data: bytes) -> Scene:
 def test_failing_batch_retried_per_file(mixed):
     result = _load(mixed, flaky_batch)
     assert _ids(result) == GOOD_IDS[:-1]
-    _assert_same_scenes(result.scenes, _load(mixed).scenes[:-1])
+    assert_same_scenes(result.scenes, _load(mixed).scenes[:-1])
     assert result.rejected_by_kind() == Counter(
         {"empty file": 1, "no AGENT track": 1, "non-numeric value": 1, "parser error": 1}
     )

@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -19,9 +18,7 @@ from mpbench.data.sources import load_source
 from mpbench.errors import DataError
 from mpbench.scene import Scene
 from tests.data.av1_files import av1_csv, write_files, write_tar
-
-STRING_FIELDS = ("track_ids", "object_types")
-NUMERIC_FIELDS = ("xy", "valid", "categories", "timestamps")
+from tests.scenes import assert_same_scenes
 
 
 def av2_parquet(steps: int = T_OBS + T_FUT, sid: str = "s-1") -> bytes:
@@ -76,19 +73,8 @@ REJECTED = [
 ]
 
 
-def assert_same_scene(a: Scene, b: Scene) -> None:
-    for name in ("source", "scene_id", "city", "t_obs", "focal", "av", "dt", "map_ref", "timing"):
-        assert getattr(a, name) == getattr(b, name), name
-    for name in NUMERIC_FIELDS:
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), strict=True)
-    for name in STRING_FIELDS:
-        assert getattr(a, name).tolist() == getattr(b, name).tolist(), name
-
-
 def assert_same(a: tuple[list[Scene], list[DataError]], b) -> None:
-    assert len(a[0]) == len(b[0])
-    for x, y in zip(a[0], b[0], strict=True):
-        assert_same_scene(x, y)
+    assert_same_scenes(a[0], b[0])
     assert [(e.path, e.kind, e.reason, str(e)) for e in a[1]] == [
         (e.path, e.kind, e.reason, str(e)) for e in b[1]
     ]

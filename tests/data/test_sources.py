@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import mpbench.data.av1  # noqa: F401  (registers av1, so that tests can collide with it)
@@ -11,27 +10,15 @@ from mpbench.data.bulk import LoadOptions, LoadResult
 from mpbench.data.sources import known_sources, load_source, register_source
 from mpbench.data.splits import split_of
 from mpbench.errors import DataError, MpbenchError
-from mpbench.scene import NO_CATEGORY, Scene
+from mpbench.scene import Scene
+from tests.scenes import make_scene
 
 OPTS = LoadOptions(cache=False, workers=1, progress=False)
 
 
 def scene(scene_id: str) -> Scene:
-    return Scene(
-        source="fake",
-        scene_id=scene_id,
-        city="PIT",
-        xy=np.zeros((1, 2, 2)),
-        valid=np.ones((1, 2), bool),
-        t_obs=1,
-        track_ids=np.array(["a"]),
-        object_types=np.array(["AGENT"]),
-        categories=np.full(1, NO_CATEGORY, np.int8),
-        focal=0,
-        av=-1,
-        timestamps=np.array([0.0, 0.1]),
-        dt=0.1,
-    )
+    """A one-agent scene: all a split or a source registry looks at is the id."""
+    return make_scene(1, scene_id=scene_id)
 
 
 @pytest.fixture

@@ -5,31 +5,17 @@ from __future__ import annotations
 import random
 from collections import Counter
 
-import numpy as np
 import pytest
 
 from mpbench.data.splits import SPLIT_SHARES, SPLITS, select_split, split_of
 from mpbench.errors import MpbenchError
-from mpbench.scene import NO_CATEGORY, Scene
+from mpbench.scene import Scene
+from tests.scenes import make_scene
 
 
 def scene(scene_id: str) -> Scene:
-    """A one-agent, two-step scene: all a split looks at is the id."""
-    return Scene(
-        source="synthetic",
-        scene_id=scene_id,
-        city="PIT",
-        xy=np.zeros((1, 2, 2)),
-        valid=np.ones((1, 2), bool),
-        t_obs=1,
-        track_ids=np.array(["a"]),
-        object_types=np.array(["AGENT"]),
-        categories=np.full(1, NO_CATEGORY, np.int8),
-        focal=0,
-        av=-1,
-        timestamps=np.array([0.0, 0.1]),
-        dt=0.1,
-    )
+    """A one-agent scene: all a split or a source registry looks at is the id."""
+    return make_scene(1, scene_id=scene_id)
 
 
 IDS = [str(i) for i in range(20_000)]
