@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from mpbench import __version__
@@ -45,7 +46,16 @@ def cmd_data_info(args: argparse.Namespace) -> int:
     from mpbench.data.sources import load_source
 
     result = load_source(args.source, args.split, _load_options(args))
-    print(render(result, args.split))
+    extra = []
+    if args.map:
+        from mpbench.maps.coverage import coverage_rows, measure_coverage
+        from mpbench.maps.provider import open_maps
+
+        start = time.perf_counter()
+        coverage = measure_coverage(result.scenes, open_maps(args.map, args.cache_dir))
+        coverage.seconds = time.perf_counter() - start
+        extra = coverage_rows(coverage)
+    print(render(result, args.split, extra))
     return 0
 
 
@@ -67,6 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
         "av2:PATH (folder or scenario parquet).",
     )
     info.add_argument("source", metavar="SOURCE")
+    info.add_argument(
+        "--map",
+        metavar="SPEC",
+        help="also report map coverage: auto (each scene's own map), none, osm:DIR, av1:DIR or "
+        "av2:PATH, several joined by + (the first that covers a scene serves it)",
+    )
     _add_load_options(info)
     info.set_defaults(func=cmd_data_info)
     return parser

@@ -75,3 +75,13 @@ def environment(command: str | None = None) -> dict:
         "packages": versions,
         "command": command or " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
     }
+
+
+def provenance(env: dict) -> str:
+    """The Markdown footer every results/ README carries: the command and the environment."""
+    packages = ", ".join(f"{k} {v}" for k, v in env["packages"].items())
+    return (
+        f"Command: `{env['command']}`\n\n"
+        f"Environment: git {env['git_sha']} (dirty: {env['git_dirty']}), Python {env['python']}, "
+        f"{env['cpu']}, {env['cores']} cores, {packages}\n"
+    )

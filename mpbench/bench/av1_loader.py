@@ -30,7 +30,7 @@ from mpbench.data.bulk import LoadOptions, parse_items
 from mpbench.data.cache import default_cache_dir
 from mpbench.data.files import digest_file, is_archive, list_files
 from mpbench.data.sources import load_source
-from mpbench.env import environment, usable_cores
+from mpbench.env import environment, provenance, usable_cores
 
 CHUNK = 250  #: files per interleaved A/B step
 REPEATS = 5  #: passes of each timed whole-source load
@@ -164,11 +164,8 @@ def render(r: dict, env: dict) -> str:
     return (
         "# Argoverse 1 loader against the argoverse-api reference path\n\n"
         + tabulate(rows, headers=["", "value"], tablefmt="github")
-        + f"\n\nCommand: `{env['command']}`\n\n"
-        + f"Environment: git {env['git_sha']} (dirty: {env['git_dirty']}), Python "
-        + f"{env['python']}, {env['cpu']}, {env['cores']} cores, "
-        + ", ".join(f"{k} {v}" for k, v in env["packages"].items())
-        + "\n"
+        + "\n\n"
+        + provenance(env)
     )
 
 

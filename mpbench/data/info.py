@@ -55,8 +55,11 @@ def rejection_rows(result: LoadResult) -> list[tuple[str, int, str]]:
     return [(kind, n, first[kind]) for kind, n in result.rejected_by_kind().most_common()]
 
 
-def render(result: LoadResult, split: str) -> str:
-    out = tabulate(summary_rows(result, split), headers=["", "value"], tablefmt="github")
+def render(result: LoadResult, split: str, extra_rows: list[tuple[str, str]] = ()) -> str:
+    """The summary table (with `extra_rows`, such as map coverage, at its end) and the rejected
+    files by reason."""
+    rows = summary_rows(result, split) + list(extra_rows)
+    out = tabulate(rows, headers=["", "value"], tablefmt="github")
     rows = rejection_rows(result)
     if rows:
         out += "\n\nRejected files by reason:\n" + tabulate(

@@ -1,0 +1,1 @@
+"""Drivable-area maps: one raster type (`raster.DrivableMap`) and a backend per source."""

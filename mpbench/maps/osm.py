@@ -1,0 +1,79 @@
+"""OpenStreetMap road graphs of the Argoverse 1 cities as drivable areas.
+
+`../shared/data/osm/argoverse-navmap/maps/{PIT,MIA}.json` hold road-level navigation graphs already
+in the Argoverse 1 city frames, in networkx's adjacency JSON. A road graph has no widths, so every
+edge is buffered by one road half-width: the default is chosen from measurement on the real sample
+(`python -m mpbench.bench.osm_width`, results/osm_width/), trading the share of focal-agent points
+inside the drivable area against the share of the map marked drivable.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from networkx.readwrite import json_graph
+
+from mpbench.errors import DataError
+from mpbench.maps.cities import city_code
+from mpbench.maps.raster import DrivableMap
+from mpbench.maps.rasterize import burn_segments
+
+#: Road half-width, metres: see results/osm_width/ for the measurement behind it.
+DEFAULT_HALF_WIDTH_M = 6.0
+RESOLUTION_M = 0.5  #: metres per pixel
+MARGIN_M = 20.0  #: raster margin beyond the outermost node, metres
+
+
+def list_osm_graphs(folder: Path) -> list[Path]:
+    """The `{CITY}.json` graphs in `folder` or its `maps/` subfolder."""
+    folder = Path(folder)
+    if not folder.exists():
+        raise DataError(str(folder), "not found", "no such map folder")
+    if folder.is_file():
+        return [folder]
+    files = sorted(folder.glob("*.json")) or sorted((folder / "maps").glob("*.json"))
+    if not files:
+        raise DataError(str(folder), "no map files", "no {CITY}.json road graphs here or in maps/")
+    return files
+
+
+def road_segments(path: Path) -> np.ndarray:
+    """The graph's roads as (S, 2, 2) float64 segments, city frame; each road once."""
+    try:
+        data = json.loads(Path(path).read_bytes())
+        graph = json_graph.adjacency_graph(data)
+        xy = {n: (float(a["x"]), float(a["y"])) for n, a in graph.nodes(data=True)}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
+        reason = (str(e).splitlines() or [type(e).__name__])[0]
+        raise DataError(
+            str(path), "corrupt map", f"not a networkx adjacency road graph: {reason}"
+        ) from None
+    pairs = {tuple(sorted((u, v))) for u, v in graph.edges() if u != v}
+    if not pairs:
+        raise DataError(str(path), "empty map", "the road graph has no edges")
+    segs = np.array([[xy[u], xy[v]] for u, v in sorted(pairs)], np.float64)
+    if not np.isfinite(segs).all():
+        raise DataError(str(path), "corrupt map", "non-finite node coordinates")
+    return segs
+
+
+def load_osm_map(
+    path: Path, half_width: float = DEFAULT_HALF_WIDTH_M, resolution: float = RESOLUTION_M
+) -> DrivableMap:
+    """One city's road graph buffered by `half_width` metres, rasterised at `resolution`."""
+    if not half_width > 0:
+        raise DataError(str(path), "bad road width", f"road half-width {half_width} m: must be > 0")
+    segs = road_segments(path)
+    pts = segs.reshape(-1, 2)
+    pad = MARGIN_M + half_width
+    lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+    m = DrivableMap.empty(
+        city_code(Path(path).stem),
+        (lo[0], lo[1], hi[0], hi[1]),
+        resolution,
+        source=f"osm:{path} (half-width {half_width:g} m)",
+    )
+    burn_segments(m, segs, half_width)
+    return m
