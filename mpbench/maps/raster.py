@@ -75,17 +75,22 @@ class DrivableMap:
         """City-frame centres (N, 2) of pixels (rows[i], cols[i])."""
         return self.to_city(np.stack([cols + 0.5, rows + 0.5], axis=-1))
 
+    def _pixels(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Integer pixel coordinates (..., 2) as float, and (...) bool for those on the raster.
+        NaN and infinite points are off it (quietly: inf * 0 in the transform is NaN)."""
+        with np.errstate(invalid="ignore"):
+            uv = np.floor(self.to_pixel(xy))
+            h, w = self.raster.shape
+            on = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
+        return uv, on
+
     def covers(self, xy: np.ndarray) -> np.ndarray:
         """(...) bool: the points fall on the raster (drivable or not). NaN points do not."""
-        uv = np.floor(self.to_pixel(xy))
-        h, w = self.raster.shape
-        with np.errstate(invalid="ignore"):
-            return (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
+        return self._pixels(xy)[1]
 
     def contains(self, xy: np.ndarray) -> np.ndarray:
         """(...) bool: the points are on drivable pixels; off the raster or NaN -> False."""
-        inside = self.covers(xy)
-        uv = np.floor(self.to_pixel(xy))
+        uv, inside = self._pixels(xy)
         out = np.zeros(inside.shape, bool)
         u = uv[..., 0][inside].astype(np.int64)
         v = uv[..., 1][inside].astype(np.int64)
@@ -95,8 +100,8 @@ class DrivableMap:
     def crop(self, centre: np.ndarray, radius: float) -> DrivableMap:
         """The part of the map within `radius` metres (a square) of `centre` (2,), city frame.
 
-        Same resolution and transform convention; centre lines keep the points inside the square.
-        Parts off the raster are non-drivable.
+        Same resolution and transform convention; a centre line keeps its runs of points inside
+        the square, each run a line of its own. Parts off the raster are non-drivable.
         """
         c = np.asarray(centre, np.float64)
         corners = c + radius * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
@@ -112,8 +117,11 @@ class DrivableMap:
         lines = []
         for line in self.centerlines:
             keep = np.all(np.abs(line - c) <= radius, axis=1)
-            if keep.sum() >= 2:
-                lines.append(line[keep])
+            # split where the line leaves the square, so no segment jumps across a gap
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], keep.astype(np.int8), [0]])))
+            for start, stop in zip(edges[::2], edges[1::2], strict=True):
+                if stop - start >= 2:
+                    lines.append(line[start:stop])
         return DrivableMap(
             city=self.city,
             raster=sub,
