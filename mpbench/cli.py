@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from mpbench import __version__
@@ -42,20 +41,16 @@ def _load_options(args: argparse.Namespace):
 
 
 def cmd_data_info(args: argparse.Namespace) -> int:
-    from mpbench.data.info import render
-    from mpbench.data.sources import load_source
+    from mpbench.data.info import data_info
 
-    result = load_source(args.source, args.split, _load_options(args))
-    extra = []
-    if args.map:
-        from mpbench.maps.coverage import coverage_rows, measure_coverage
-        from mpbench.maps.provider import open_maps
+    print(data_info(args.source, args.split, _load_options(args), args.map, args.against))
+    return 0
 
-        start = time.perf_counter()
-        coverage = measure_coverage(result.scenes, open_maps(args.map, args.cache_dir))
-        coverage.seconds = time.perf_counter() - start
-        extra = coverage_rows(coverage)
-    print(render(result, args.split, extra))
+
+def cmd_data_export(args: argparse.Namespace) -> int:
+    from mpbench.data.synthetic.export import export_av1
+
+    print(export_av1(args.source, args.split, _load_options(args), args.out))
     return 0
 
 
@@ -73,8 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
     info = data.add_parser(
         "info",
         help="scenes, cities, agents, steps, timing and rejected files of a source",
-        description="SOURCE is av1:PATH (folder, CSV or .tar/.tar.gz/.tar.xz archive) or "
-        "av2:PATH (folder or scenario parquet).",
+        description="SOURCE is av1:PATH (folder, CSV or .tar/.tar.gz/.tar.xz archive), "
+        "av2:PATH (folder or scenario parquet), or synthetic[:agents=N,scenes=M,seed=S,world=W].",
     )
     info.add_argument("source", metavar="SOURCE")
     info.add_argument(
@@ -83,8 +78,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="also report map coverage: auto (each scene's own map), none, osm:DIR, av1:DIR or "
         "av2:PATH, several joined by + (the first that covers a scene serves it)",
     )
+    info.add_argument(
+        "--against",
+        metavar="SOURCE",
+        help="print calibration statistics beside this source's (default for synthetic: the real "
+        "Argoverse 1 sample in ../shared, if present)",
+    )
     _add_load_options(info)
     info.set_defaults(func=cmd_data_info)
+
+    export = data.add_parser(
+        "export",
+        help="write the synthetic world's scenes as Argoverse 1 CSVs and its map as Argoverse 1 "
+        "map files",
+    )
+    export.add_argument("source", metavar="SOURCE", help="synthetic[:agents=N,scenes=M,seed=S]")
+    export.add_argument("--out", type=Path, required=True, help="folder for data/ and map_files/")
+    _add_load_options(export)
+    export.set_defaults(func=cmd_data_export)
     return parser
 
 

@@ -158,3 +158,41 @@ def test_real_av2_sample(capsys, tmp_path):
     assert counts(table_value(out, "future steps")) == [("60", 3), ("0", 1)]
     cities = counts(table_value(out, "cities"))
     assert sorted(cities) == [("austin", 2), ("pittsburgh", 1), ("washington-dc", 1)]
+
+
+def test_data_info_synthetic_prints_calibration(tmp_path, capsys):
+    code = main(
+        [
+            "data",
+            "info",
+            "synthetic:scenes=20,seed=4",
+            "--cache-dir",
+            str(tmp_path),
+            "--against",
+            "synthetic:scenes=20,seed=5",
+            "--map",
+            "auto",
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "Calibration: synthetic:scenes=20,seed=4 beside synthetic:scenes=20,seed=5" in out
+    assert "constant velocity ADE, focal (m)" in out and "scenes with a map" in out
+
+
+def test_data_export_round_trip(tmp_path, capsys):
+    out_dir = tmp_path / "exp"
+    args = ["--cache-dir", str(tmp_path / "c")]
+    assert main(["data", "export", "synthetic:scenes=10,seed=2", "--out", str(out_dir), *args]) == 0
+    assert len(list((out_dir / "data").glob("*.csv"))) == 10
+    capsys.readouterr()
+    code = main(
+        ["data", "info", f"av1:{out_dir / 'data'}", "--map", f"av1:{out_dir / 'map_files'}", *args]
+    )
+    out = capsys.readouterr().out
+    assert code == 0 and "100.0% (10 of 10)" in out
+
+
+def test_data_export_refuses_real_sources(tmp_path, capsys):
+    assert main(["data", "export", f"av1:{tmp_path}", "--out", str(tmp_path / "x")]) == 2
+    assert "only synthetic" in capsys.readouterr().err

@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import shutil
 import statistics
-import sys
 import tarfile
 import tempfile
 import time
@@ -24,13 +23,13 @@ import numpy as np
 import pandas as pd
 from tabulate import tabulate
 
-from mpbench.atomic import atomic_write_json, atomic_write_text
+from mpbench.bench import bench_command, publish
 from mpbench.data.av1 import parse_av1_batch
 from mpbench.data.bulk import LoadOptions, parse_items
 from mpbench.data.cache import default_cache_dir
 from mpbench.data.files import digest_file, is_archive, list_files
 from mpbench.data.sources import load_source
-from mpbench.env import environment, provenance, usable_cores
+from mpbench.env import usable_cores
 
 CHUNK = 250  #: files per interleaved A/B step
 REPEATS = 5  #: passes of each timed whole-source load
@@ -132,7 +131,7 @@ def measure(data: Path, cache_root: Path) -> dict:
     }
 
 
-def render(r: dict, env: dict) -> str:
+def render(r: dict) -> str:
     med = statistics.median
     rows = [
         ("files", f"{r['files']:,}"),
@@ -161,11 +160,8 @@ def render(r: dict, env: dict) -> str:
                 f"{med(r['archive_cached_reload_s']):.3f}",
             ),
         ]
-    return (
-        "# Argoverse 1 loader against the argoverse-api reference path\n\n"
-        + tabulate(rows, headers=["", "value"], tablefmt="github")
-        + "\n\n"
-        + provenance(env)
+    return "# Argoverse 1 loader against the argoverse-api reference path\n\n" + tabulate(
+        rows, headers=["", "value"], tablefmt="github"
     )
 
 
@@ -176,14 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cache-root", type=Path, default=default_cache_dir() / "bench")
     args = p.parse_args(argv)
     args.cache_root.mkdir(parents=True, exist_ok=True)
-    env = environment(
-        f"python -m {__spec__.name} " + " ".join(sys.argv[1:] if argv is None else argv)
-    )
-    result = measure(args.data, args.cache_root)
-    atomic_write_json(args.out / "result.json", {"environment": env, "result": result})
-    text = render(result, env)
-    atomic_write_text(args.out / "README.md", text)
-    print(text)
+    command = bench_command(__spec__.name, argv)
+    print(publish(args.out, command, lambda: measure(args.data, args.cache_root), render))
     return 0
 
 

@@ -15,15 +15,13 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import sys
 from pathlib import Path
 
 import numpy as np
 from tabulate import tabulate
 
-from mpbench.atomic import atomic_write_json, atomic_write_text
+from mpbench.bench import bench_command, publish
 from mpbench.data.sources import load_source
-from mpbench.env import environment, provenance
 from mpbench.maps.osm import DEFAULT_HALF_WIDTH_M, list_osm_graphs, load_osm_map
 from mpbench.maps.provider import MapSet
 
@@ -71,7 +69,7 @@ def knee(rows: list[dict]) -> float:
     return best
 
 
-def render(rows: list[dict], env: dict) -> str:
+def render(rows: list[dict]) -> str:
     chosen = knee(rows)
     table = [
         (
@@ -92,8 +90,6 @@ def render(rows: list[dict], env: dict) -> str:
         f"focal points inside as to the drivable share within {NEIGHBOURHOOD_M:g} m. It gives "
         f"**{chosen:g} m**; the default in `mpbench.maps.osm` is {DEFAULT_HALF_WIDTH_M:g} m.\n\n"
         + tabulate(table, headers=head, tablefmt="github")
-        + "\n\n"
-        + provenance(env)
     )
 
 
@@ -104,14 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     data = args.data if ":" in args.data else f"av1:{args.data}"
-    env = environment(
-        f"python -m {__spec__.name} " + " ".join(sys.argv[1:] if argv is None else argv)
-    )
-    rows = measure(data, args.maps)
-    atomic_write_json(args.out / "result.json", {"environment": env, "result": rows})
-    text = render(rows, env)
-    atomic_write_text(args.out / "README.md", text)
-    print(text)
+    command = bench_command(__spec__.name, argv)
+    print(publish(args.out, command, lambda: measure(data, args.maps), render))
     return 0
 
 

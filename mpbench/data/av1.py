@@ -26,7 +26,7 @@ from mpbench.scene import NO_CATEGORY, Scene
 T_OBS = 20  #: observed steps
 T_FUT = 30  #: future steps (absent in the test split)
 DT = 0.1  #: nominal step, seconds (10 Hz)
-CITIES = ("MIA", "PIT")
+CITIES = ("MIA", "PIT", "SYN")  #: SYN: the synthetic world, written in this format by mpbench
 OBJECT_TYPES = ("AGENT", "AV", "OTHERS")
 COLUMNS = ("TIMESTAMP", "TRACK_ID", "OBJECT_TYPE", "X", "Y", "CITY_NAME")
 HEADER = ",".join(COLUMNS).encode()
@@ -182,9 +182,7 @@ def _scene(name: str, cols: _Columns, rows: slice) -> Scene:
         raise DataError(name, "mixed cities", f"mixed cities in one file: {names}")
     city = str(cols.values["CITY_NAME"][city_code[0]])
     if city not in CITIES:
-        raise DataError(
-            name, "unknown city", f"unknown city {city!r} (Argoverse 1 has {', '.join(CITIES)})"
-        )
+        raise DataError(name, "unknown city", f"unknown city {city!r} (known: {', '.join(CITIES)})")
 
     ts, x, y = cols.ts[rows], cols.x[rows], cols.y[rows]
     if not (np.isfinite(x).all() and np.isfinite(y).all()):

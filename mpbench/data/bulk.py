@@ -101,7 +101,7 @@ def _parse_batch(parse: BatchParser, batch: list[Item]) -> list[Outcome]:
     return [next(it) if isinstance(data, bytes) else data for _, data in read]
 
 
-def _context() -> mp.context.BaseContext:
+def process_context() -> mp.context.BaseContext:
     """fork where it is safe: fast, and a user's script needs no `__main__` guard. A process that
     has imported torch may hold its thread pools, which a forked child can hang on: forkserver."""
     if "fork" in mp.get_all_start_methods() and "torch" not in sys.modules:
@@ -141,7 +141,7 @@ def parse_items(
             for idx, batch in enumerate(_batches(items)):
                 take(idx, _parse_batch(parse, batch))
         else:
-            with ProcessPoolExecutor(workers, mp_context=_context()) as pool:
+            with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
                 pending: dict[Future, int] = {}
                 try:
                     for idx, batch in enumerate(_batches(items)):

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import time
 from collections import Counter
 
 import numpy as np
 from tabulate import tabulate
 
-from mpbench.data.bulk import LoadResult
+from mpbench.data.bulk import LoadOptions, LoadResult
+from mpbench.data.sources import load_source
 
 
 def _counts(values) -> str:
@@ -65,4 +67,32 @@ def render(result: LoadResult, split: str, extra_rows: list[tuple[str, str]] = (
         out += "\n\nRejected files by reason:\n" + tabulate(
             rows, headers=["reason", "files", "first example"], tablefmt="github"
         )
+    return out
+
+
+def data_info(
+    spec: str,
+    split: str,
+    options: LoadOptions,
+    map_spec: str | None = None,
+    against: str | None = None,
+) -> str:
+    """`mpbench data info`: the summary of a source, with map coverage if `map_spec` is given,
+    and a calibration table beside `against` (for the synthetic world, by default beside the
+    real Argoverse 1 sample)."""
+    result = load_source(spec, split, options)
+    extra: list[tuple[str, str]] = []
+    if map_spec:
+        from mpbench.maps.coverage import coverage_rows, measure_coverage
+        from mpbench.maps.provider import open_maps
+
+        start = time.perf_counter()
+        coverage = measure_coverage(result.scenes, open_maps(map_spec, options.cache_dir))
+        coverage.seconds = time.perf_counter() - start
+        extra = coverage_rows(coverage)
+    out = render(result, split, extra)
+    if against or spec.split(":", 1)[0] == "synthetic":
+        from mpbench.data.synthetic.calibration import calibration_report
+
+        out += "\n\n" + calibration_report(spec, result.scenes, against, options)
     return out

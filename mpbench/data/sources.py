@@ -1,7 +1,9 @@
 """Data sources by scheme: `av1:PATH`, `av2:PATH`, `synthetic[:OPTIONS]`; each yields Scenes.
 
 Nothing outside a source's own module knows its file format. A source is a function
-`load(arg, options) -> LoadResult`, registered under its scheme.
+`load(arg, options) -> LoadResult`, registered under its scheme; its scenes are split by
+`splits.split_of`. A source with splits of its own (the synthetic world generates each split from
+its own seed) registers with `own_splits=True` and is called as `load(arg, options, split)`.
 """
 
 from __future__ import annotations
@@ -16,16 +18,25 @@ from mpbench.errors import MpbenchError
 Loader = Callable[[str, LoadOptions], LoadResult]
 
 _SOURCES: dict[str, Loader] = {}
+_OWN_SPLITS: set[str] = set()
 #: Built-in sources, imported on first use so that `mpbench --help` stays fast.
-_BUILTIN = {"av1": "mpbench.data.av1", "av2": "mpbench.data.av2"}
-_USAGE = {"av1": "av1:PATH", "av2": "av2:PATH"}
+_BUILTIN = {
+    "av1": "mpbench.data.av1",
+    "av2": "mpbench.data.av2",
+    "synthetic": "mpbench.data.synthetic.source",
+}
+_USAGE = {"av1": "av1:PATH", "av2": "av2:PATH", "synthetic": "synthetic[:OPTIONS]"}
 
 
-def register_source(scheme: str, usage: str | None = None) -> Callable[[Loader], Loader]:
+def register_source(
+    scheme: str, usage: str | None = None, own_splits: bool = False
+) -> Callable[[Loader], Loader]:
     def add(fn: Loader) -> Loader:
         if scheme in _SOURCES and _SOURCES[scheme] is not fn:
             raise ValueError(f"data source {scheme!r} is already registered")
         _SOURCES[scheme] = fn
+        if own_splits:
+            _OWN_SPLITS.add(scheme)
         _USAGE.setdefault(scheme, usage or f"{scheme}:ARG")
         return fn
 
@@ -52,6 +63,8 @@ def load_source(spec: str, split: str = "all", options: LoadOptions | None = Non
     loader = _loader(scheme, spec)
     if scheme in _USAGE and _USAGE[scheme].endswith("PATH") and not arg:
         raise MpbenchError(f"data source {spec!r}: give a path, as in {_USAGE[scheme]}")
+    if scheme in _OWN_SPLITS:
+        return loader(arg, options or LoadOptions(), split)
     result = loader(arg, options or LoadOptions())
     result.scenes = select_split(result.scenes, split)
     return result

@@ -1,0 +1,15 @@
+"""The synthetic driving world: a seeded road network, lane-following traffic and its scenes.
+
+- `world`: lanes, lane graph and drivable raster of a world seed (`build_world`, `world_map`).
+- `traffic`: the vectorised simulation of lane-following vehicles (`simulate`).
+- `scenes`: whole scenes around it, as a sensor car records them (`make_scenes`).
+- `source`: the `synthetic[:agents=N,scenes=M,seed=S,world=W]` data source.
+- `export`: scenes as Argoverse 1 CSVs, the world's map as Argoverse 1 map files.
+- `calibration`: the statistics that compare synthetic scenes with real ones.
+"""
+
+from mpbench.data.synthetic.scenes import make_scenes
+from mpbench.data.synthetic.source import load_synthetic, parse_options
+from mpbench.data.synthetic.world import build_world, world_map
+
+__all__ = ["build_world", "load_synthetic", "make_scenes", "parse_options", "world_map"]

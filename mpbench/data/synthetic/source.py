@@ -1,0 +1,168 @@
+"""The `synthetic` data source: seeded scenes from the synthetic world, with its own splits.
+
+`synthetic` alone is a fixed default set: train / val / test of DEFAULT_SPLITS scenes, seed 0, on
+world 0, the agent count varying per scene like the real data's. Options, comma separated:
+`agents=N` (1..512, the focal agent included) fixes every scene's agent count; `scenes=M` makes a
+set of M scenes (split 80 / 10 / 10 by index); `seed=S` draws other scenes; `world=W` another
+road network. Scene i of a split depends only on (seed, split, i, agents, world), so a split
+can be generated alone, and its ids (`syn0-val-000042`) name their split.
+
+Generation runs in batches of BATCH scenes across processes, and each split's scenes are cached
+by the generator's version, settings and options, so a repeat load is a cache hit.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+from tqdm import tqdm
+
+from mpbench.data.bulk import LoadOptions, LoadResult, process_context
+from mpbench.data.cache import SceneCache, cache_key
+from mpbench.data.sources import register_source
+from mpbench.data.splits import ALL, SPLITS, check_split
+from mpbench.data.synthetic.scenes import DEFAULT_SCENES, make_scenes
+from mpbench.data.synthetic.traffic import DEFAULT_DRIVERS
+from mpbench.data.synthetic.world import DEFAULT_WORLD, build_world
+from mpbench.env import usable_cores
+from mpbench.errors import MpbenchError
+from mpbench.scene import Scene
+
+#: Bump when generation changes what a seed turns into (settings changes are keyed already).
+GENERATOR_VERSION = 1
+USAGE = "synthetic[:agents=N,scenes=M,seed=S,world=W]"
+DEFAULT_SPLITS = {"train": 4000, "val": 500, "test": 500}
+SPLIT_SHARES = {"val": 0.1, "test": 0.1}  #: of `scenes=M`; train takes the rest
+MAX_AGENTS = 512
+BATCH = 64  #: scenes simulated together; a scene's batch is fixed by its index
+_SPLIT_CODE = {"train": 1, "val": 2, "test": 3}
+_KNOWN = ("agents", "scenes", "seed", "world")
+
+
+@dataclass(frozen=True)
+class SyntheticOptions:
+    agents: int | None = None  #: None: drawn per scene (5 to 183, median 33)
+    scenes: int | None = None  #: None: DEFAULT_SPLITS
+    seed: int = 0
+    world: int = 0
+
+    def split_sizes(self) -> dict[str, int]:
+        if self.scenes is None:
+            return dict(DEFAULT_SPLITS)
+        val, test = (int(self.scenes * SPLIT_SHARES[k]) for k in ("val", "test"))
+        return {"train": self.scenes - val - test, "val": val, "test": test}
+
+    def canonical(self) -> str:
+        return f"agents={self.agents},scenes={self.scenes},seed={self.seed},world={self.world}"
+
+
+def parse_options(arg: str) -> SyntheticOptions:
+    """`agents=64,scenes=100` -> SyntheticOptions; MpbenchError (one line) on a bad option."""
+    spec = f"synthetic:{arg}"
+    values: dict[str, int] = {}
+    for item in filter(None, (x.strip() for x in arg.split(","))):
+        key, eq, text = (x.strip() for x in item.partition("="))
+        if not eq:
+            raise MpbenchError(f"{spec}: {item!r} is not KEY=VALUE (options: {', '.join(_KNOWN)})")
+        if key not in _KNOWN:
+            raise MpbenchError(f"{spec}: unknown option {key!r} (options: {', '.join(_KNOWN)})")
+        if key in values:
+            raise MpbenchError(f"{spec}: {key} is given twice")
+        try:
+            values[key] = int(text)
+        except ValueError:
+            raise MpbenchError(f"{spec}: {key} must be an integer, got {text!r}") from None
+    if "agents" in values and not 1 <= values["agents"] <= MAX_AGENTS:
+        raise MpbenchError(f"{spec}: agents must be 1 to {MAX_AGENTS}")
+    if "scenes" in values and values["scenes"] < 1:
+        raise MpbenchError(f"{spec}: scenes must be 1 or more")
+    for key in ("seed", "world"):
+        if values.get(key, 0) < 0:
+            raise MpbenchError(f"{spec}: {key} must be 0 or more")
+    return SyntheticOptions(**values)
+
+
+def scene_id(opts: SyntheticOptions, split: str, index: int) -> str:
+    agents = f"-a{opts.agents}" if opts.agents is not None else ""
+    world = f"-w{opts.world}" if opts.world else ""
+    return f"syn{opts.seed}{world}{agents}-{split}-{index:06d}"
+
+
+def requests(opts: SyntheticOptions, split: str) -> list[tuple[str, tuple[int, ...], int | None]]:
+    """(scene_id, seed, agents) of every scene of a split, in order."""
+    code = _SPLIT_CODE[split]
+    return [
+        (scene_id(opts, split, i), (GENERATOR_VERSION, opts.seed, code, i), opts.agents)
+        for i in range(opts.split_sizes()[split])
+    ]
+
+
+def _batch(world_seed: int, reqs: list) -> list[Scene]:
+    return make_scenes(build_world(world_seed), reqs)
+
+
+def generate(
+    opts: SyntheticOptions, split: str, workers: int | None = None, progress: bool = False
+) -> list[Scene]:
+    """Every scene of one split, generated across `workers` processes (None: every core)."""
+    reqs = requests(opts, split)
+    build_world(opts.world)  # before forking, so that workers inherit it
+    batches = [reqs[i : i + BATCH] for i in range(0, len(reqs), BATCH)]
+    workers = min(workers or usable_cores(), len(batches))
+    bar = tqdm(total=len(reqs), unit="scene", disable=None if progress else True, leave=False)
+    out: list[Scene] = []
+    try:
+        if workers <= 1:
+            for b in batches:
+                out += _batch(opts.world, b)
+                bar.update(len(b))
+        else:
+            with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
+                for scenes in pool.map(_batch, [opts.world] * len(batches), batches):
+                    out += scenes
+                    bar.update(len(scenes))
+    finally:
+        bar.close()
+    return out
+
+
+def _key(opts: SyntheticOptions, split: str) -> str:
+    settings = f"{DEFAULT_WORLD!r} {DEFAULT_SCENES!r} {DEFAULT_DRIVERS!r}"
+    return cache_key(
+        "synthetic", f"generator {GENERATOR_VERSION}", settings, opts.canonical(), split
+    )
+
+
+@register_source("synthetic", USAGE, own_splits=True)
+def load_synthetic(arg: str, options: LoadOptions, split: str = ALL) -> LoadResult:
+    """`synthetic[:OPTIONS]`: the scenes of `split` (all three splits for "all"), chosen by the
+    generator itself, not by `splits.split_of` (registered with `own_splits`)."""
+    start = time.perf_counter()
+    check_split(split)
+    opts = parse_options(arg)
+    cache = SceneCache(options.cache_dir) if options.cache else None
+    scenes: list[Scene] = []
+    states = []
+    for sp in SPLITS if split == ALL else (split,):
+        key = _key(opts, sp)
+        cached = cache.load(key) if cache else None
+        if cached is not None:
+            scenes += cached[0]
+            states.append("hit")
+            continue
+        made = generate(opts, sp, options.workers, options.progress)
+        if cache:
+            cache.save(key, made, [])
+        scenes += made
+        states.append("miss" if cache else "off")
+    state = "off" if not cache else ("hit" if set(states) == {"hit"} else "miss")
+    return LoadResult(
+        spec=f"synthetic:{arg}" if arg else "synthetic",
+        scenes=scenes,
+        n_files=len(scenes),
+        seconds=time.perf_counter() - start,
+        cache=state,
+        content_hash=_key(opts, split),
+    )
