@@ -12,6 +12,7 @@ Location: `$MPBENCH_CACHE_DIR`, else `$XDG_CACHE_HOME/mpbench`, else `~/.cache/m
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -36,8 +37,20 @@ def default_cache_dir() -> Path:
     return Path(base) / "mpbench"
 
 
+@functools.cache
+def code_digest() -> str:
+    """A digest of the code that turns files into scenes and maps (`mpbench/scene.py`,
+    `mpbench/data/`, `mpbench/maps/`): any edit to it makes every cached pack miss, so a pack
+    never outlives the code that wrote it, whether or not CACHE_FORMAT was bumped."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha1()
+    for f in sorted([root / "scene.py", *root.glob("data/**/*.py"), *root.glob("maps/**/*.py")]):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
 def cache_key(*parts: str) -> str:
-    h = hashlib.sha1(f"mpbench {__version__} cache {CACHE_FORMAT}".encode())
+    h = hashlib.sha1(f"mpbench {__version__} cache {CACHE_FORMAT} {code_digest()}".encode())
     for p in parts:
         h.update(b"\0" + p.encode())
     return h.hexdigest()
