@@ -1,0 +1,85 @@
+"""The one contract every model in the registry satisfies, baselines and the paper's alike.
+
+A model sees scenes and, if it wants them, maps; it returns K trajectories per scene in the city
+frame with their probabilities. Torch models also expose the `torch.nn.Module` that predicts and
+example inputs for one scene of N agents, so that the profilers count and time exactly what
+predicts, not a wrapper around it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from mpbench.scene import Scene
+
+T_OBS = 20  #: observed steps every model reads (Argoverse 1: 2 s at 10 Hz)
+HORIZON = 30  #: future steps every model predicts (3 s)
+
+
+class MapLookup(Protocol):
+    """What models get for maps: `lookup(scene).map` is a DrivableMap or None."""
+
+    def lookup(self, scene: Scene) -> Any: ...
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """K trajectories per scene, most probable first or not: metrics sort by probability.
+
+    trajectories: (S, K, HORIZON, 2) float64, metres, city frame.
+    probabilities: (S, K) float64, non-negative; metrics renormalise them.
+    """
+
+    trajectories: np.ndarray
+    probabilities: np.ndarray
+    scene_ids: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        s = len(self.scene_ids)
+        t, p = self.trajectories, self.probabilities
+        if t.ndim != 4 or t.shape[0] != s or t.shape[3] != 2:
+            raise ValueError(f"trajectories must be (S={s}, K, T, 2), got {t.shape}")
+        if p.shape != t.shape[:2]:
+            raise ValueError(f"probabilities must be (S, K) = {t.shape[:2]}, got {p.shape}")
+
+    @classmethod
+    def concat(cls, parts: list[Prediction]) -> Prediction:
+        return cls(
+            trajectories=np.concatenate([p.trajectories for p in parts]),
+            probabilities=np.concatenate([p.probabilities for p in parts]),
+            scene_ids=tuple(i for p in parts for i in p.scene_ids),
+        )
+
+
+@runtime_checkable
+class Predictor(Protocol):
+    """A model as the runner, the metrics and the profilers see it.
+
+    `modes` is K, the number of trajectories `predict` returns per scene. `fit` may do nothing
+    (constant velocity); it is only ever given the train split.
+    """
+
+    modes: int
+
+    def fit(self, scenes: list[Scene], maps: MapLookup | None = None) -> None: ...
+
+    def predict(self, scenes: list[Scene], maps: MapLookup | None = None) -> Prediction: ...
+
+
+@runtime_checkable
+class TorchPredictor(Predictor, Protocol):
+    """A torch model: `module` is the nn.Module that predicts, and `example_inputs(n_agents)` a
+    tuple of tensors for one scene of `n_agents` agents, exactly as `predict` feeds `module`."""
+
+    @property
+    def module(self) -> Any: ...
+
+    def example_inputs(self, n_agents: int) -> tuple: ...
+
+
+def focal_truth(scenes: list[Scene], horizon: int = HORIZON) -> np.ndarray:
+    """(S, horizon, 2) float64: the focal agents' true futures, city frame."""
+    return np.stack([s.xy_fut[s.focal, :horizon] for s in scenes])
