@@ -16,9 +16,6 @@ class ConstantVelocity:
     def __init__(self, t_obs: int = T_OBS, horizon: int = HORIZON):
         self.t_obs, self.horizon = t_obs, horizon
 
-    def fit(self, scenes: list[Scene], maps: MapLookup | None = None) -> None:
-        """Nothing to learn."""
-
     def predict(self, scenes: list[Scene], maps: MapLookup | None = None) -> Prediction:
         """Mean velocity over the valid observed points of the last `t_obs` steps: the
         displacement from the first to the last, divided by the steps between them."""

@@ -54,6 +54,104 @@ def cmd_data_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _metric_settings(args: argparse.Namespace):
+    from mpbench.metrics import MetricSettings
+
+    try:
+        return MetricSettings(
+            miss_threshold_m=args.miss_threshold, min_criterion=args.min_criterion
+        )
+    except ValueError as e:
+        raise MpbenchError(f"--miss-threshold / --min-criterion: {e}") from None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from mpbench.report.tables import write_accuracy_tables
+    from mpbench.runner import run_accuracy
+
+    run = run_accuracy(
+        None if args.all else args.model,
+        data=args.data,
+        map_spec=args.map,
+        split=args.split,
+        out=args.out,
+        settings=_metric_settings(args),
+        imports=args.imports,
+        load_options=_load_options(args),
+    )
+    print(write_accuracy_tables(run), end="")
+    return 1 if run.errors else 0
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    from mpbench.predictions import score_predictions
+    from mpbench.report.tables import write_accuracy_tables
+
+    run = score_predictions(
+        args.data,
+        args.pred,
+        split=args.split,
+        map_spec=args.map,
+        out=args.out,
+        settings=_metric_settings(args),
+        name=args.name,
+        load_options=_load_options(args),
+    )
+    print(write_accuracy_tables(run), end="")
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from mpbench.registry import import_models
+    from mpbench.report.tables import models_table
+
+    import_models(args.imports)
+    print(models_table(args.pattern, args.family), end="")
+    return 0
+
+
+def cmd_table(args: argparse.Namespace) -> int:
+    from mpbench.report.tables import render
+
+    print(render(args.run, args.kind, args.format, args.reported), end="")
+    return 0
+
+
+_MAP_HELP = (
+    "maps: auto (each scene's own map; default), none, osm:DIR, av1:DIR or av2:PATH, several "
+    "joined by + (the first that covers a scene serves it)"
+)
+
+
+def _add_eval_options(p: argparse.ArgumentParser) -> None:
+    """Options `run` and `score` share: maps, output, metric settings, loading."""
+    p.add_argument("--map", default="auto", metavar="SPEC", help=_MAP_HELP)
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/latest"),
+        metavar="DIR",
+        help="folder for run.json, accuracy.md and accuracy.tex (default: runs/latest); "
+        "models already recorded there are skipped",
+    )
+    p.add_argument(
+        "--min-criterion",
+        choices=("fde", "independent", "ade"),
+        default="fde",
+        help="how the best of K=6 modes is chosen: fde (official Argoverse: the mode of minimum "
+        "FDE), independent (minADE and minFDE each minimised) or ade",
+    )
+    p.add_argument(
+        "--miss-threshold",
+        type=float,
+        default=2.0,
+        metavar="M",
+        help="a miss is minFDE > M metres (default 2.0, Argoverse 1)",
+    )
+    _add_load_options(p)
+    p.set_defaults(split="val")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mpbench",
@@ -96,6 +194,73 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--out", type=Path, required=True, help="folder for data/ and map_files/")
     _add_load_options(export)
     export.set_defaults(func=cmd_data_export)
+
+    run = sub.add_parser(
+        "run",
+        help="fit (on train) and score models on a split; write DIR/run.json and tables",
+        description="Fits models whose fit does work on the train split of SOURCE, scores them "
+        "on --split (default val) at K=1 and K=6, writes DIR/run.json after each model (a "
+        "re-run into DIR skips models already there), then DIR/accuracy.md and accuracy.tex, "
+        "and prints the Markdown table. Exit status 1 if a model failed (see run.json errors).",
+    )
+    which = run.add_mutually_exclusive_group(required=True)
+    which.add_argument("--all", action="store_true", help="every registered model")
+    which.add_argument(
+        "--model",
+        action="append",
+        metavar="PATTERN",
+        help="models by name or package.name, wildcards allowed ('baselines.*'); repeatable",
+    )
+    run.add_argument(
+        "--data", default="synthetic", metavar="SOURCE", help="data source (default: synthetic)"
+    )
+    run.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import a module that registers models; repeatable",
+    )
+    _add_eval_options(run)
+    run.set_defaults(func=cmd_run)
+
+    score = sub.add_parser(
+        "score",
+        help="score a file of predictions made outside mpbench, as `run` scores a model",
+        description="FILE is .npz (scene_id (S,) str, trajectories (S, K, 30, 2), probabilities "
+        "(S, K)) or .parquet (one row per scene and mode: scene_id, mode, probability, "
+        "x_0..x_29, y_0..y_29), city frame, metres; it must cover every scene of the split.",
+    )
+    score.add_argument("--data", required=True, metavar="SOURCE", help="the scenes predicted")
+    score.add_argument("--pred", type=Path, required=True, metavar="FILE", help="predictions")
+    score.add_argument("--name", help="the model name to record (default: the file's stem)")
+    _add_eval_options(score)
+    score.set_defaults(func=cmd_score)
+
+    lst = sub.add_parser("list", help="the registered models")
+    lst.add_argument("pattern", nargs="?", default="*", metavar="PATTERN", help="wildcard")
+    lst.add_argument("--family", help="ours, baseline or user")
+    lst.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import a module that registers models; repeatable",
+    )
+    lst.set_defaults(func=cmd_list)
+
+    table = sub.add_parser("table", help="render a table from a run file's records")
+    table.add_argument("run", type=Path, metavar="RUN.json", help="a run file, or its folder")
+    table.add_argument("--kind", default="accuracy", help="the table: accuracy")
+    table.add_argument("--format", default="md", help="md, tex or csv")
+    table.add_argument(
+        "--reported",
+        action="store_true",
+        help="add the paper's published Table 1 rows, as a separate block marked reported",
+    )
+    table.set_defaults(func=cmd_table)
     return parser
 
 

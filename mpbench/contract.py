@@ -58,13 +58,12 @@ class Prediction:
 class Predictor(Protocol):
     """A model as the runner, the metrics and the profilers see it.
 
-    `modes` is K, the number of trajectories `predict` returns per scene. `fit` may do nothing
-    (constant velocity); it is only ever given the train split.
+    `modes` is K, the number of trajectories `predict` returns per scene. A model that learns
+    has `fit(train_scenes, maps=None)`, which is only ever given the train split; one that
+    learns nothing (constant velocity) has no `fit`.
     """
 
     modes: int
-
-    def fit(self, scenes: list[Scene], maps: MapLookup | None = None) -> None: ...
 
     def predict(self, scenes: list[Scene], maps: MapLookup | None = None) -> Prediction: ...
 

@@ -196,3 +196,137 @@ def test_data_export_round_trip(tmp_path, capsys):
 def test_data_export_refuses_real_sources(tmp_path, capsys):
     assert main(["data", "export", f"av1:{tmp_path}", "--out", str(tmp_path / "x")]) == 2
     assert "only synthetic" in capsys.readouterr().err
+
+
+# --- run, list, table, score ----------------------------------------------------------------
+SYN = "synthetic:scenes=40,seed=2"
+
+
+def test_run_writes_records_and_tables(capsys, tmp_path):
+    argv = ["run", "--model", "constant_velocity", "--data", SYN, "--out", str(tmp_path / "r")]
+    argv += ["--cache-dir", str(tmp_path / "c")]
+    code, out, err = run(capsys, *argv)
+    assert code == 0, err
+    assert "| constant_velocity | Traj." in out and f"Accuracy on {SYN}, split val" in out
+    for name in ("run.json", "accuracy.md", "accuracy.tex"):
+        assert (tmp_path / "r" / name).is_file()
+    assert (tmp_path / "r" / "accuracy.md").read_text() == out
+    code, out2, err = run(capsys, *argv)  # resumed: nothing left to do
+    assert code == 0 and out2 == out and "constant_velocity: already in" in err
+
+
+def test_run_errors(capsys, tmp_path):
+    code, out, err = run(capsys, "run", "--model", "constant_velocty", "--out", str(tmp_path))
+    assert code == 2 and out == ""
+    assert_one_line_error(err, "'constant_velocty'", "did you mean constant_velocity")
+    code, _, err = run(
+        capsys,
+        "run",
+        "--all",
+        "--data",
+        "synthetic:scenes=1",
+        "--out",
+        str(tmp_path),
+        "--cache-dir",
+        str(tmp_path / "c"),
+    )
+    assert code == 2
+    assert_one_line_error(err, "split val of synthetic:scenes=1 has no scenes")
+    code, _, err = run(capsys, "run", "--all", "--miss-threshold", "-1", "--out", str(tmp_path))
+    assert code == 2
+    assert_one_line_error(err, "--miss-threshold")
+    for argv in (
+        ["run"],
+        ["run", "--all", "--model", "x"],
+        ["run", "--all", "--min-criterion", "x"],
+    ):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2
+
+
+def test_list(capsys):
+    code, out, _ = run(capsys, "list")
+    assert code == 0
+    row = next(line for line in out.splitlines() if "constant_velocity" in line)
+    assert "baseline" in row and "Traj." in row and "| no " in row
+    code, out, _ = run(capsys, "list", "baselines.*", "--family", "baseline")
+    assert code == 0 and "constant_velocity" in out
+    code, _, err = run(capsys, "list", "nothing*")
+    assert code == 2
+    assert_one_line_error(err, "no registered model matches 'nothing*'")
+    code, _, err = run(capsys, "list", "--family", "nope")
+    assert code == 2
+    assert_one_line_error(err, "--family 'nope'")
+
+
+def _tiny_run(path: Path) -> Path:
+    from mpbench.records import Record, RunFile, RunHeader
+
+    header = RunHeader(
+        data=SYN, split="val", content_hash="c0ffee", map="auto", settings={"min_criterion": "fde"}
+    )
+    rf = RunFile.open(path, header)
+    rf.add([Record("m_1", "ADE", 1.234, 1, "val", 4), Record("m_1", "FDE", 2.5, 1, "val", 4)])
+    return path / "run.json"
+
+
+def test_table(capsys, tmp_path):
+    file = _tiny_run(tmp_path)
+    code, out, _ = run(capsys, "table", str(file))
+    assert code == 0 and "| m_1 " in out and "1.23" in out
+    code, out, _ = run(capsys, "table", str(file), "--format", "tex", "--reported")
+    assert code == 0 and r"m\_1" in out and r"\bottomrule" in out and "reported (paper" in out
+    code, out, _ = run(capsys, "table", str(tmp_path), "--format", "csv")
+    assert code == 0 and out.splitlines()[1].startswith("measured,m_1,,1.234,2.5")
+    code, _, err = run(capsys, "table", str(tmp_path / "none.json"))
+    assert code == 2
+    assert_one_line_error(err, "none.json: no such run file")
+    code, _, err = run(capsys, "table", str(file), "--format", "html")
+    assert code == 2
+    assert_one_line_error(err, "--format 'html'")
+
+
+def test_table_does_not_import_torch_or_models(tmp_path):
+    file = _tiny_run(tmp_path)
+    code = f"""
+import sys
+from mpbench.cli import main
+rc = main(["table", {str(file)!r}, "--format", "tex", "--reported"])
+print("rc", rc, "torch", "torch" in sys.modules, "baselines", "baselines" in sys.modules)
+"""
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.splitlines()[-1] == "rc 0 torch False baselines False", out.stdout
+
+
+def test_score(capsys, tmp_path):
+    import numpy as np
+
+    from baselines.constant_velocity import ConstantVelocity
+    from mpbench.data.bulk import LoadOptions
+    from mpbench.runner import load_eval_set
+
+    cache = ["--cache-dir", str(tmp_path / "c")]
+    scenes = load_eval_set(SYN, "val", LoadOptions(cache_dir=tmp_path / "c")).scenes
+    p = ConstantVelocity().predict(scenes)
+    ids = np.array([s.scene_id for s in scenes])
+    pred = tmp_path / "mine.npz"
+    np.savez(pred, scene_id=ids, trajectories=p.trajectories, probabilities=p.probabilities)
+    out_dir = str(tmp_path / "r")
+    code, out, err = run(
+        capsys, "score", "--data", SYN, "--pred", str(pred), "--out", out_dir, *cache
+    )
+    assert code == 0, err
+    row = next(line for line in out.splitlines() if line.startswith("| mine "))
+    assert "| —" in row
+    np.savez(
+        pred, scene_id=ids[1:], trajectories=p.trajectories[1:], probabilities=p.probabilities[1:]
+    )
+    code, _, err = run(
+        capsys, "score", "--data", SYN, "--pred", str(pred), "--name", "x", "--out", out_dir, *cache
+    )
+    assert code == 2
+    assert_one_line_error(err, str(pred), "misses 1 of the 4 scenes", ids[0])

@@ -1,0 +1,308 @@
+"""Run files: a header saying what was measured and where, then flat records; resumable.
+
+`DIR/run.json` is the one thing tables read (`mpbench.report`), never the models or the data:
+
+```
+{"schema": 1,
+ "header": {mpbench version, created, command, git sha and dirty flag, python, platform, CPU,
+            cores, threads (torch / BLAS settings where known), package versions,
+            data spec, split, content hash of the evaluated data, map spec, metric settings,
+            scenes evaluated and excluded, notes},
+ "sessions": [{started, command, git sha, dirty}, ...],   # one per `mpbench run` into DIR
+ "models": {name: {family, input_kind, modes, needs_map, qualname, predictions?}},
+ "records": [{model, metric, value, k, split, n, kind, min_criterion}, ...],
+ "errors": [{model, scene_id, message}, ...]}
+```
+
+A record is one number: `value` of `metric` for `model` at `k` modes on `n` scenes of `split`
+(`value` is null in the file where the metric is undefined, NaN in Python; `k` is null for
+metrics that have none, such as the timings `fit_s` and `predict_s`). `min_criterion` names how
+the best of k > 1 modes was chosen ("fde" is the official Argoverse rule) on the metrics where
+that applies. `kind` is "accuracy" (scenes through a model); later suites add "cost".
+
+The whole file is rewritten atomically (`mpbench.atomic`) after each model, so a run killed midway
+keeps every model that finished; re-running into the same DIR skips models already recorded.
+A DIR holds one run: opening it with a header for other data, another content hash, split, map or
+metric settings is refused rather than mixing numbers that do not compare.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+from dataclasses import asdict, dataclass, field, fields
+from datetime import UTC, datetime
+from pathlib import Path
+
+from mpbench import __version__
+from mpbench.atomic import atomic_write_json
+from mpbench.errors import MpbenchError
+
+SCHEMA_VERSION = 1
+RUN_FILE = "run.json"
+KINDS = ("accuracy", "cost")
+#: Header fields that say what a run measured: a DIR never mixes runs that differ in one of them.
+IDENTITY = ("data", "split", "content_hash", "map", "settings")
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="seconds")
+
+
+def thread_settings() -> dict:
+    """Thread counts that change timings: torch's (if torch is loaded; never imported here),
+    the BLAS pools numpy uses (via threadpoolctl, if installed), and the usual variables."""
+    out: dict = {}
+    env = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+    out["env"] = {k: os.environ[k] for k in env if k in os.environ}
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        out["torch"] = torch.get_num_threads()
+        out["torch_interop"] = torch.get_num_interop_threads()
+    try:
+        from threadpoolctl import threadpool_info
+
+        out["blas"] = [
+            {"api": i.get("internal_api"), "threads": i.get("num_threads")}
+            for i in threadpool_info()
+        ]
+    except ImportError:
+        pass
+    return out
+
+
+@dataclass
+class RunHeader:
+    """What a run measured (the identity fields) and where (the environment)."""
+
+    data: str  #: the data source spec, e.g. "synthetic" or "av1:/data/sample.tar.xz"
+    split: str  #: the evaluated split
+    content_hash: str  #: digest of the evaluated data (the source's cache key)
+    map: str  #: the --map spec
+    settings: dict  #: the metric settings (mpbench.metrics.MetricSettings as a dict)
+    n_scenes: int = 0  #: scenes evaluated
+    n_excluded: int = 0  #: scenes of the split left out (too few observed or future steps)
+    n_with_map: int | None = None  #: evaluated scenes that have a map
+    train_content_hash: str | None = None  #: digest of the train split, if a model was fitted
+    notes: list[str] = field(default_factory=list)
+    mpbench_version: str = __version__
+    created: str = field(default_factory=_now)
+    command: str | None = None
+    git_sha: str | None = None
+    git_dirty: bool | None = None
+    python: str | None = None
+    platform: str | None = None
+    cpu: str | None = None
+    cores: int | None = None
+    threads: dict = field(default_factory=dict)
+    packages: dict = field(default_factory=dict)
+
+    @classmethod
+    def new(cls, **identity) -> RunHeader:
+        """A header for this process: the identity given, the environment measured now."""
+        from mpbench.env import environment
+
+        env = environment()
+        return cls(
+            **identity,
+            command=env["command"],
+            git_sha=env["git_sha"],
+            git_dirty=env["git_dirty"],
+            python=env["python"],
+            platform=env["platform"],
+            cpu=env["cpu"],
+            cores=env["cores"],
+            threads=thread_settings(),
+            packages=env["packages"],
+        )
+
+    def identity(self) -> dict:
+        return {k: getattr(self, k) for k in IDENTITY}
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> RunHeader:
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known})
+
+
+@dataclass(frozen=True)
+class Record:
+    """One number. `value` is NaN where the metric is undefined (DAC without maps)."""
+
+    model: str
+    metric: str
+    value: float
+    k: int | None
+    split: str
+    n: int  #: scenes the value is over
+    kind: str = "accuracy"
+    min_criterion: str | None = None  #: how the best of k > 1 modes was chosen, where it applies
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["value"] = None if math.isnan(self.value) else float(self.value)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict) -> Record:
+        value = d.get("value")
+        return cls(
+            model=d["model"],
+            metric=d["metric"],
+            value=math.nan if value is None else float(value),
+            k=d.get("k"),
+            split=d["split"],
+            n=int(d["n"]),
+            kind=d.get("kind", "accuracy"),
+            min_criterion=d.get("min_criterion"),
+        )
+
+
+@dataclass(frozen=True)
+class RunError:
+    """A model that could not be scored: the scene it failed on (None if not one scene's)."""
+
+    model: str
+    scene_id: str | None
+    message: str
+
+    def __str__(self) -> str:
+        where = f" on scene {self.scene_id}" if self.scene_id else ""
+        return f"{self.model} failed{where}: {self.message}"
+
+
+class RunFile:
+    """`DIR/run.json` in memory; every change is written through atomically."""
+
+    def __init__(
+        self,
+        path: Path,
+        header: RunHeader,
+        records: list[Record] | None = None,
+        errors: list[RunError] | None = None,
+        models: dict[str, dict] | None = None,
+        sessions: list[dict] | None = None,
+    ):
+        self.path = Path(path)
+        self.header = header
+        self.records = list(records or [])
+        self.errors = list(errors or [])
+        self.models = dict(models or {})
+        self.sessions = list(sessions or [])
+
+    # --- opening -------------------------------------------------------------------------
+    @classmethod
+    def load(cls, path: Path) -> RunFile:
+        """Read a run file (`DIR/run.json` or DIR); MpbenchError naming it if it is not one."""
+        path = Path(path)
+        if path.is_dir():
+            path = path / RUN_FILE
+        try:
+            d = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise MpbenchError(f"{path}: no such run file") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+            raise MpbenchError(f"{path}: not a readable run file ({e})") from None
+        if not isinstance(d, dict) or "schema" not in d or "header" not in d:
+            raise MpbenchError(f"{path}: not an mpbench run file (no schema and header)")
+        if d["schema"] != SCHEMA_VERSION:
+            raise MpbenchError(
+                f"{path}: run file schema {d['schema']}, this mpbench reads {SCHEMA_VERSION}"
+            )
+        try:
+            return cls(
+                path,
+                RunHeader.from_json(d["header"]),
+                [Record.from_json(r) for r in d.get("records", [])],
+                [RunError(**e) for e in d.get("errors", [])],
+                d.get("models", {}),
+                d.get("sessions", []),
+            )
+        except (KeyError, TypeError, ValueError) as e:
+            raise MpbenchError(f"{path}: malformed run file ({type(e).__name__}: {e})") from None
+
+    @classmethod
+    def open(cls, out: Path, header: RunHeader) -> RunFile:
+        """Create `out/run.json`, or resume it if its header measures the same thing.
+
+        A run file of another data source, content hash, split, map or metric settings is
+        refused: numbers that do not compare must not share a table.
+        """
+        path = Path(out) / RUN_FILE
+        session = {
+            "started": header.created,
+            "command": header.command,
+            "git_sha": header.git_sha,
+            "git_dirty": header.git_dirty,
+        }
+        if not path.exists():
+            run = cls(path, header, sessions=[session])
+            run.save()
+            return run
+        run = cls.load(path)
+        old, new = run.header.identity(), header.identity()
+        diff = [k for k in IDENTITY if old[k] != new[k]]
+        if diff:
+            what = "; ".join(f"{k} {old[k]!r} there, {new[k]!r} now" for k in diff)
+            raise MpbenchError(
+                f"{path} holds another run ({what}): choose another --out "
+                "(runs of different data, split, map or settings are never mixed)"
+            )
+        run.sessions.append(session)
+        run.save()
+        return run
+
+    # --- reading -------------------------------------------------------------------------
+    def done(self, model: str, kind: str = "accuracy") -> bool:
+        """Whether `model` has records of `kind` (a model that failed has none)."""
+        return any(r.model == model and r.kind == kind for r in self.records)
+
+    def select(self, kind: str = "accuracy") -> list[Record]:
+        return [r for r in self.records if r.kind == kind]
+
+    # --- writing -------------------------------------------------------------------------
+    def add(
+        self,
+        records: list[Record],
+        model_meta: dict[str, dict] | None = None,
+        errors: list[RunError] = (),
+    ) -> None:
+        """Add one model's records (and its metadata), replacing earlier errors of the models
+        they are for, and rewrite the file atomically."""
+        names = {r.model for r in records} | {e.model for e in errors} | set(model_meta or {})
+        self.errors = [e for e in self.errors if e.model not in names]
+        self.records.extend(records)
+        self.errors.extend(errors)
+        self.models.update(model_meta or {})
+        self.save()
+
+    def note_threads(self) -> None:
+        """Record the thread settings now (torch's are known once a model has loaded it) in
+        this session's entry, and in the header during the first session."""
+        threads = thread_settings()
+        if self.sessions:
+            self.sessions[-1]["threads"] = threads
+        if len(self.sessions) <= 1:
+            self.header.threads = threads
+
+    def add_error(self, error: RunError) -> None:
+        """Record that a model failed (replacing its earlier errors) and write the file."""
+        self.add([], errors=[error])
+
+    def save(self) -> None:
+        atomic_write_json(self.path, self.to_json())
+
+    def to_json(self) -> dict:
+        return {
+            "schema": SCHEMA_VERSION,
+            "header": self.header.to_json(),
+            "sessions": self.sessions,
+            "models": self.models,
+            "records": [r.to_json() for r in self.records],
+            "errors": [asdict(e) for e in self.errors],
+        }

@@ -1,0 +1,1 @@
+"""Tables (and later plots and the paper check) rendered from run records, never recomputed."""

@@ -1,0 +1,106 @@
+"""Every registered model keeps the contract (`mpbench.contract`): fitted on a few synthetic
+train scenes, it predicts K = `modes` finite city-frame trajectories per val scene, with
+probabilities, deterministically; torch models expose the module that predicts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
+
+from mpbench.contract import HORIZON, Predictor, TorchPredictor
+from mpbench.data.bulk import LoadOptions
+from mpbench.data.sources import load_source
+from mpbench.maps.provider import open_maps
+from mpbench.registry import create_model, list_models, model_info
+
+SOURCE = "synthetic:scenes=80,seed=3"  #: 64 train, 8 val scenes
+NEAR_M = 300.0  #: predictions stay this close to the focal agent's last observed position
+
+MODELS = list_models()
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """scikit-learn spreads its small neighbour searches over OpenMP threads, which crawl when
+    another process keeps the cores busy (8x slower here): one thread keeps the tests fast."""
+    with threadpool_limits(1):
+        yield
+
+
+@pytest.fixture(scope="module")
+def data():
+    opts = LoadOptions(cache=False, progress=False)
+    return load_source(SOURCE, "train", opts).scenes, load_source(SOURCE, "val", opts).scenes
+
+
+def _fit_predict(name, data):
+    info = model_info(name)
+    maps = open_maps("auto") if info.needs_map else None
+    train, val = data
+    model = create_model(name)
+    if hasattr(model, "fit"):
+        model.fit(train, maps)
+    return model, model.predict(val, maps), maps
+
+
+@pytest.fixture(scope="module")
+def fitted(data):
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = _fit_predict(name, data)
+        return cache[name]
+
+    return get
+
+
+def test_the_registry_has_the_baselines():
+    assert {"constant_velocity", "nearest_neighbour", "nearest_neighbour_map"} <= set(MODELS)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_prediction_keeps_the_contract(name, data, fitted):
+    model, pred, _ = fitted(name)
+    _, val = data
+    info = model_info(name)
+    assert isinstance(model, Predictor)
+    assert model.modes == info.modes
+    s, k = len(val), info.modes
+    assert pred.trajectories.shape == (s, k, HORIZON, 2)
+    assert pred.trajectories.dtype == np.float64 and pred.probabilities.dtype == np.float64
+    assert np.isfinite(pred.trajectories).all() and np.isfinite(pred.probabilities).all()
+    assert (pred.probabilities >= 0).all()
+    np.testing.assert_allclose(pred.probabilities.sum(axis=1), 1.0, atol=1e-6)
+    assert pred.scene_ids == tuple(sc.scene_id for sc in val)
+    last = np.stack([sc.frame().origin for sc in val])
+    dist = np.linalg.norm(pred.trajectories - last[:, None, None], axis=-1)
+    assert dist.max() < NEAR_M, f"a prediction {dist.max():.0f} m from its agent"
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_prediction_is_deterministic(name, data, fitted):
+    model, pred, maps = fitted(name)
+    _, val = data
+    again = model.predict(val, maps)
+    np.testing.assert_array_equal(again.trajectories, pred.trajectories)
+    np.testing.assert_array_equal(again.probabilities, pred.probabilities)
+    _, fresh, _ = _fit_predict(name, data)  # a new instance, fitted again
+    np.testing.assert_array_equal(fresh.trajectories, pred.trajectories)
+    np.testing.assert_array_equal(fresh.probabilities, pred.probabilities)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_torch_models_expose_their_module(name, fitted):
+    model, _, _ = fitted(name)
+    if not hasattr(model, "module"):
+        pytest.skip(f"{name} is not a torch model")
+    import torch
+
+    assert isinstance(model, TorchPredictor)
+    assert isinstance(model.module, torch.nn.Module)
+    for n in (1, 4, 17):
+        inputs = model.example_inputs(n)
+        assert isinstance(inputs, tuple) and inputs
+        assert all(isinstance(x, torch.Tensor) for x in inputs)

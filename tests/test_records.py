@@ -1,0 +1,156 @@
+"""Run files: the header, atomic writes, resuming, a killed run, and refusing to mix runs."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from baselines.constant_velocity import ConstantVelocity
+from mpbench import atomic
+from mpbench.errors import MpbenchError
+from mpbench.records import SCHEMA_VERSION, Record, RunError, RunFile, RunHeader
+from mpbench.runner import run_accuracy
+from tests.test_runner import DATA, opts, temp_model  # noqa: F401 (opts is a fixture)
+
+IDENTITY = {
+    "data": "synthetic:scenes=40,seed=2",
+    "split": "val",
+    "content_hash": "abc123",
+    "map": "auto",
+    "settings": {"miss_threshold_m": 2.0, "p_floor": 0.05, "min_criterion": "fde"},
+}
+
+
+def rec(model: str, metric: str = "ADE", value: float = 1.0, k: int = 1) -> Record:
+    return Record(model, metric, value, k, "val", 4)
+
+
+def test_header_describes_the_environment(tmp_path):
+    h = RunHeader.new(**IDENTITY)
+    assert h.git_sha is None or len(h.git_sha) == 40
+    assert h.cores >= 1 and h.cpu and h.python.startswith("3.11")
+    assert "numpy" in h.packages and h.mpbench_version and h.created
+    assert "env" in h.threads
+    run = RunFile.open(tmp_path, h)
+    d = json.loads((tmp_path / "run.json").read_text())
+    assert d["schema"] == SCHEMA_VERSION and d["header"]["content_hash"] == "abc123"
+    assert RunFile.load(tmp_path).header == run.header
+
+
+def test_records_round_trip_nan_as_null(tmp_path):
+    run = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
+    run.add([rec("a"), rec("a", "DAC", math.nan)], {"a": {"input_kind": "Traj."}})
+    d = json.loads((tmp_path / "run.json").read_text())
+    assert d["records"][1]["value"] is None
+    back = RunFile.load(tmp_path / "run.json")
+    assert back.records[0] == rec("a") and math.isnan(back.records[1].value)
+    assert back.models == {"a": {"input_kind": "Traj."}}
+
+
+def test_write_is_atomic(tmp_path, monkeypatch):
+    run = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
+    run.add([rec("a")])
+    before = (tmp_path / "run.json").read_text()
+
+    def crash(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(atomic.os, "replace", crash)
+    with pytest.raises(OSError):
+        run.add([rec("b")])
+    assert (tmp_path / "run.json").read_text() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["run.json"]  # no temporary left
+
+
+def test_errors_replaced_when_a_model_is_retried(tmp_path):
+    run = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
+    run.add_error(RunError("a", "s1", "boom"))
+    run.add_error(RunError("b", None, "bad"))
+    assert RunFile.load(tmp_path).errors == [
+        RunError("a", "s1", "boom"),
+        RunError("b", None, "bad"),
+    ]
+    run.add([rec("a")])
+    assert RunFile.load(tmp_path).errors == [RunError("b", None, "bad")]
+    assert run.done("a") and not run.done("b") and not run.done("a", "cost")
+
+
+@pytest.mark.parametrize("field", ["data", "split", "content_hash", "map", "settings"])
+def test_header_mismatch_refused(tmp_path, field):
+    RunFile.open(tmp_path, RunHeader.new(**IDENTITY)).add([rec("a")])
+    other = dict(IDENTITY)
+    other[field] = {"min_criterion": "ade"} if field == "settings" else "other"
+    with pytest.raises(MpbenchError, match=f"another run \\({field} .*choose another --out"):
+        RunFile.open(tmp_path, RunHeader.new(**other))
+    again = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))  # the same run resumes
+    assert again.records == [rec("a")] and len(again.sessions) == 2
+
+
+def test_not_a_run_file(tmp_path):
+    (tmp_path / "run.json").write_text("{not json")
+    with pytest.raises(MpbenchError, match=r"run\.json: not a readable run file"):
+        RunFile.load(tmp_path)
+    (tmp_path / "run.json").write_text('{"schema": 99, "header": {}}')
+    with pytest.raises(MpbenchError, match="schema 99"):
+        RunFile.load(tmp_path)
+    with pytest.raises(MpbenchError, match="no such run file"):
+        RunFile.load(tmp_path / "nope.json")
+
+
+class Counting(ConstantVelocity):
+    calls = 0
+
+    def predict(self, scenes, maps=None):
+        Counting.calls += 1
+        return super().predict(scenes, maps)
+
+
+class Killed(ConstantVelocity):
+    """Dies like a killed process (KeyboardInterrupt is not caught as a model error) on its
+    second batch, unless `alive`."""
+
+    alive = False
+
+    def __init__(self):
+        super().__init__()
+        self.batches = 0
+
+    def predict(self, scenes, maps=None):
+        self.batches += 1
+        if self.batches == 2 and not Killed.alive:
+            raise KeyboardInterrupt
+        return super().predict(scenes, maps)
+
+
+def test_killed_run_keeps_finished_models_and_resumes(tmp_path, opts):  # noqa: F811
+    with temp_model("test_counting", Counting), temp_model("test_killed", Killed):
+        models = ["test_counting", "test_killed"]
+        with pytest.raises(KeyboardInterrupt):
+            run_accuracy(models, data=DATA, out=tmp_path, load_options=opts, batch=2)
+        kept = RunFile.load(tmp_path)
+        assert kept.done("test_counting") and not kept.done("test_killed")
+        assert {r.metric for r in kept.records} == {"ADE", "FDE", "MR", "DAC", "predict_s"}
+        calls = Counting.calls
+        Killed.alive = True
+        try:
+            run = run_accuracy(models, data=DATA, out=tmp_path, load_options=opts, batch=2)
+        finally:
+            Killed.alive = False
+    assert Counting.calls == calls  # the finished model was skipped
+    assert run.done("test_killed") and len(run.sessions) == 2
+    assert [r for r in run.records if r.model == "test_counting"] == [
+        r for r in kept.records if r.model == "test_counting"
+    ]
+
+
+def test_runner_refuses_another_source_in_the_same_dir(tmp_path, opts):  # noqa: F811
+    run_accuracy(["constant_velocity"], data=DATA, out=tmp_path, load_options=opts)
+    with pytest.raises(MpbenchError, match="choose another --out"):
+        run_accuracy(
+            ["constant_velocity"],
+            data="synthetic:scenes=40,seed=3",
+            out=tmp_path,
+            load_options=opts,
+        )

@@ -1,0 +1,191 @@
+"""The accuracy runner: models through the registry, scenes through models, records out."""
+
+from __future__ import annotations
+
+import contextlib
+from typing import ClassVar
+
+import numpy as np
+import pytest
+
+from baselines.constant_velocity import ConstantVelocity
+from mpbench import registry
+from mpbench.contract import Prediction
+from mpbench.data.bulk import LoadOptions
+from mpbench.errors import MpbenchError
+from mpbench.records import RunFile
+from mpbench.runner import exclusion_reason, load_eval_set, run_accuracy
+
+DATA = "synthetic:scenes=40,seed=2"  #: 32 train, 4 val, 4 test scenes
+K1 = {"ADE", "FDE", "MR", "DAC"}
+K6 = {"minADE", "minFDE", "MR", "p-minADE", "p-minFDE", "p-MR", "brier-minFDE", "DAC"}
+
+
+@pytest.fixture(scope="module")
+def opts(tmp_path_factory) -> LoadOptions:
+    return LoadOptions(cache_dir=tmp_path_factory.mktemp("cache"), progress=False)
+
+
+@pytest.fixture(scope="module")
+def val_ids(opts) -> list[str]:
+    return [s.scene_id for s in load_eval_set(DATA, "val", opts).scenes]
+
+
+@contextlib.contextmanager
+def temp_model(name: str, factory, modes: int = 1, **kw):
+    """Register a throwaway model for the duration of a test."""
+    registry.list_models()  # the built-ins first
+    registry.register_model(name, family="user", input_kind="Traj.", modes=modes, **kw)(factory)
+    try:
+        yield name
+    finally:
+        registry._MODELS.pop(name, None)
+
+
+class FailsOn(ConstantVelocity):
+    """Constant velocity that raises on one scene id."""
+
+    def __init__(self, scene_id: str):
+        super().__init__()
+        self.scene_id = scene_id
+
+    def predict(self, scenes, maps=None):
+        if any(s.scene_id == self.scene_id for s in scenes):
+            raise RuntimeError("boom")
+        return super().predict(scenes, maps)
+
+
+class NanOn(FailsOn):
+    def predict(self, scenes, maps=None):
+        p = ConstantVelocity.predict(self, scenes, maps)
+        t = p.trajectories.copy()
+        t[[s.scene_id == self.scene_id for s in scenes], 0, 5] = np.nan
+        return Prediction(t, p.probabilities, p.scene_ids)
+
+
+class SixModes(ConstantVelocity):
+    """Six speed scalings of constant velocity; `fit` records what it was given."""
+
+    modes = 6
+    fitted_on: ClassVar[list[str]] = []
+
+    def fit(self, scenes, maps=None):
+        SixModes.fitted_on = [s.scene_id for s in scenes]
+
+    def predict(self, scenes, maps=None):
+        p = super().predict(scenes, maps)
+        last = np.stack([s.xy_obs[s.focal, -1] for s in scenes])[:, None, None]
+        scale = np.array([0.6, 0.8, 1.0, 1.1, 1.2, 1.4])[None, :, None, None]
+        t = last + (p.trajectories - last) * scale
+        prob = np.tile([0.1, 0.1, 0.4, 0.2, 0.1, 0.1], (len(scenes), 1))
+        return Prediction(t, prob, p.scene_ids)
+
+
+def by(run: RunFile, model: str, k: int | None = 1) -> dict[str, float]:
+    return {r.metric: r.value for r in run.records if r.model == model and r.k == k}
+
+
+def test_run_scores_and_records_a_failing_model(tmp_path, opts, val_ids):
+    bad = val_ids[2]
+    with (
+        temp_model("test_fails", lambda: FailsOn(bad)),
+        temp_model("test_nan", lambda: NanOn(val_ids[1])),
+    ):
+        run = run_accuracy(
+            ["test_fails", "constant_velocity", "test_nan"],
+            data=DATA,
+            out=tmp_path,
+            load_options=opts,
+            batch=3,
+        )
+    errors = {e.model: e for e in run.errors}
+    assert set(errors) == {"test_fails", "test_nan"}
+    assert errors["test_fails"].scene_id == bad and "boom" in errors["test_fails"].message
+    assert errors["test_nan"].scene_id == val_ids[1] and "NaN" in errors["test_nan"].message
+    cv = by(run, "constant_velocity")
+    assert set(cv) == K1 and 0 < cv["ADE"] < cv["FDE"]
+    assert all(r.n == 4 and r.split == "val" for r in run.records if r.k is not None)
+    timing = by(run, "constant_velocity", None)
+    assert set(timing) == {"predict_s"}  # constant velocity's fit does nothing: not run
+    assert not run.done("test_fails") and run.done("constant_velocity")
+    on_disk = RunFile.load(tmp_path / "run.json")
+    assert on_disk.records == run.records and on_disk.errors == run.errors
+    assert on_disk.models["constant_velocity"]["input_kind"] == "Traj."
+    assert on_disk.header.n_scenes == 4 and on_disk.header.n_with_map == 4
+
+
+def test_fit_on_train_and_k6(tmp_path, opts, val_ids):
+    with temp_model("test_six", SixModes, modes=6):
+        run = run_accuracy(["test_six"], data=DATA, out=tmp_path, load_options=opts)
+    assert len(SixModes.fitted_on) == 32
+    assert all("-train-" in i for i in SixModes.fitted_on)
+    assert set(by(run, "test_six", 6)) == K6
+    assert set(by(run, "test_six", None)) == {"fit_s", "predict_s"}
+    k6 = by(run, "test_six", 6)
+    assert k6["minFDE"] <= by(run, "test_six")["FDE"]
+    crit = {r.metric: r.min_criterion for r in run.records if r.k == 6}
+    assert crit["minADE"] == "fde" and crit["DAC"] is None
+    assert run.header.train_content_hash and any("train" in n for n in run.header.notes)
+
+
+def test_fit_refused_when_evaluating_train(tmp_path, opts):
+    with temp_model("test_six", SixModes, modes=6):
+        run = run_accuracy(["test_six"], data=DATA, split="train", out=tmp_path, load_options=opts)
+    assert [e.model for e in run.errors] == ["test_six"]
+    assert "train split" in run.errors[0].message
+
+
+def test_no_train_split_for_models_without_fit(tmp_path, opts):
+    """Constant velocity has no fit: the train split is never loaded for it."""
+    run = run_accuracy(["constant_velocity"], data=DATA, out=tmp_path, load_options=opts)
+    assert not any("fitted on" in n for n in run.header.notes)
+    assert not any(r.metric == "fit_s" for r in run.records)
+
+
+def test_empty_split(tmp_path, opts):
+    with pytest.raises(MpbenchError, match="split val of synthetic:scenes=1 has no scenes"):
+        run_accuracy(
+            ["constant_velocity"], data="synthetic:scenes=1", out=tmp_path, load_options=opts
+        )
+    assert not (tmp_path / "run.json").exists()
+
+
+def test_unknown_model_pattern(tmp_path, opts):
+    with pytest.raises(MpbenchError, match=r"'constant_velocty'.*did you mean constant_velocity"):
+        run_accuracy(["constant_velocty"], data=DATA, out=tmp_path, load_options=opts)
+    with pytest.raises(MpbenchError, match="matches no registered model"):
+        run_accuracy(["nothing.*"], data=DATA, out=tmp_path, load_options=opts)
+
+
+def test_package_pattern(tmp_path, opts):
+    run = run_accuracy(["baselines.constant_*"], data=DATA, out=tmp_path, load_options=opts)
+    assert run.done("constant_velocity")
+
+
+def test_exclusion(opts):
+    s = load_eval_set(DATA, "val", opts).scenes[0]
+    assert exclusion_reason(s) is None
+    s.valid = s.valid.copy()
+    s.valid[s.focal, s.t_obs + 4] = False
+    assert "not all observed" in exclusion_reason(s)
+    s.valid[s.focal, s.t_obs + 4] = True
+    s.xy = s.xy[:, : s.t_obs + 10]
+    s.valid = s.valid[:, : s.t_obs + 10]
+    assert "fewer than 30 future steps" in exclusion_reason(s)
+
+
+def test_no_evaluable_scene(opts, monkeypatch):
+    """A split whose scenes have no future (a test split) is an error saying why."""
+    from mpbench.data import sources
+
+    real = sources.load_source
+
+    def no_future(spec, split, options=None):
+        res = real(spec, split, options)
+        for s in res.scenes:
+            s.xy, s.valid = s.xy[:, : s.t_obs], s.valid[:, : s.t_obs]
+        return res
+
+    monkeypatch.setattr(sources, "load_source", no_future)
+    with pytest.raises(MpbenchError, match=r"no scene with 20 observed.*fewer than 30 future"):
+        load_eval_set(DATA, "val", opts)
