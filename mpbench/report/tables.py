@@ -339,11 +339,18 @@ def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool =
 
 def write_accuracy_tables(run: RunFile) -> str:
     """Write `accuracy.md` and `accuracy.tex` beside the run file; return the Markdown."""
+    from dataclasses import asdict
+
     from mpbench.atomic import atomic_write_text
+    from mpbench.env import provenance
 
     md = accuracy_table(run, "md")
-    atomic_write_text(run.path.parent / "accuracy.md", md)
-    atomic_write_text(run.path.parent / "accuracy.tex", accuracy_table(run, "tex"))
+    header = asdict(run.header)
+    atomic_write_text(run.path.parent / "accuracy.md", md.rstrip() + "\n\n" + provenance(header))
+    tex = accuracy_table(run, "tex")
+    atomic_write_text(
+        run.path.parent / "accuracy.tex", f"% {header['command']} (git {header['git_sha']})\n{tex}"
+    )
     return md
 
 
