@@ -64,7 +64,8 @@ def environment(command: str | None = None) -> dict:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             continue
-    status = _git("status", "--porcelain", "--untracked-files=no")
+    # Dirty means the code differs from the commit; outputs being written (results/) do not count.
+    status = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":!results", ":!runs")
     return {
         "git_sha": _git("rev-parse", "HEAD"),
         "git_dirty": bool(status) if status is not None else None,
