@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import platform
+import shlex
 import subprocess
 import sys
 from importlib import metadata
@@ -74,7 +75,7 @@ def environment(command: str | None = None) -> dict:
         "cpu": cpu_model(),
         "cores": usable_cores(),
         "packages": versions,
-        "command": command or " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "command": command or shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
     }
 
 

@@ -210,7 +210,8 @@ def test_run_writes_records_and_tables(capsys, tmp_path):
     assert "| constant_velocity | Traj." in out and f"Accuracy on {SYN}, split val" in out
     for name in ("run.json", "accuracy.md", "accuracy.tex"):
         assert (tmp_path / "r" / name).is_file()
-    assert (tmp_path / "r" / "accuracy.md").read_text() == out
+    md = (tmp_path / "r" / "accuracy.md").read_text()
+    assert md.startswith(out.rstrip()) and "Command: `" in md and "Environment: git" in md
     code, out2, err = run(capsys, *argv)  # resumed: nothing left to do
     assert code == 0 and out2 == out and "constant_velocity: already in" in err
 

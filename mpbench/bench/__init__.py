@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shlex
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -12,7 +13,7 @@ from mpbench.env import environment, provenance
 
 def bench_command(module: str, argv: list[str] | None) -> str:
     """The command line that reruns a benchmark module, as recorded with its results."""
-    return f"python -m {module} " + " ".join(sys.argv[1:] if argv is None else argv)
+    return shlex.join(["python", "-m", module, *(sys.argv[1:] if argv is None else argv)])
 
 
 def publish(out: Path, command: str, measure: Callable[[], object], render: Callable) -> str:
