@@ -45,6 +45,8 @@ from mpbench.runner import (
 
 def _read_npz(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     unreadable = (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error)
+    if not zipfile.is_zipfile(path):
+        raise MpbenchError(f"{path}: not an npz file (numpy.savez writes a zip archive)")
     try:
         z = np.load(path, allow_pickle=False)
     except unreadable as e:

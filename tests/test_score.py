@@ -178,7 +178,7 @@ def test_bad_file_kinds(tmp_path, opts):  # noqa: F811
     with pytest.raises(MpbenchError, match=r"give an \.npz or \.parquet"):
         score_predictions(DATA, tmp_path / "p.json", out=tmp_path, load_options=opts)
     (tmp_path / "p.npz").write_bytes(b"not a zip")
-    with pytest.raises(MpbenchError, match=r"p\.npz: not a readable npz"):
+    with pytest.raises(MpbenchError, match=r"p\.npz: not an npz file"):
         score_predictions(DATA, tmp_path / "p.npz", out=tmp_path, load_options=opts)
     (tmp_path / "p.parquet").write_bytes(b"not parquet")
     with pytest.raises(MpbenchError, match=r"p\.parquet: not a readable parquet"):
