@@ -7,6 +7,7 @@ modules live inside the command functions.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -114,6 +115,53 @@ def cmd_table(args: argparse.Namespace) -> int:
     from mpbench.report.tables import render
 
     print(render(args.run, args.kind, args.format, args.reported), end="")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from mpbench.train import TrainSettings, train
+
+    settings = TrainSettings(
+        epochs=args.epochs,
+        batch=args.batch,
+        lr=args.lr,
+        seed=args.seed,
+        max_scenes=args.max_scenes,
+        max_val_scenes=args.max_val_scenes,
+        num_threads=args.threads,
+        micro_batches=args.micro_batches,
+        augment=not args.no_augment,
+    )
+    info = train(
+        args.model,
+        data=args.data,
+        map_spec=args.map,
+        out=args.out,
+        settings=settings,
+        imports=args.imports,
+        load_options=_load_options(args),
+    )
+    if os.environ.get("RANK", "0") == "0":  # under torchrun, process 0 speaks
+        val = info["val"]
+        print(
+            f"{info['out']}: epoch {info['epoch']} of {len(info['history'])}, val "
+            f"{val['select']} {val['value']:.4f} ({info['seconds']:.1f} s)"
+        )
+    return 0
+
+
+def cmd_goals(args: argparse.Namespace) -> int:
+    from mpbench.goal_report import run_goals
+    from mpbench.goals import GoalSettings
+
+    try:
+        settings = GoalSettings(
+            n_goals=args.n_goals, forgetting=args.forgetting, accel_mps2=args.accel
+        )
+    except ValueError as e:
+        raise MpbenchError(f"--n-goals / --forgetting / --accel: {e}") from None
+    out = run_goals(args.source, args.map, args.split, args.png, settings, _load_options(args))
+    print(out, end="")
     return 0
 
 
@@ -261,6 +309,70 @@ def build_parser() -> argparse.ArgumentParser:
         help="add the paper's published Table 1 rows, as a separate block marked reported",
     )
     table.set_defaults(func=cmd_table)
+    tr = sub.add_parser(
+        "train",
+        help="train a torch model on the train split; keep the best epoch on val at CKPT",
+        description="The paper's recipe: loss 0.75 NLL + ADE + 0.5 FDE, Adam, LR halved on "
+        "plateaus, dropped points, quarter turns and 0.2 m noise. Validates on val each epoch "
+        "and keeps the best at CKPT (with CKPT.json beside it). Under torchrun (gloo), "
+        "`torchrun --nproc_per_node=W -m mpbench.train MODEL ...` trains data-parallel, the "
+        "global batch split across the W processes.",
+    )
+    tr.add_argument("model", metavar="MODEL", help="a registered torch model")
+    tr.add_argument("--data", default="synthetic", metavar="SOURCE", help="default: synthetic")
+    tr.add_argument("--map", default="auto", metavar="SPEC", help=_MAP_HELP)
+    tr.add_argument("--out", type=Path, required=True, metavar="CKPT", help="checkpoint file")
+    tr.add_argument("--epochs", type=int, default=30, help="default 30")
+    tr.add_argument("--batch", type=int, default=64, help="global batch (default 64)")
+    tr.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (1e-3)")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--max-scenes", type=int, metavar="N", help="only N train scenes")
+    tr.add_argument("--max-val-scenes", type=int, metavar="N", help="only N val scenes")
+    tr.add_argument("--threads", type=int, metavar="N", help="torch threads per process")
+    tr.add_argument("--no-augment", action="store_true", help="no augmentations")
+    tr.add_argument(
+        "--micro-batches",
+        type=int,
+        default=1,
+        metavar="M",
+        help="run each process's share of a batch in M pieces, gradients accumulated (default 1)",
+    )
+    tr.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import a module that registers models; repeatable",
+    )
+    tr.add_argument("--strict", action="store_true", help="stop at the first bad file")
+    tr.add_argument("--no-cache", action="store_true", help="parse again; neither read nor write")
+    tr.add_argument("--cache-dir", type=Path, help="cache folder (as for data info)")
+    tr.add_argument("--workers", type=int, help="parser processes (default: all cores)")
+    tr.set_defaults(func=cmd_train)
+    goals = sub.add_parser(
+        "goals",
+        help="the map-based goal points: distance from the true end point to the nearest one",
+        description="Goal points (paper, Map-based Features) for the focal agent of every scene "
+        "of SOURCE: mean and median distance from its true position at 3 s to the nearest goal "
+        "point, the share within 2 m, and the fallbacks used; --png draws a few scenes.",
+    )
+    goals.add_argument("source", metavar="SOURCE")
+    goals.add_argument("--map", default="auto", metavar="SPEC", help=_MAP_HELP)
+    goals.add_argument("--png", type=Path, metavar="FILE", help="draw a few scenes to FILE")
+    goals.add_argument("--n-goals", type=int, default=32, metavar="N", help="default 32")
+    goals.add_argument(
+        "--forgetting", type=float, default=0.8, metavar="L", help="λ in (0, 1), default 0.8"
+    )
+    goals.add_argument(
+        "--accel",
+        type=float,
+        default=0.0,
+        metavar="A",
+        help="widen the circle to H*v + A*H²/2 (m/s²; default 0, the paper's H*v)",
+    )
+    _add_load_options(goals)
+    goals.set_defaults(split="val", func=cmd_goals)
     return parser
 
 

@@ -25,7 +25,7 @@ FAMILIES = ("ours", "baseline", "user")
 INPUT_KINDS = ("Traj.", "Map* + Traj.", "Map + Traj.")
 ENTRY_POINT_GROUP = "mpbench.models"
 #: Modules whose import registers the built-in models.
-BUILTIN_MODULES = ("baselines",)
+BUILTIN_MODULES = ("baselines", "mpbench.models")
 
 
 @dataclass(frozen=True)

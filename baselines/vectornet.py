@@ -1,0 +1,296 @@
+"""VectorNet-style baseline (Gao et al. 2020, "VectorNet"), K = 6, input "Map + Traj.".
+
+`vectornet`: 78,446 parameters with the defaults. Every scene, in its focal agent's frame
+(`mpbench.models.features`), becomes a set of polylines of V = 20 vectors, each vector 9 values
+(`VECTOR_FEATURES`): start x, y and end x, y (metres, scaled by 0.1 in the module), one-hot kind
+(agent, focal, lane, boundary) and its order along the polyline (index / 19):
+- one polyline per agent (the focal agent first): one vector per observed step, from the
+  previous valid point (itself at the first) to the point of that step; invalid steps masked;
+- map polylines within `map_radius_m` (a square, city-axis aligned) of the focal agent: the map's
+  lane centre lines where it has them, else the drivable-area boundary; either resampled every
+  `spacing_m` and cut into pieces of up to 20 vectors; the `max_map_polylines` nearest are kept.
+
+The boundary, for maps without centre lines (OpenStreetMap, Argoverse 1 rasters): the raster
+crop is downsampled (mean >= 0.5) to pixels of at least `boundary_cell_m`, its rows' drivable
+runs become boxes whose union (shapely) is the drivable area; that union's boundary, less what
+lies on the crop's edge, simplified by `simplify_m` (the pixel staircase) and merged into lines,
+gives the boundary lines.
+
+Module: a polyline subgraph of 3 layers (Linear -> LayerNorm -> ReLU, hidden 64, then the
+polyline's masked max-pool concatenated to each vector: 128 wide), a max-pool into one node per
+polyline, L2-normalised; one global self-attention layer (single head, width 64, padding masked);
+an MLP head (Linear(192, 64) + ReLU + Linear(64, 366)) on [the focal node's attention output,
+the focal node] -> 6 trajectories (running sums of 30 displacements) and 6 logits.
+
+Where it deviates from VectorNet:
+- The global layer's output is computed for the focal node only (the head reads nothing else), so
+  its cost is linear in the number of polylines, as VectorNet's per-target cost; attention is
+  scaled by 1/sqrt(64).
+- No auxiliary node-completion loss, no lane attributes beyond the kind (maps here carry none),
+  no polyline ids; the head is multi-modal (6 modes and scores) where VectorNet's decoder is a
+  single-trajectory MLP, and is trained with the suite's loss (`mpbench train`).
+- Boundary polylines stand in for lanes where a map has no centre lines.
+- A scene without a map (or `maps=None`) gets no map polylines: agents only, no error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from mpbench.contract import HORIZON, T_OBS, MapLookup
+from mpbench.maps.raster import DrivableMap
+from mpbench.models.base import Batch, TorchModel, as_tensors
+from mpbench.models.blocks import attention
+from mpbench.models.features import POS_SCALE, encode_tracks, example_tracks
+from mpbench.registry import register_model
+from mpbench.scene import AgentFrame, Scene
+
+VECTOR_FEATURES = ("xs", "ys", "xe", "ye", "agent", "focal", "lane", "boundary", "order")
+AGENT, FOCAL, LANE, BOUNDARY = 4, 5, 6, 7  #: indices of the kind one-hots
+VECTORS = T_OBS  #: vectors per polyline (agents: one per observed step)
+
+
+@dataclass(frozen=True)
+class MapSettings:
+    map_radius_m: float = 50.0
+    spacing_m: float = 1.0
+    max_map_polylines: int = 128
+    boundary_cell_m: float = 1.0
+    simplify_m: float = 0.75
+
+
+# ---------------------------------------------------------------------------------- polylines
+
+
+def agent_vectors(xy: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tracks (B, A, T, 2) with validity (B, A, T), focal agent first -> vectors (B, A, T, 9)
+    float32 and their mask (B, A, T)."""
+    t = xy.shape[-2]
+    idx = np.where(valid, np.arange(t), -1)
+    last = np.maximum.accumulate(idx, axis=-1)
+    prev = np.concatenate([np.full((*last.shape[:-1], 1), -1), last[..., :-1]], axis=-1)
+    prev = np.where(prev >= 0, prev, np.arange(t))  # the first valid point starts at itself
+    start = np.take_along_axis(xy, prev[..., None], axis=-2)
+    out = np.zeros((*valid.shape, len(VECTOR_FEATURES)), np.float32)
+    out[..., 0:2], out[..., 2:4] = start, xy
+    out[..., AGENT] = 1.0
+    out[:, 0, :, FOCAL] = 1.0
+    out[..., 8] = np.arange(t) / max(t - 1, 1)
+    out[~valid] = 0.0
+    return out, valid.copy()
+
+
+def resample(line: np.ndarray, spacing: float) -> np.ndarray:
+    """A polyline (N, 2) -> points every `spacing` metres along it, its end included."""
+    seg = np.hypot(*np.diff(line, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return line[:1]
+    want = np.append(np.arange(0.0, s[-1], spacing), s[-1])
+    return np.stack([np.interp(want, s, line[:, 0]), np.interp(want, s, line[:, 1])], -1)
+
+
+def boundary_lines(crop: DrivableMap, cfg: MapSettings) -> list[np.ndarray]:
+    """The drivable-area boundary of a crop as city-frame lines (see the module docstring)."""
+    import shapely
+
+    f = max(1, round(cfg.boundary_cell_m / crop.resolution))
+    h, w = (crop.shape[0] // f) * f, (crop.shape[1] // f) * f
+    r = crop.raster[:h, :w].reshape(h // f, f, w // f, f).mean(axis=(1, 3)) >= 0.5
+    if not r.any() or r.all():
+        return []
+    d = np.diff(np.pad(r, ((0, 0), (1, 1))).astype(np.int8), axis=1)
+    rows, c0 = np.nonzero(d == 1)
+    _, c1 = np.nonzero(d == -1)  # row-major: each row's run ends follow its starts in order
+    area = shapely.union_all(shapely.box(c0 * f, rows * f, c1 * f, (rows + 1) * f))
+    edge = shapely.box(0, 0, w, h).exterior.buffer(0.5 * f)
+    rest = shapely.simplify(area.boundary.difference(edge), cfg.simplify_m / crop.resolution)
+    parts = [g for g in shapely.get_parts(rest) if g.geom_type == "LineString" and g.length > 0]
+    if not parts:
+        return []
+    merged = shapely.get_parts(shapely.line_merge(shapely.MultiLineString(parts)))
+    return [crop.to_city(shapely.get_coordinates(g)) for g in merged if g.length > 0]
+
+
+def map_polylines(m: DrivableMap | None, frame: AgentFrame, cfg: MapSettings) -> np.ndarray:
+    """Map polylines of one scene, focal frame: (M, VECTORS, 9) float32; the vectors past a
+    polyline's end are all zero (`vector_mask` tells them apart by their unset kind)."""
+    if m is None:
+        return np.zeros((0, VECTORS, len(VECTOR_FEATURES)), np.float32)
+    crop = m.crop(frame.origin, cfg.map_radius_m)
+    kind = LANE if crop.centerlines else BOUNDARY
+    lines = crop.centerlines if crop.centerlines else boundary_lines(crop, cfg)
+    pieces = []
+    for line in lines:
+        pts = resample(frame.to_local(line), cfg.spacing_m)
+        for lo in range(0, len(pts) - 1, VECTORS):
+            pieces.append(pts[lo : lo + VECTORS + 1])
+    if len(pieces) > cfg.max_map_polylines:
+        near = [np.hypot(p[:, 0], p[:, 1]).min() for p in pieces]
+        pieces = [pieces[i] for i in np.argsort(near, kind="stable")[: cfg.max_map_polylines]]
+    out = np.zeros((len(pieces), VECTORS, len(VECTOR_FEATURES)), np.float32)
+    for i, p in enumerate(pieces):
+        n = len(p) - 1
+        out[i, :n, 0:2], out[i, :n, 2:4] = p[:-1], p[1:]
+        out[i, :n, kind] = 1.0
+        out[i, :n, 8] = np.arange(n) / (VECTORS - 1)
+    return out
+
+
+def vector_mask(polylines: np.ndarray) -> np.ndarray:
+    """Real vectors: those with a kind set."""
+    return polylines[..., AGENT : BOUNDARY + 1].any(axis=-1)
+
+
+def assemble(agents: np.ndarray, agent_mask: np.ndarray, maps: list[np.ndarray]):
+    """Agent vectors (B, A, V, 9) with their agent mask (B, A) and each scene's map polylines
+    (M_b, V, 9) -> polylines (B, P, V, 9), vector mask (B, P, V), polyline mask (B, P), where P
+    = max over scenes of A_b + M_b; each scene's agents come first, then its map polylines."""
+    b = len(maps)
+    counts = agent_mask.sum(axis=1)
+    p = int(max(counts[i] + len(maps[i]) for i in range(b)))
+    poly = np.zeros((b, p, VECTORS, len(VECTOR_FEATURES)), np.float32)
+    for i in range(b):
+        a = counts[i]
+        poly[i, :a] = agents[i, :a]
+        poly[i, a : a + len(maps[i])] = maps[i]
+    vmask = vector_mask(poly)
+    return poly, vmask, vmask.any(axis=-1)
+
+
+# ---------------------------------------------------------------------------------- module
+
+
+class SubgraphLayer(nn.Module):
+    def __init__(self, dim_in: int, hidden: int):
+        super().__init__()
+        self.lin, self.norm = nn.Linear(dim_in, hidden), nn.LayerNorm(hidden)
+
+    def forward(self, x: Tensor, mask: Tensor) -> Tensor:
+        h = torch.relu(self.norm(self.lin(x)))  # >= 0, so a masked max may fill with 0
+        pooled = h.masked_fill(~mask[..., None], 0.0).amax(dim=2, keepdim=True)
+        return torch.cat([h, pooled.expand_as(h)], dim=-1)
+
+
+class VectorNetNet(nn.Module):
+    """forward(polylines (B, P, 20, 9), vector_mask (B, P, 20) bool, polyline_mask (B, P) bool)
+    -> (trajectories (B, 6, 30, 2), logits (B, 6)); polyline 0 is the focal agent."""
+
+    def __init__(self, hidden: int = 64, layers: int = 3, modes: int = 6, horizon: int = HORIZON):
+        super().__init__()
+        self.modes, self.horizon = modes, horizon
+        scale = [POS_SCALE] * 4 + [1.0] * (len(VECTOR_FEATURES) - 4)
+        self.register_buffer("scale", torch.tensor(scale), persistent=False)
+        dims = [len(VECTOR_FEATURES)] + [2 * hidden] * (layers - 1)
+        self.subgraph = nn.ModuleList([SubgraphLayer(d, hidden) for d in dims])
+        self.q, self.k, self.v = (nn.Linear(2 * hidden, hidden) for _ in range(3))
+        self.head = nn.Sequential(
+            nn.Linear(3 * hidden, hidden), nn.ReLU(), nn.Linear(hidden, modes * (2 * horizon + 1))
+        )
+
+    def forward(self, polylines: Tensor, vector_mask: Tensor, polyline_mask: Tensor):
+        x = polylines * self.scale
+        for layer in self.subgraph:
+            x = layer(x, vector_mask)
+        node = F.normalize(x.masked_fill(~vector_mask[..., None], 0.0).amax(dim=2), dim=-1)
+        focal = node[:, :1]  # (B, 1, 2 hidden)
+        g = attention(
+            self.q(focal)[:, None], self.k(node)[:, None], self.v(node)[:, None], polyline_mask
+        )[:, 0, 0]
+        out = self.head(torch.cat([g, focal[:, 0]], dim=-1))
+        k, n = self.modes, self.modes * 2 * self.horizon
+        traj = out[:, :n].unflatten(-1, (k, self.horizon, 2)).cumsum(dim=2)
+        return traj, out[:, n:]
+
+
+class VectorNet(TorchModel):
+    """Polyline subgraphs over agents and map, one global attention layer, a 6-mode MLP head."""
+
+    name = "vectornet"
+    modes = 6
+    loose_keys = ("seed", "example_map_polylines")
+
+    def __init__(
+        self,
+        hidden: int = 64,
+        layers: int = 3,
+        map_radius_m: float = 50.0,
+        spacing_m: float = 1.0,
+        max_map_polylines: int = 128,
+        boundary_cell_m: float = 1.0,
+        simplify_m: float = 0.75,
+        example_map_polylines: int = 32,
+        seed: int = 0,
+    ):
+        super().__init__(
+            hidden=hidden,
+            layers=layers,
+            map_radius_m=map_radius_m,
+            spacing_m=spacing_m,
+            max_map_polylines=max_map_polylines,
+            boundary_cell_m=boundary_cell_m,
+            simplify_m=simplify_m,
+            example_map_polylines=example_map_polylines,
+            seed=seed,
+        )
+        c = self.config
+        self.map_settings = MapSettings(
+            c["map_radius_m"],
+            c["spacing_m"],
+            c["max_map_polylines"],
+            c["boundary_cell_m"],
+            c["simplify_m"],
+        )
+
+    def build(self) -> nn.Module:
+        return VectorNetNet(self.config["hidden"], self.config["layers"], self.modes)
+
+    def encode(self, scenes: list[Scene], maps: MapLookup | None = None) -> Batch:
+        tr = encode_tracks(scenes)
+        agents, _ = agent_vectors(tr.xy, tr.valid)
+        lines = []
+        for i, s in enumerate(scenes):
+            m = maps.lookup(s).map if maps is not None else None
+            frame = AgentFrame(origin=tr.origin[i], heading=float(tr.heading[i]))
+            lines.append(map_polylines(m, frame, self.map_settings))
+        inputs = as_tensors(*assemble(agents, tr.agent_mask, lines))
+        target = valid = None
+        if tr.target is not None:
+            target, valid = as_tensors(tr.target, tr.target_valid)
+        return Batch(inputs, tr.origin, tr.heading, target, tr.scene_ids, valid)
+
+    def augment_layout(self):
+        """For `mpbench train`'s augmentations: the polylines' start and end points are (x, y)
+        pairs to rotate; drops and noise are not applied (vector starts would go stale)."""
+        from mpbench.train.augment import Layout, Points
+
+        return Layout(points=(Points(0, xy=(0, 2)),))
+
+    def example_inputs(self, n_agents: int, n_map: int | None = None) -> tuple[Tensor, ...]:
+        """One made-up scene of `n_agents` agents and `n_map` map polylines (default
+        `example_map_polylines`, about a synthetic scene's): straight lanes 3.5 m apart."""
+        xy, valid = example_tracks(n_agents, T_OBS)
+        agents, _ = agent_vectors(xy, valid)
+        n_map = self.config["example_map_polylines"] if n_map is None else n_map
+        lanes = np.zeros((n_map, VECTORS, len(VECTOR_FEATURES)), np.float32)
+        i = np.arange(n_map)
+        y = 3.5 * (i % 8 - 4.0)
+        x0 = -50.0 + VECTORS * (i // 8 % 5)
+        steps = np.arange(VECTORS + 1)
+        lanes[..., 0] = x0[:, None] + steps[:-1]
+        lanes[..., 2] = x0[:, None] + steps[1:]
+        lanes[..., 1] = lanes[..., 3] = y[:, None]
+        lanes[..., LANE] = 1.0
+        lanes[..., 8] = steps[:-1] / (VECTORS - 1)
+        return as_tensors(*assemble(agents, valid.any(axis=-1), [lanes]))
+
+
+@register_model(family="baseline", input_kind="Map + Traj.", modes=6, needs_map=True)
+def vectornet(**kw) -> VectorNet:
+    """VectorNet-style (K=6): polyline subgraphs of agents and map, global attention, MLP head."""
+    return VectorNet.create(**kw)

@@ -1,0 +1,246 @@
+"""`TorchModel`: the contract adapter every torch model uses (the paper's and VectorNet's).
+
+A subclass names itself (`name`, `modes`), takes its hyper-parameters as keyword arguments of
+`__init__` (all JSON-able; `config` records every one, so a checkpoint rebuilds the model), builds
+its `nn.Module` in `build()` and turns scenes into the module's inputs in `encode()`. This class
+gives it the rest of the contract:
+
+- `predict(scenes, maps)`: eval mode, `torch.inference_mode()`, batches of `PREDICT_BATCH` scenes,
+  the softmax of the logits as probabilities (in float64), trajectories decoded from each focal
+  agent's frame to the city frame in float64;
+- `example_inputs(n_agents)`: one made-up scene of n agents (B = 1), shaped like `encode`'s;
+- `state_dict()` / `load_state_dict()`, passed through to the module;
+- checkpoints: plain dicts `{"model": name, "config": config, "state_dict": ..., **extra}` written
+  with `torch.save` (atomically) and read with `torch.load(..., weights_only=True)`.
+
+Weights are initialised from a seeded generator (`seed`, part of the config) without touching
+torch's global random state, so two fresh instances are identical. Torch models have no `fit`:
+training is `mpbench train`, which uses `encode`, `module` and `save_checkpoint`.
+
+`create(name, checkpoint=None, pretrained=True, **overrides)`, which the registered factories
+call: with `checkpoint=PATH`, that file; otherwise, with `pretrained`, the shipped weights
+`mpbench/models/checkpoints/<name>.pt` if the file exists (a `RandomWeightsWarning` and random
+weights if not); `pretrained=False` skips them. A checkpoint's own config rebuilds the model;
+overrides that contradict it are an error, except in `loose_keys` (`seed`, example sizes), which
+do not shape the weights and may differ.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from mpbench.atomic import atomic_write
+from mpbench.contract import HORIZON, MapLookup, Prediction
+from mpbench.errors import MpbenchError
+from mpbench.scene import Scene
+
+CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
+PREDICT_BATCH = 64  #: scenes per forward pass in `predict`
+_RESERVED = ("model", "config", "state_dict")
+
+
+class RandomWeightsWarning(UserWarning):
+    """A model was created without trained weights."""
+
+
+@dataclass(frozen=True)
+class Batch:
+    """What `encode` gives: the module's positional inputs and how to decode its outputs."""
+
+    inputs: tuple[Tensor, ...]  #: exactly the positional arguments of `module.forward`
+    origin: np.ndarray  #: (B, 2) float64, each focal agent's frame origin, city frame
+    heading: np.ndarray  #: (B,) float64, each focal agent's heading, radians
+    target: Tensor | None  #: (B, 30, 2) float32, the focal future in its frame, if known
+    scene_ids: tuple[str, ...]
+    target_valid: Tensor | None = None  #: (B, 30) bool, the steps of `target` observed
+
+    def __len__(self) -> int:
+        return len(self.scene_ids)
+
+
+def to_city(local: np.ndarray, origin: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """Agent-frame points (B, ..., 2) -> city frame, float64 (`AgentFrame.to_city`, batched)."""
+    c, s = np.cos(heading), np.sin(heading)
+    x, y = local[..., 0], local[..., 1]
+    shape = (-1,) + (1,) * (local.ndim - 2)
+    c, s = c.reshape(shape), s.reshape(shape)
+    out = np.stack([c * x - s * y, s * x + c * y], axis=-1)
+    return out + origin.reshape((-1,) + (1,) * (local.ndim - 2) + (2,))
+
+
+def _canonical(config: dict) -> dict:
+    return json.loads(json.dumps(config, sort_keys=True))
+
+
+class TorchModel:
+    name: ClassVar[str] = ""
+    modes: ClassVar[int] = 1
+    #: Config keys that do not shape the weights (initialisation, example sizes): a checkpoint
+    #: that differs in them still loads.
+    loose_keys: ClassVar[tuple[str, ...]] = ("seed",)
+
+    def __init__(self, **config: Any):
+        self.config = _canonical(config)
+        seed = int(self.config.get("seed", 0))
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            self.module: nn.Module = self.build()
+        self.module.eval()
+
+    # ------------------------------------------------------------------ for subclasses
+
+    def build(self) -> nn.Module:
+        raise NotImplementedError
+
+    def encode(self, scenes: list[Scene], maps: MapLookup | None = None) -> Batch:
+        raise NotImplementedError
+
+    def example_inputs(self, n_agents: int) -> tuple[Tensor, ...]:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ contract
+
+    def predict(self, scenes: list[Scene], maps: MapLookup | None = None) -> Prediction:
+        ids = tuple(s.scene_id for s in scenes)
+        if not scenes:
+            return Prediction(np.empty((0, self.modes, HORIZON, 2)), np.empty((0, self.modes)), ids)
+        was_training = self.module.training
+        self.module.eval()
+        trajs, probs = [], []
+        try:
+            with torch.inference_mode():
+                for lo in range(0, len(scenes), PREDICT_BATCH):
+                    batch = self.encode(scenes[lo : lo + PREDICT_BATCH], maps)
+                    traj, logits = self.module(*batch.inputs)
+                    p = torch.softmax(logits.to(torch.float64), dim=-1).numpy()
+                    local = traj.to(torch.float64).numpy()
+                    trajs.append(to_city(local, batch.origin, batch.heading))
+                    probs.append(p)
+        finally:
+            self.module.train(was_training)
+        return Prediction(np.concatenate(trajs), np.concatenate(probs), ids)
+
+    def state_dict(self) -> dict[str, Tensor]:
+        return self.module.state_dict()
+
+    def load_state_dict(self, state: dict[str, Tensor], strict: bool = True):
+        return self.module.load_state_dict(state, strict=strict)
+
+    def n_parameters(self) -> int:
+        return sum(p.numel() for p in self.module.parameters())
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name}, {self.n_parameters():,} parameters)"
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def save_checkpoint(self, path: str | Path, extra: dict | None = None) -> Path:
+        """Write `{"model", "config", "state_dict", **extra}` to `path` (atomically)."""
+        extra = dict(extra or {})
+        clash = sorted(set(extra) & set(_RESERVED))
+        if clash:
+            raise ValueError(f"extra checkpoint keys {clash} are reserved")
+        state = {k: v.detach().cpu().clone() for k, v in self.module.state_dict().items()}
+        obj = {"model": self.name, "config": self.config, "state_dict": state, **extra}
+        return atomic_write(Path(path), lambda f: torch.save(obj, f))
+
+    def load_checkpoint(self, path: str | Path) -> dict:
+        """Load the weights of a checkpoint of this model and config; returns its extra keys."""
+        ckpt = read_checkpoint(path, self.name)
+        mismatch = config_mismatch(ckpt["config"], self.config, self.loose_keys)
+        if mismatch:
+            raise MpbenchError(f"{path}: checkpoint config differs from the model's: {mismatch}")
+        self._load_weights(path, ckpt["state_dict"])
+        return {k: v for k, v in ckpt.items() if k not in _RESERVED}
+
+    def _load_weights(self, path: str | Path, state: dict) -> None:
+        try:
+            self.module.load_state_dict(state, strict=True)
+        except (RuntimeError, TypeError, KeyError) as e:
+            first = str(e).strip().splitlines()
+            detail = " ".join(line.strip() for line in first)[:300]
+            raise MpbenchError(f"{path}: the weights do not fit {self.name}: {detail}") from None
+
+    @classmethod
+    def create(
+        cls,
+        checkpoint: str | Path | None = None,
+        pretrained: bool = True,
+        **overrides: Any,
+    ) -> TorchModel:
+        """A model with its weights: see the module docstring."""
+        path = Path(checkpoint) if checkpoint is not None else None
+        if path is None and pretrained:
+            shipped = CHECKPOINT_DIR / f"{cls.name}.pt"
+            if shipped.exists():
+                path = shipped
+            else:
+                warnings.warn(
+                    f"{cls.name}: no trained weights ({shipped} does not exist): random "
+                    "initialisation; train with `mpbench train` or pass checkpoint=PATH",
+                    RandomWeightsWarning,
+                    stacklevel=4,  # the caller of registry.create_model
+                )
+        if path is None:
+            return cls(**overrides)
+        ckpt = read_checkpoint(path, cls.name)
+        config = dict(ckpt["config"])
+        wrong = config_mismatch(config, {**config, **_canonical(overrides)}, cls.loose_keys)
+        if wrong:
+            raise MpbenchError(f"{path}: options contradict the checkpoint's config: {wrong}")
+        config.update({k: v for k, v in overrides.items() if k in cls.loose_keys})
+        try:
+            model = cls(**config)
+        except TypeError as e:
+            raise MpbenchError(f"{path}: its config does not build {cls.name}: {e}") from None
+        model._load_weights(path, ckpt["state_dict"])
+        return model
+
+
+def read_checkpoint(path: str | Path, name: str) -> dict:
+    """A checkpoint dict of model `name`, or an MpbenchError of one line."""
+    path = Path(path)
+    if not path.is_file():
+        raise MpbenchError(f"{path}: no such checkpoint file")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        reason = (str(e).strip().splitlines() or [type(e).__name__])[0][:200]
+        raise MpbenchError(f"{path}: not a readable checkpoint ({reason})") from None
+    if not isinstance(ckpt, dict) or any(k not in ckpt for k in _RESERVED):
+        raise MpbenchError(f"{path}: not an mpbench checkpoint (needs keys {list(_RESERVED)})")
+    if ckpt["model"] != name:
+        raise MpbenchError(f"{path}: a checkpoint of model {ckpt['model']!r}, not {name!r}")
+    if not isinstance(ckpt["config"], dict) or not isinstance(ckpt["state_dict"], dict):
+        raise MpbenchError(f"{path}: its config or state_dict is not a dict")
+    return ckpt
+
+
+def config_mismatch(have: dict, want: dict, loose: tuple[str, ...] = ()) -> str:
+    """'' if equal but for `loose` keys, else the differing keys as `key=checkpoint value vs
+    model value`."""
+    have, want = _canonical(have), _canonical(want)
+    keys = sorted((set(have) | set(want)) - set(loose))
+    diffs = [
+        f"{k}={have.get(k, '(absent)')!r} vs {want.get(k, '(absent)')!r}"
+        for k in keys
+        if have.get(k, "(absent)") != want.get(k, "(absent)")
+    ]
+    return ", ".join(diffs)
+
+
+def as_tensors(*arrays: np.ndarray) -> tuple[Tensor, ...]:
+    """numpy arrays -> tensors (float arrays as float32, bool as bool)."""
+    out = []
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        out.append(torch.from_numpy(a.astype(np.float32) if a.dtype.kind == "f" else a))
+    return tuple(out)

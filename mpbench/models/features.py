@@ -1,0 +1,168 @@
+"""Agent-centric model inputs, shared by every torch model (the paper's and VectorNet's).
+
+Each scene is put in its focal agent's frame (`Scene.frame()`: origin at its last observed
+position, +x along its heading) and its agents are ordered **focal first** (index 0), then the
+others in the scene's order. Agents with no valid point in the observed window are dropped (a
+model could learn nothing from them). The window is the last T_OBS = 20 observed steps; a scene
+with fewer observed steps is padded at the front with invalid steps.
+
+`traj` (B, A, 20, 6) float32, the channels `CHANNELS`, metres in the focal frame:
+  x, y     position; 0 where the step is not valid;
+  dx, dy   velocity in metres per step: the displacement from the previous valid point of the
+           window divided by the steps between them; 0 at an agent's first valid point and at
+           invalid steps;
+  valid    1 where the agent was observed at that step, else 0;
+  focal    1 on every step of the focal agent (index 0), else 0: the focal agent is named twice,
+           by its index and by this flag, so a model can see it whatever it pools.
+`agent_mask` (B, A) bool: True for a real agent, False for padding (scenes of a batch are padded
+to its largest agent count). The models scale the channels themselves (`INPUT_SCALE`).
+
+Targets: the focal agent's first HORIZON = 30 future steps in its frame, (B, 30, 2) float32, with
+`target_valid` (B, 30) bool; invalid steps are filled linearly in time between the valid points
+of the observed window and the future (their ends held). None when a scene has fewer than 30
+future steps (a test split).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mpbench.contract import HORIZON, T_OBS
+from mpbench.errors import MpbenchError
+from mpbench.scene import AgentFrame, Scene
+
+CHANNELS = ("x", "y", "dx", "dy", "valid", "focal")
+#: What the modules multiply the channels by: positions in tens of metres, the rest as they are.
+INPUT_SCALE = (0.1, 0.1, 1.0, 1.0, 1.0, 1.0)
+#: Goal points and map coordinates are scaled like positions.
+POS_SCALE = 0.1
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """The observed window of a batch of scenes, agent-centric (see the module docstring)."""
+
+    traj: np.ndarray  #: (B, A, T_OBS, 6) float32
+    agent_mask: np.ndarray  #: (B, A) bool
+    xy: np.ndarray  #: (B, A, T_OBS, 2) float64 focal-frame positions, 0 where not valid
+    valid: np.ndarray  #: (B, A, T_OBS) bool
+    origin: np.ndarray  #: (B, 2) float64, city frame
+    heading: np.ndarray  #: (B,) float64
+    target: np.ndarray | None  #: (B, HORIZON, 2) float32
+    target_valid: np.ndarray | None  #: (B, HORIZON) bool
+    scene_ids: tuple[str, ...]
+
+
+def track_channels(xy: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Positions (..., A, T, 2) and validity (..., A, T), focal agent at index 0 of the agent
+    axis -> `traj` (..., A, T, 6) float32 (see the module docstring)."""
+    t = xy.shape[-2]
+    steps = np.arange(t)
+    idx = np.where(valid, steps, -1)
+    last = np.maximum.accumulate(idx, axis=-1)  # latest valid step at or before each step
+    prev = np.concatenate([np.full((*last.shape[:-1], 1), -1), last[..., :-1]], axis=-1)
+    has_prev = valid & (prev >= 0)
+    prev_xy = np.take_along_axis(xy, np.maximum(prev, 0)[..., None], axis=-2)
+    gap = np.maximum(steps - prev, 1)[..., None]
+    vel = np.where(has_prev[..., None], (xy - prev_xy) / gap, 0.0)
+    pos = np.where(valid[..., None], xy, 0.0)
+    focal = np.zeros(valid.shape, np.float64)
+    focal[..., 0, :] = 1.0
+    out = np.concatenate([pos, vel, valid[..., None], focal[..., None]], axis=-1)
+    return out.astype(np.float32)
+
+
+def _window(scene: Scene, t_obs: int) -> tuple[np.ndarray, np.ndarray]:
+    """The last `t_obs` observed steps of every agent: (A, t_obs, 2) city frame (NaN-free: 0
+    where not valid) and (A, t_obs) bool, front-padded with invalid steps if need be."""
+    lo = scene.t_obs - t_obs
+    xy = np.zeros((scene.n_agents, t_obs, 2))
+    valid = np.zeros((scene.n_agents, t_obs), bool)
+    take = slice(max(lo, 0), scene.t_obs)
+    put = slice(max(-lo, 0), t_obs)
+    valid[:, put] = scene.valid[:, take]
+    xy[:, put] = np.where(valid[:, put, None], scene.xy[:, take], 0.0)
+    return xy, valid
+
+
+def scene_frame(scene: Scene) -> AgentFrame:
+    try:
+        return scene.frame()
+    except ValueError:
+        raise MpbenchError(
+            f"scene {scene.scene_id}: the focal agent has no valid observed point"
+        ) from None
+
+
+def agent_order(scene: Scene, valid: np.ndarray) -> np.ndarray:
+    """Agent indices: the focal agent first, then the others with a valid point in the window."""
+    others = [a for a in np.flatnonzero(valid.any(axis=1)) if a != scene.focal]
+    return np.array([scene.focal, *others], np.int64)
+
+
+def _target(scene: Scene, frame: AgentFrame, t_obs: int) -> tuple[np.ndarray, np.ndarray]:
+    f = scene.focal
+    lo = max(scene.t_obs - t_obs, 0)
+    hi = scene.t_obs + HORIZON
+    valid = scene.valid[f, lo:hi]
+    steps = np.arange(lo, hi)[valid]
+    pts = frame.to_local(scene.xy[f, lo:hi][valid])
+    want = np.arange(scene.t_obs, hi)
+    out = np.stack([np.interp(want, steps, pts[:, 0]), np.interp(want, steps, pts[:, 1])], -1)
+    return out.astype(np.float32), scene.valid[f, scene.t_obs : hi].copy()
+
+
+def encode_tracks(scenes: list[Scene], t_obs: int = T_OBS) -> Tracks:
+    """Agent-centric observed windows (and targets, if every scene has them) of `scenes`."""
+    if not scenes:
+        raise ValueError("cannot encode an empty list of scenes")
+    per = []
+    for s in scenes:
+        frame = scene_frame(s)
+        xy, valid = _window(s, t_obs)
+        order = agent_order(s, valid)
+        local = np.where(valid[order, :, None], frame.to_local(xy[order]), 0.0)
+        per.append((frame, local, valid[order]))
+    b, a = len(scenes), max(len(p[1]) for p in per)
+    xy = np.zeros((b, a, t_obs, 2))
+    valid = np.zeros((b, a, t_obs), bool)
+    mask = np.zeros((b, a), bool)
+    for i, (_, local, v) in enumerate(per):
+        xy[i, : len(local)], valid[i, : len(local)], mask[i, : len(local)] = local, v, True
+    target = target_valid = None
+    if all(s.t_fut >= HORIZON for s in scenes):
+        tv = [_target(s, p[0], t_obs) for s, p in zip(scenes, per, strict=True)]
+        target, target_valid = np.stack([t[0] for t in tv]), np.stack([t[1] for t in tv])
+    return Tracks(
+        traj=track_channels(xy, valid),
+        agent_mask=mask,
+        xy=xy,
+        valid=valid,
+        origin=np.stack([p[0].origin for p in per]),
+        heading=np.array([p[0].heading for p in per]),
+        target=target,
+        target_valid=target_valid,
+        scene_ids=tuple(s.scene_id for s in scenes),
+    )
+
+
+def example_tracks(n_agents: int, t_obs: int = T_OBS, seed: int = 0):
+    """Positions (1, n, t_obs, 2) float64 and validity (1, n, t_obs) of one made-up scene of
+    `n_agents` agents driving straight lines: the focal agent along +x at 10 m/s, ending at the
+    origin; the others anywhere within 50 m, a few of them with gaps."""
+    if n_agents < 1:
+        raise ValueError(f"a scene has at least one agent (the focal one), got {n_agents}")
+    rng = np.random.default_rng(seed)
+    t = np.arange(t_obs) - (t_obs - 1)
+    start = rng.uniform(-50, 50, (n_agents, 1, 2))
+    heading = rng.uniform(-np.pi, np.pi, n_agents)
+    speed = rng.uniform(0, 15, n_agents)
+    start[0], heading[0], speed[0] = 0.0, 0.0, 10.0
+    vel = 0.1 * speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], -1)
+    xy = start + vel[:, None] * t[None, :, None]
+    valid = np.ones((n_agents, t_obs), bool)
+    valid[1::3, : t_obs // 4] = False  # some appear late
+    xy[~valid] = 0.0
+    return xy[None], valid[None]

@@ -1,0 +1,153 @@
+"""The paper's Set Transformer (Sec. 3.2.2), without and with goal points; K = 6 modes.
+
+`set_transformer` (input "Traj."), 111,741 parameters with the defaults:
+  1. one token per agent: its observed window (`mpbench.models.features`: x, y, dx, dy, valid
+     over 20 steps, scaled by `INPUT_SCALE`, 100 values) -> Linear(100, 64); a learned 64-d
+     focal vector is added to the agent flagged focal;
+  2. encoder: two ISAB blocks (width 64, 4 heads, 8 inducing points; key padding mask), linear
+     in the number of agents and invariant to their order;
+  3. decoder: k = 6 learnable seeds, each plus the focal agent's encoded token, attend to the
+     encoded agents (PMA, padding masked), then one SAB across the 6 modes;
+  4. heads: Linear(64, 60) per mode -> 30 displacements whose running sum is the trajectory;
+     Linear(64, 1) per mode -> its logit (softmax -> confidences in `predict`).
+`set_transformer_goals` (input "Map* + Traj."), 132,733 parameters: goal points (B, G, 2)
+(`mpbench.goals.goal_points_batch`, G = 32 by default) -> Linear(2, 64) + ReLU + Linear(64, 64);
+the decoder's queries (seeds + focal token) first attend to the goal embeddings (a MAB: each mode
+draws its own goal summary), then to the agents as above.
+
+Deviations from the paper and its public code (mapfe4mp `social_set_transformer_mm.py`,
+~100.6 k parameters: a 40-d token of 20 displacements per agent, two ISAB of width 64, 4 heads,
+8 inducing points, PMA then SAB, linear heads, softmax confidences):
+- K = 6 modes, as the paper reports (the public code outputs 3).
+- The focal agent is identifiable: every input is in its frame, it is agent 0 and carries a
+  focal flag, and the decoder's queries are conditioned on its token. The public model pooled
+  over all agents with no notion of which one to predict.
+- Tokens carry positions, velocities and validity in the focal frame (100 values) through a
+  Linear(100, 64), not 20 raw displacements (40 values) straight into the first ISAB.
+- Trajectories are the running sum of 30 predicted displacements (the public head regressed 60
+  values directly); attention is scaled by 1/sqrt(d_head), not 1/sqrt(d_model); padding is
+  masked, so scenes are batched instead of looped over one by one.
+- The paper uses prior knowledge as the decoder's queries "instead of the learnable vectors";
+  here the goal embeddings are added to the seeds through a seeds -> goals attention block (the
+  issue allows either): 32 goal queries would give 32 outputs, and 6 modes would then need a
+  selection step the paper does not describe.
+- No dropout (the public MAB drops 10 % of its projections in training).
+- No layer normalisation, as the paper says (the blocks keep the residual connections of the
+  Set Transformer's MAB, which the paper's "no residual connections" contradicts).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from mpbench.contract import HORIZON, T_OBS, MapLookup
+from mpbench.models.base import Batch, TorchModel
+from mpbench.models.blocks import ISAB, MAB, PMA, SAB
+from mpbench.models.features import INPUT_SCALE, POS_SCALE
+from mpbench.models.lstm_mhsa import encode_batch, example_batch
+from mpbench.registry import register_model
+from mpbench.scene import Scene
+
+
+class SetTransformerNet(nn.Module):
+    """forward(traj (B, A, 20, 6), agent_mask (B, A) bool[, goals (B, G, 2)]) ->
+    (trajectories (B, K, 30, 2), logits (B, K))."""
+
+    def __init__(
+        self,
+        dim: int = 64,
+        heads: int = 4,
+        inducing: int = 8,
+        modes: int = 6,
+        blocks: int = 2,
+        goals: bool = False,
+        ln: bool = False,
+        t_obs: int = T_OBS,
+        horizon: int = HORIZON,
+    ):
+        super().__init__()
+        self.horizon, self.use_goals = horizon, goals
+        self.register_buffer("scale", torch.tensor(INPUT_SCALE), persistent=False)
+        self.token = nn.Linear(5 * t_obs, dim)
+        self.focal = nn.Parameter(torch.zeros(dim))
+        self.encoder = nn.ModuleList([ISAB(dim, dim, heads, inducing, ln) for _ in range(blocks)])
+        if goals:
+            self.goal_embed = nn.Sequential(nn.Linear(2, dim), nn.ReLU(), nn.Linear(dim, dim))
+            self.goal_mab = MAB(dim, dim, dim, heads, ln)
+        self.pma = PMA(dim, heads, modes, ln)
+        self.sab = SAB(dim, dim, heads, ln)
+        self.traj_head = nn.Linear(dim, 2 * horizon)
+        self.score_head = nn.Linear(dim, 1)
+
+    def forward(self, traj: Tensor, agent_mask: Tensor, goals: Tensor | None = None):
+        x = traj * self.scale
+        tok = self.token(x[..., :5].flatten(2)) + x[..., 0, 5:6] * self.focal  # (B, A, dim)
+        for block in self.encoder:
+            tok = block(tok, agent_mask)
+        q = self.pma.seeds + tok[:, :1]  # (B, K, dim): the modes' queries, focal-conditioned
+        if self.use_goals:
+            q = self.goal_mab(q, self.goal_embed(goals * POS_SCALE))
+        q = self.sab(self.pma.mab(q, tok, agent_mask))
+        disp = self.traj_head(q).unflatten(-1, (self.horizon, 2))
+        return disp.cumsum(dim=2), self.score_head(q)[..., 0]
+
+
+class SetTransformer(TorchModel):
+    """Set Transformer encoder (ISAB) and PMA / SAB decoder with 6 focal-conditioned seeds."""
+
+    name = "set_transformer"
+    modes = 6
+    goals = False
+
+    def __init__(
+        self,
+        dim: int = 64,
+        heads: int = 4,
+        inducing: int = 8,
+        blocks: int = 2,
+        ln: bool = False,
+        n_goals: int = 32,
+        seed: int = 0,
+    ):
+        kw = dict(dim=dim, heads=heads, inducing=inducing, blocks=blocks, ln=ln, seed=seed)
+        if self.goals:
+            kw["n_goals"] = n_goals  # GoalSettings.n_goals; the module takes any G
+        super().__init__(**kw)
+
+    def build(self) -> nn.Module:
+        c = self.config
+        return SetTransformerNet(
+            c["dim"],
+            c["heads"],
+            c["inducing"],
+            self.modes,
+            c["blocks"],
+            goals=self.goals,
+            ln=c["ln"],
+        )
+
+    def encode(self, scenes: list[Scene], maps: MapLookup | None = None) -> Batch:
+        return encode_batch(scenes, maps, self.config.get("n_goals") if self.goals else None)
+
+    def example_inputs(self, n_agents: int) -> tuple[Tensor, ...]:
+        return example_batch(n_agents, self.config.get("n_goals") if self.goals else None)
+
+
+class SetTransformerGoals(SetTransformer):
+    """Set Transformer whose decoder queries draw on goal-point embeddings."""
+
+    name = "set_transformer_goals"
+    goals = True
+
+
+@register_model(family="ours", input_kind="Traj.", modes=6)
+def set_transformer(**kw) -> SetTransformer:
+    """Set Transformer (the paper's transformer, K=6): ISAB encoder, PMA + SAB decoder."""
+    return SetTransformer.create(**kw)
+
+
+@register_model(family="ours", input_kind="Map* + Traj.", modes=6, needs_map=True)
+def set_transformer_goals(**kw) -> SetTransformerGoals:
+    """Set Transformer + goals (K=6): goal embeddings condition the decoder's seed queries."""
+    return SetTransformerGoals.create(**kw)

@@ -1,0 +1,108 @@
+"""Checkpoint files: reading with clear errors, checking against a model, reporting.
+
+A checkpoint is a `torch.save`d dict, read back with `weights_only=True` (no code runs on
+load): "model" (registry name), "config" (the model's JSON-able config), "state_dict", and what
+`mpbench train` adds: "data" (source spec), "data_hash" (the train split's content hash), "val"
+(the best epoch's validation metrics), "epoch", "settings" (`asdict(TrainSettings)`),
+"mpbench_version", "torch_version", "history" (one row per epoch). A JSON sidecar
+(`CKPT.json`) holds the same without the weights.
+
+Every failure is an MpbenchError naming the file: a missing file, a truncated or corrupt one
+(torch's own error, first line, in brackets), a file that is not an mpbench checkpoint. Loading
+weights into a model (`TorchModel.load_checkpoint`, `mpbench.models.base`) also refuses a
+checkpoint of another model or config, naming both.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from mpbench.atomic import atomic_write_json
+from mpbench.errors import MpbenchError
+
+REQUIRED = ("model", "config", "state_dict")
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return f"{type(e).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def read_checkpoint(path: Path) -> dict:
+    """The checkpoint dict at `path`, on the CPU; MpbenchError if it cannot be one."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise MpbenchError(f"checkpoint {path}: no such file")
+    if path.stat().st_size == 0:
+        raise MpbenchError(f"checkpoint {path}: the file is empty")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # zip, pickle and weights-only errors alike
+        raise MpbenchError(
+            f"checkpoint {path}: not a readable torch checkpoint, truncated or corrupt "
+            f"[{_first_line(e)}]"
+        ) from None
+    missing = [k for k in REQUIRED if not isinstance(ckpt, dict) or k not in ckpt]
+    if missing:
+        raise MpbenchError(
+            f"checkpoint {path}: not an mpbench checkpoint (no {', '.join(missing)})"
+        )
+    if not isinstance(ckpt["state_dict"], dict):
+        raise MpbenchError(f"checkpoint {path}: its state_dict is not a dict of tensors")
+    return ckpt
+
+
+def jsonable(obj):
+    """Tuples as lists, as the config looks after a JSON round trip."""
+    return json.loads(json.dumps(obj, default=str))
+
+
+def save_with_model(model, path: Path, extra: dict) -> Path:
+    """Write through the model's own `save_checkpoint(path, extra)` (its format), atomically:
+    to a temporary name beside `path`, then renamed over it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
+    try:
+        model.save_checkpoint(tmp, extra)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def sidecar_path(path: Path) -> Path:
+    return Path(path).with_suffix(".json")
+
+
+def without_weights(ckpt: dict) -> dict:
+    return {k: v for k, v in ckpt.items() if k != "state_dict"}
+
+
+def write_sidecar(path: Path, info: dict) -> Path:
+    return atomic_write_json(sidecar_path(path), jsonable(info))
+
+
+def checkpoint_info(path: Path, data_hash: str | None = None) -> dict:
+    """What a report says of a checkpoint: everything but the weights, plus "parameters" (the
+    number of weights), "file_bytes" and "warnings" (e.g. trained on other data than
+    `data_hash`, the content hash of the data it is evaluated with; a warning, not an error)."""
+    ckpt = read_checkpoint(path)
+    info = jsonable(without_weights(ckpt))
+    info["path"] = str(path)
+    info["file_bytes"] = Path(path).stat().st_size
+    info["parameters"] = int(
+        sum(t.numel() for t in ckpt["state_dict"].values() if hasattr(t, "numel"))
+    )
+    warnings = []
+    if data_hash is not None and ckpt.get("data_hash") not in (None, data_hash):
+        warnings.append(
+            f"trained on {ckpt.get('data')} (hash {ckpt.get('data_hash')}), not on the data "
+            f"evaluated (hash {data_hash})"
+        )
+    info["warnings"] = warnings
+    return info

@@ -1,0 +1,333 @@
+"""`mpbench train`: the loop, validation, the best checkpoint, and data-parallel processes.
+
+One process, or W under `torchrun` (RANK / WORLD_SIZE in the environment): then each process
+joins a gloo group, builds the same model from the same seed, takes its shard (batch / W scenes)
+of every global batch and steps a DistributedDataParallel copy, which averages the gradients.
+Each process's loss is scaled by its share of the global batch (W * n_rank / n_global), so that
+the averaged gradient is the gradient of the mean loss over the global batch, as in one process.
+Process 0 validates after every epoch, tells the others the metric (the learning-rate schedule
+must agree) and alone writes files.
+
+W processes and one agree to float rounding: the gradient of the global batch is summed in
+another order (per shard, then across processes). Adam turns that rounding into steps of up to
+the learning rate in weights whose exact gradient is zero (an attention key's bias, a logit bias:
+softmax ignores a shift), so weights may differ by ~lr per step there. One process with
+`micro_batches = W` runs the W shards one after the other and accumulates their gradients: the
+same arithmetic as W processes, bit for bit (W a power of two, same thread count).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import math
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mpbench.errors import MpbenchError
+from mpbench.train import augment as aug
+from mpbench.train.checkpoint import (
+    jsonable,
+    save_with_model,
+    without_weights,
+    write_sidecar,
+)
+from mpbench.train.data import (
+    EncodedSplit,
+    check_collation,
+    encode_split,
+    epoch_order,
+    global_batches,
+    shard,
+)
+from mpbench.train.loss import loss
+from mpbench.train.settings import TrainSettings
+
+VAL_BATCH = 256
+K_MULTI = 6
+
+
+class Group:
+    """This process's place among the data-parallel ones (rank 0 of 1 without torchrun)."""
+
+    def __init__(self) -> None:
+        self.world = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        self.started = False
+        if self.world > 1:
+            import torch.distributed as dist
+
+            if not (dist.is_available() and dist.is_gloo_available()):
+                raise MpbenchError("WORLD_SIZE > 1 but torch.distributed with gloo is missing")
+            if not dist.is_initialized():
+                dist.init_process_group("gloo")
+                self.started = True
+            self.dist = dist
+
+    def barrier(self) -> None:
+        if self.world > 1:
+            self.dist.barrier()
+
+    def sum(self, values: list[float]) -> list[float]:
+        if self.world == 1:
+            return values
+        t = torch.tensor(values, dtype=torch.float64)
+        self.dist.all_reduce(t)
+        return t.tolist()
+
+    def from_zero(self, obj):
+        if self.world == 1:
+            return obj
+        box = [obj]
+        self.dist.broadcast_object_list(box, src=0)
+        return box[0]
+
+    def close(self) -> None:
+        if self.started:
+            self.dist.destroy_process_group()
+
+
+def _make(name: str):
+    from mpbench.registry import create_model, model_info
+
+    model_info(name)  # an unknown name is an error naming close ones
+    try:
+        model = create_model(name, pretrained=False)  # fresh weights, not the shipped ones
+    except MpbenchError:  # a model without the option is no torch model: said below
+        model = create_model(name)
+    missing = [a for a in ("module", "encode", "config", "modes") if not hasattr(model, a)]
+    if missing:
+        raise MpbenchError(
+            f"model {name!r} is not a torch model (no {', '.join(missing)}): nothing to train"
+        )
+    return model
+
+
+def _scenes(data: str, split: str, limit: int | None, load_options, group: Group):
+    from mpbench.runner import load_eval_set
+
+    if group.rank != 0:
+        group.barrier()  # process 0 loads (and caches) first
+    ev = load_eval_set(data, split, load_options)
+    if group.rank == 0:
+        group.barrier()
+    return ev.scenes[:limit] if limit else ev.scenes, ev.content_hash
+
+
+def evaluate(module, split: EncodedSplit, modes: int) -> dict:
+    """Validation metrics in the agent frame (displacements do not depend on it): K=1 (ADE,
+    FDE, MR of the most probable mode) and K=min(6, modes) if modes > 1, official rules."""
+    from mpbench.metrics import score
+
+    was = module.training
+    module.eval()
+    trajs, probs = [], []
+    with torch.no_grad():
+        for i in range(0, len(split), VAL_BATCH):
+            inputs, _ = split.batch(np.arange(i, min(i + VAL_BATCH, len(split))))
+            t, logits = module(*inputs)
+            trajs.append(t.double())
+            probs.append(torch.softmax(logits.double(), dim=-1))
+    module.train(was)
+    t, p, y = torch.cat(trajs).numpy(), torch.cat(probs).numpy(), split.target.double().numpy()
+    out = {"n": len(split)}
+    for k in (1, min(K_MULTI, modes)) if modes > 1 else (1,):
+        s = score(t, p, y, k).summary()
+        s.pop("DAC", None)
+        out[f"k{k}"] = s
+    key = f"k{min(K_MULTI, modes)}" if modes > 1 else "k1"
+    name = "minFDE" if modes > 1 else "FDE"
+    out["select"] = f"{name}@{key[1:]}"
+    out["value"] = out[key][name]
+    return out
+
+
+def _check_output(out, b: int, modes: int, name: str):
+    if not (isinstance(out, tuple | list) and len(out) == 2):
+        raise MpbenchError(f"model {name!r}: module must return (trajectories, logits)")
+    trajs, logits = out
+    if tuple(trajs.shape[:2]) != (b, modes) or tuple(logits.shape) != (b, modes):
+        raise MpbenchError(
+            f"model {name!r}: module gave trajectories {tuple(trajs.shape)} and logits "
+            f"{tuple(logits.shape)} for {b} scenes of {modes} modes"
+        )
+    return trajs, logits
+
+
+def _save(model, out: Path, extra: dict) -> None:
+    extra = jsonable(extra)  # plain types only: the file must load with weights_only=True
+    save_with_model(model, out, extra)
+    write_sidecar(out, {"model": model.name, "config": model.config, **without_weights(extra)})
+
+
+def train(
+    model_name: str,
+    data: str = "synthetic",
+    map_spec: str = "auto",
+    out: Path = Path("model.pt"),
+    settings: TrainSettings | None = None,
+    imports=(),
+    load_options=None,
+    progress: bool = True,
+) -> dict:
+    """Train `model_name` on the train split of `data`, validate on val after every epoch, keep
+    the best epoch (lowest minFDE at K=6, FDE for one mode) at `out`, its JSON sidecar beside.
+    Returns the sidecar's contents."""
+    s = settings or TrainSettings()
+    group = Group()
+    deterministic = torch.are_deterministic_algorithms_enabled()
+    threads = torch.get_num_threads()
+    try:
+        torch.use_deterministic_algorithms(True, warn_only=True)
+        if s.num_threads:
+            torch.set_num_threads(s.num_threads)
+        return _train(
+            model_name, data, map_spec, Path(out), s, imports, load_options, progress, group
+        )
+    finally:
+        torch.use_deterministic_algorithms(deterministic)
+        torch.set_num_threads(threads)
+        group.close()
+
+
+def _train(name, data, map_spec, out, s, imports, load_options, progress, group) -> dict:
+    from tqdm import tqdm
+
+    import mpbench
+    from mpbench.maps.provider import open_maps
+    from mpbench.registry import import_models
+    from mpbench.runner import say
+
+    start = time.perf_counter()
+    lead = group.rank == 0
+    import_models(list(imports))
+    torch.manual_seed(s.seed)
+    np.random.seed(s.seed)  # noqa: NPY002 (for models that draw from the global generator)
+    model = _make(name)
+    train_scenes, data_hash = _scenes(data, "train", s.max_scenes, load_options, group)
+    val_scenes, val_hash = _scenes(data, "val", s.max_val_scenes, load_options, group)
+    maps = open_maps(map_spec)
+    t_enc = time.perf_counter()
+    check_collation(model, train_scenes, maps)
+    tr = encode_split(model, train_scenes, maps, "train", progress and lead)
+    va = encode_split(model, val_scenes, maps, "val", progress and lead) if lead else None
+    encode_s = time.perf_counter() - t_enc
+    if len(tr) < group.world * s.micro_batches:
+        raise MpbenchError(
+            f"{len(tr)} train scenes cannot feed {group.world} process(es) x "
+            f"{s.micro_batches} micro-batches"
+        )
+    layout = aug.layout_of(model, tr.inputs[0]) if s.augment else None
+
+    module = model.module
+    module.train()
+    net = module
+    if group.world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(module)
+    opt = torch.optim.Adam(module.parameters(), lr=s.lr, weight_decay=s.weight_decay)
+    plateau = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        opt, mode="min", factor=s.plateau_factor, patience=s.plateau_patience
+    )
+    meta = {
+        "data": data,
+        "data_hash": data_hash,
+        "val_hash": val_hash,
+        "map": map_spec,
+        "train_scenes": len(tr),
+        "val_scenes": len(val_scenes),
+        "world_size": group.world,
+        "encode_seconds": encode_s,
+        "augment": "off" if layout is None else repr(layout),
+        "settings": asdict(s),
+        "mpbench_version": mpbench.__version__,
+        "torch_version": str(torch.__version__),
+    }
+    history, best, best_state = [], None, None
+    for epoch in range(1, s.epochs + 1):
+        t0 = time.perf_counter()
+        order = epoch_order(len(tr), s.seed, epoch)
+        batches = global_batches(order, s.batch, group.world * s.micro_batches)
+        sums = np.zeros(5)  # scenes, loss, nll, ade, fde (scene-weighted sums)
+        bar = tqdm(
+            batches,
+            desc=f"{name} {epoch}/{s.epochs}",
+            unit="batch",
+            leave=False,
+            disable=True if not (progress and lead) else None,
+        )
+        for gb in bar:
+            opt.zero_grad(set_to_none=True)
+            pieces = shard(gb, group.rank, group.world, s.micro_batches)
+            for j, idx in enumerate(pieces):
+                inputs, target = tr.batch(idx)
+                if layout is not None:
+                    draws = [aug.draw(tr.inputs[i], layout, s, [s.seed, epoch, int(i)])
+                             for i in idx]  # fmt: skip
+                    inputs, target = aug.apply(inputs, target, layout, _collate_draws(draws))
+                # gradients are exchanged after the last piece only
+                sync = j == len(pieces) - 1 or group.world == 1
+                with contextlib.nullcontext() if sync else net.no_sync():
+                    trajs, logits = _check_output(net(*inputs), len(idx), model.modes, name)
+                    total, parts = loss(trajs, logits, target, s)
+                    if not math.isfinite(parts["loss"]):
+                        raise MpbenchError(
+                            f"{name}: the loss is {parts['loss']} at epoch {epoch}; try a "
+                            "lower --lr"
+                        )
+                    (total * (len(idx) * group.world / len(gb))).backward()
+                sums += len(idx) * np.array(
+                    [1.0, parts["loss"], parts["nll"], parts["ade"], parts["fde"]]
+                )
+            opt.step()
+            bar.set_postfix(loss=f"{parts['loss']:.3f}")
+        bar.close()
+        n, *terms = group.sum(sums.tolist())
+        train_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        val = evaluate(module, va, model.modes) if lead else None
+        val = group.from_zero(val)
+        plateau.step(val["value"])
+        row = {
+            "epoch": epoch,
+            "lr": opt.param_groups[0]["lr"],
+            "train": dict(
+                zip(("loss", "nll", "ade", "fde"), np.divide(terms, n).tolist(), strict=True)
+            ),
+            "val": val,
+            "train_seconds": train_s,
+            "val_seconds": time.perf_counter() - t1,
+        }
+        history.append(row)
+        improved = best is None or val["value"] < best["val"]["value"]
+        if improved:
+            best = {"epoch": epoch, "val": val}
+            best_state = copy.deepcopy(module.state_dict())
+            if lead:
+                _save(model, out, {**meta, **best, "history": history})
+        if lead:
+            mark = " (best)" if improved else ""
+            say(
+                f"{name} epoch {epoch}/{s.epochs}: loss {row['train']['loss']:.3f}, val "
+                f"{val['select']} {val['value']:.3f}{mark}, {train_s:.1f} s"
+            )
+    module.load_state_dict(best_state)
+    info = {"model": name, "config": model.config, **meta, **best, "history": history}
+    if lead:  # the best weights again, now with the whole history
+        _save(model, out, {**meta, **best, "history": history})
+    info["seconds"] = time.perf_counter() - start
+    info["out"] = str(out)
+    return info
+
+
+def _collate_draws(draws: list[dict]) -> dict:
+    from mpbench.train.data import collate
+
+    keys = list(draws[0])
+    return dict(zip(keys, collate([tuple(d[k] for k in keys) for d in draws]), strict=True))

@@ -1,0 +1,78 @@
+"""Training settings: every default of `mpbench train` in one frozen dataclass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from mpbench.errors import MpbenchError
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    """The paper's recipe (Implementation Details) unless noted.
+
+    Loss weights: alpha * NLL + beta * ADE + gamma * FDE (alpha 0.75, beta 1, gamma 0.5).
+    Optimiser: Adam, lr 1e-3, default betas, batch 64 (the *global* batch: under torchrun each
+    of W processes takes batch / W scenes of it). The paper decays the rate by 0.5 on plateaus;
+    patience (epochs without improvement of the validation metric) is not given there: 3 here.
+
+    Augmentations, each drawn per scene and per epoch (`mpbench.train.augment`):
+    p_rotate: the scene is rotated by k * 90 degrees, k uniform in {1, 2, 3} (inputs, goal
+    points and target alike); p_drop / drop_rate: in a scene chosen with p_drop, each observed
+    point of a non-focal agent is dropped with drop_rate; p_noise / noise_m: in a scene chosen
+    with p_noise, observed positions get N(0, noise_m) metres per coordinate. The paper gives the
+    augmentations and the 0.2 m, not how often they apply: the probabilities are ours.
+
+    max_scenes / max_val_scenes: use only the first N scenes of train / val (quick runs, tests).
+    num_threads: torch intra-op threads per process (None: torch's default).
+    micro_batches: each process's share of a global batch is run in this many pieces, their
+    gradients accumulated before the step: the same gradient with less memory. One process with
+    micro_batches = W does exactly the arithmetic of W processes (bit for bit, W a power of 2).
+    """
+
+    epochs: int = 30
+    batch: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+    alpha: float = 0.75
+    beta: float = 1.0
+    gamma: float = 0.5
+    plateau_factor: float = 0.5
+    plateau_patience: int = 3
+    augment: bool = True
+    p_rotate: float = 0.5
+    p_drop: float = 0.5
+    drop_rate: float = 0.1
+    p_noise: float = 0.5
+    noise_m: float = 0.2
+    seed: int = 0
+    max_scenes: int | None = None
+    max_val_scenes: int | None = None
+    num_threads: int | None = None
+    micro_batches: int = 1
+
+    def __post_init__(self) -> None:
+        positive = ("epochs", "batch", "lr")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise MpbenchError(
+                    f"training setting {name} must be positive, got {getattr(self, name)!r}"
+                )
+        for name in ("p_rotate", "p_drop", "drop_rate", "p_noise"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise MpbenchError(f"training setting {name} must be in [0, 1]")
+        for name in ("weight_decay", "alpha", "beta", "gamma", "noise_m", "plateau_patience"):
+            if getattr(self, name) < 0:
+                raise MpbenchError(f"training setting {name} must not be negative")
+        if not 0.0 < self.plateau_factor < 1.0:
+            raise MpbenchError("training setting plateau_factor must be in (0, 1)")
+        for name in ("max_scenes", "max_val_scenes", "num_threads", "micro_batches"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise MpbenchError(f"training setting {name} must be at least 1, got {value}")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainSettings:
+        """Settings from `asdict(settings)` (a checkpoint's), ignoring unknown keys."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})

@@ -1,0 +1,409 @@
+"""`mpbench train`: the loss on hand cases, the augmentations, determinism, checkpoints, and
+data-parallel training under torchrun against one process.
+
+The loop is exercised with a small stand-in model of this module (`standin_train`, registered
+for this module's tests only): the paper's input layout (`mpbench.models.features`: traj,
+agent_mask, goal points), a few thousand weights; and with every torch model of the registry,
+for one step each, and set_transformer_goals under torchrun.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+import mpbench.registry as registry
+from mpbench.cli import main
+from mpbench.data.bulk import LoadOptions
+from mpbench.errors import MpbenchError
+from mpbench.goals import goal_points_batch
+from mpbench.models.base import Batch, TorchModel, as_tensors
+from mpbench.models.features import CHANNELS, encode_tracks, track_channels
+from mpbench.registry import register_model
+from mpbench.train import TrainSettings, checkpoint_info, loss, read_checkpoint, train
+from mpbench.train import augment as aug
+from mpbench.train.data import check_collation, collate, global_batches, shard
+from tests.scenes import make_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = "synthetic:scenes=80"  # 64 train, 8 val scenes
+T = 30
+
+
+class _Net(nn.Module):
+    def __init__(self, hidden: int, modes: int):
+        super().__init__()
+        self.modes = modes
+        self.enc = nn.Linear(20 * len(CHANNELS), hidden)
+        self.goal = nn.Linear(2, hidden)
+        self.head = nn.Linear(3 * hidden, modes * (2 * T + 1))
+
+    def forward(self, traj, agent_mask, goals):
+        h = torch.relu(self.enc(traj.flatten(2) * 0.1))  # (B, A, H)
+        m = agent_mask.to(h.dtype)[..., None]
+        ctx = (h * m).sum(1) / m.sum(1).clamp(min=1)
+        g = torch.relu(self.goal(goals * 0.1)).mean(1)
+        out = self.head(torch.cat([h[:, 0], ctx, g], -1))
+        k = self.modes
+        return 10 * out[:, : k * 2 * T].reshape(-1, k, T, 2), out[:, k * 2 * T :]
+
+
+class StandIn(TorchModel):
+    name = "standin_train"
+    modes = 6
+
+    def __init__(self, hidden: int = 16, seed: int = 0):
+        super().__init__(hidden=hidden, seed=seed)
+
+    def build(self) -> nn.Module:
+        return _Net(self.config["hidden"], self.modes)
+
+    def encode(self, scenes, maps=None) -> Batch:
+        tr = encode_tracks(scenes)
+        goals = goal_points_batch(scenes, maps)
+        target = None if tr.target is None else torch.from_numpy(tr.target)
+        return Batch(as_tensors(tr.traj, tr.agent_mask, goals), tr.origin, tr.heading, target,
+                     tr.scene_ids)  # fmt: skip
+
+
+class OtherStandIn(StandIn):
+    name = "standin_other"
+
+
+def standin_train(pretrained: bool = False, **overrides):
+    """A small stand-in for the trainer's tests."""
+    return StandIn(**overrides)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _registered():
+    """`standin_train` in a copy of the registry, for this module's tests only."""
+    registry._load()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(registry, "_MODELS", dict(registry._MODELS))
+        register_model("standin_train", family="user", input_kind="Map* + Traj.", modes=6)(
+            standin_train
+        )
+        yield
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("cache")
+
+
+def _train(out: Path, cache: Path, **kw):
+    settings = TrainSettings(**{"epochs": 1, "batch": 16, **kw})
+    return train("standin_train", DATA, "auto", out, settings,
+                 load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
+
+
+def _modes(*offsets, t=T):
+    """Target along +x; one mode per offset (metres, +y), constant."""
+    target = torch.stack([torch.linspace(1, 30, t), torch.zeros(t)], -1)[None]
+    trajs = torch.stack([target[0] + torch.tensor([0.0, o]) for o in offsets])[None]
+    return trajs, target
+
+
+# --- loss -------------------------------------------------------------------------------------
+def test_a_perfect_single_mode_scores_zero_errors_and_t_log_2pi():
+    trajs, target = _modes(0.0)
+    total, parts = loss(trajs, torch.zeros(1, 1), target)
+    assert parts["ade"] == 0 and parts["fde"] == 0
+    assert parts["nll"] == pytest.approx(T * math.log(2 * math.pi), rel=1e-6)
+    assert float(total) == pytest.approx(0.75 * T * math.log(2 * math.pi), rel=1e-6)
+
+
+def test_nll_is_the_mixture_log_likelihood():
+    trajs, target = _modes(0.0, 1.0, 2.0)
+    logits = torch.tensor([[0.3, -1.0, 2.0]])
+    _, parts = loss(trajs, logits, target)
+    log_pi = torch.log_softmax(logits, -1)[0].double()
+    sq = torch.tensor([0.0, 1.0, 4.0], dtype=torch.float64) * T
+    want = -torch.logsumexp(log_pi - 0.5 * sq, 0) + T * math.log(2 * math.pi)
+    assert parts["nll"] == pytest.approx(float(want), rel=1e-6)
+
+
+def test_winner_takes_all_on_the_mode_of_least_fde():
+    trajs, target = _modes(3.0, -1.0, 2.0)
+    trajs = trajs.clone().requires_grad_(True)
+    s = TrainSettings(alpha=0.0)
+    total, parts = loss(trajs, torch.zeros(1, 3), target, s)
+    assert parts["ade"] == pytest.approx(1.0) and parts["fde"] == pytest.approx(1.0)
+    assert float(total.detach()) == pytest.approx(1.0 + 0.5)
+    total.backward()
+    moved = trajs.grad.abs().sum(dim=(0, 2, 3))
+    assert moved[1] > 0 and moved[0] == 0 and moved[2] == 0  # only the winner learns
+    # a mode better on average but worse at the end loses to the one best at the end
+    a = target.clone()
+    a[0, :-1, 1] += 0.1
+    a[0, -1, 1] += 5.0
+    b = target + torch.tensor([0.0, 1.0])
+    _, parts = loss(torch.stack([a[0], b[0]])[None], torch.zeros(1, 2), target, s)
+    assert parts["fde"] == pytest.approx(1.0) and parts["ade"] == pytest.approx(1.0)
+
+
+def test_loss_is_stable_far_off():
+    trajs, target = _modes(1000.0, 2000.0)
+    trajs = trajs.clone().requires_grad_(True)
+    logits = torch.tensor([[50.0, -50.0]], requires_grad=True)
+    total, parts = loss(trajs, logits, target)
+    want = 0.5 * T * 1000.0**2 - float(torch.log_softmax(logits.detach(), -1)[0, 0])
+    assert parts["nll"] == pytest.approx(want + T * math.log(2 * math.pi), rel=1e-5)
+    total.backward()
+    assert torch.isfinite(trajs.grad).all() and torch.isfinite(logits.grad).all()
+
+
+# --- augmentations ----------------------------------------------------------------------------
+def _batch(n=3, agents=(4, 7, 2)):
+    scenes = [make_scene(agents[i % len(agents)], seed=i, scene_id=f"s{i}") for i in range(n)]
+    b = StandIn().encode(scenes)
+    return scenes, b.inputs, b.target
+
+
+def _layout(inputs):
+    layout = aug.layout_of(StandIn(), inputs)
+    assert layout == aug.Layout(
+        (aug.Tracks(0, xy=(0,), vectors=(2,), flags=(4,), agent_mask=1, derived=True),),
+        (aug.Points(2),),
+    )
+    return layout
+
+
+def _apply(inputs, target, layout, k):
+    traj = inputs[0]
+    d = {
+        "k": torch.as_tensor(k).expand(traj.shape[0]),
+        "drop/0": torch.zeros(traj.shape[:3], dtype=torch.bool),
+        "noise/0": torch.zeros((*traj.shape[:3], 2)),
+    }
+    return aug.apply(inputs, target, layout, d)
+
+
+def test_quarter_turns_rotate_inputs_and_target_together_exactly():
+    _, inputs, target = _batch()
+    layout = _layout(inputs)
+    once, t1 = _apply(inputs, target, layout, 1)
+    assert [x.shape for x in once] == [x.shape for x in inputs] and t1.shape == target.shape
+    x, y = inputs[0][..., 0], inputs[0][..., 1]
+    assert torch.equal(once[0][..., 0], -y) and torch.equal(once[0][..., 1], x)
+    assert torch.equal(once[0][..., 2], -inputs[0][..., 3])  # velocity turns with positions
+    assert torch.equal(once[0][..., 4:], inputs[0][..., 4:])  # valid and focal flags do not
+    assert torch.equal(once[1], inputs[1])
+    assert torch.equal(once[2][..., 0], -inputs[2][..., 1])  # goal points turn
+    assert torch.equal(t1[..., 0], -target[..., 1]) and torch.equal(t1[..., 1], target[..., 0])
+    twice, t2 = _apply(once, t1, layout, 1)
+    half, th = _apply(inputs, target, layout, 2)
+    assert all(torch.equal(a, b) for a, b in zip(twice, half, strict=True))
+    assert torch.equal(t2, th)
+    back, tb = _apply(*_apply(twice, t2, layout, 1), layout, 1)
+    assert all(torch.equal(a, b) for a, b in zip(back, inputs, strict=True))
+    assert torch.equal(tb, target)
+    # the loss does not see a turn of the whole scene
+    trajs = target[:, None] + torch.randn(target.shape[0], 6, T, 2)
+    logits = torch.randn(target.shape[0], 6)
+    turned = aug.rotate_pairs(trajs.flatten(1, 2), torch.ones(3, dtype=torch.long), (0,))
+    a, b = loss(trajs, logits, target)[1], loss(turned.view_as(trajs), logits, t1)[1]
+    assert a == pytest.approx(b, rel=1e-5)
+
+
+def test_dropped_points_and_noise_keep_the_feature_rules():
+    scenes, inputs, target = _batch()
+    layout = _layout(inputs)
+    s = TrainSettings(p_rotate=0.0, p_drop=1.0, drop_rate=0.5, p_noise=1.0)
+    one = [tuple(x[i : i + 1] for x in inputs) for i in range(len(scenes))]
+    draws = [aug.draw(x, layout, s, [0, 1, i]) for i, x in enumerate(one)]
+    d = dict(zip(draws[0], collate([tuple(v.values()) for v in draws]), strict=True))
+    out, t_out = aug.apply(inputs, target, layout, d)
+    assert [x.shape for x in out] == [x.shape for x in inputs] and torch.equal(t_out, target)
+    traj, new = inputs[0], out[0]
+    valid, kept = traj[..., 4] > 0, new[..., 4] > 0
+    assert (kept <= valid).all() and (kept < valid).any()  # some points dropped, none added
+    assert torch.equal(kept[:, 0], valid[:, 0])  # never the focal agent's
+    assert (new[:, 1:][~kept[:, 1:]] == 0).all()  # a dropped point is zero in every channel
+    assert torch.equal(new[:, 0, -1, :2], torch.zeros(3, 2))  # the frame's origin stays put
+    moved = (new[..., :2] - traj[..., :2])[kept]
+    assert 0.1 < float(moved.std()) < 0.3  # N(0, 0.2 m)
+    want = track_channels(new[..., :2].double().numpy(), kept.numpy())
+    np.testing.assert_allclose(new[..., 2:4].numpy(), want[..., 2:4], atol=1e-5)
+    # agents left without a point leave the agent mask
+    assert torch.equal(out[1], inputs[1] & kept.any(-1))
+
+
+def test_a_scene_is_augmented_alike_alone_or_in_any_batch():
+    scenes, inputs, target = _batch(4, agents=(3, 9))
+    layout = _layout(inputs)
+    s = TrainSettings(p_rotate=1.0, p_drop=1.0, p_noise=1.0)
+    one = [tuple(StandIn().encode([sc]).inputs) for sc in scenes]
+    draws = [aug.draw(x, layout, s, [7, 2, i]) for i, x in enumerate(one)]
+
+    def run(idx):
+        d = [draws[i] for i in idx]
+        d = dict(zip(d[0], collate([tuple(v.values()) for v in d]), strict=True))
+        return aug.apply(collate([one[i] for i in idx]), target[idx], layout, d)
+
+    both = run([0, 1, 2, 3])
+    for i in range(4):
+        alone = run([i])
+        a = alone[0][0][0]
+        assert torch.equal(both[0][0][i, : a.shape[0]], a)
+        assert torch.equal(both[1][i], alone[1][0])
+
+
+# --- data and loop ----------------------------------------------------------------------------
+def test_collate_pads_with_zeros_and_matches_batch_encoding():
+    scenes = [make_scene(n, seed=n, scene_id=f"s{n}") for n in (2, 6, 4)]
+    check_collation(StandIn(), scenes, None)
+    a = torch.ones(1, 2, 3)
+    b = torch.ones(1, 4, 3)
+    (c,) = collate([(a,), (b,)])
+    assert c.shape == (2, 4, 3) and c[0, 2:].eq(0).all() and c[1].eq(1).all()
+
+
+def test_shards_split_each_global_batch():
+    batches = global_batches(np.arange(35), 16, 2)
+    assert [len(b) for b in batches] == [16, 16, 3]
+    assert [[len(p) for p in shard(batches[2], r, 2)] for r in (0, 1)] == [[2], [1]]
+    one = shard(batches[0], 0, 1, micro=2)  # one process in two pieces: the two processes'
+    two = [shard(batches[0], r, 2)[0] for r in (0, 1)]
+    assert all(np.array_equal(a, b) for a, b in zip(one, two, strict=True))
+    assert len(global_batches(np.arange(33), 16, 2)) == 2  # one scene for two processes: dropped
+
+
+def test_training_is_deterministic_and_checkpoints_round_trip(tmp_path, cache):
+    a = _train(tmp_path / "a.pt", cache, max_scenes=48)
+    b = _train(tmp_path / "b.pt", cache, max_scenes=48)
+    sa = read_checkpoint(tmp_path / "a.pt")["state_dict"]
+    sb = read_checkpoint(tmp_path / "b.pt")["state_dict"]
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
+    assert a["history"] == [{**r, "train_seconds": a["history"][0]["train_seconds"],
+                             "val_seconds": a["history"][0]["val_seconds"]}
+                            for r in b["history"]]  # fmt: skip
+    assert a["val"]["select"] == "minFDE@6" and a["train_scenes"] == 48
+
+    model = StandIn()
+    assert not all(torch.equal(model.state_dict()[k], sa[k]) for k in sa)
+    extra = model.load_checkpoint(tmp_path / "a.pt")
+    assert all(torch.equal(model.state_dict()[k], sa[k]) for k in sa)
+    for key in ("data", "data_hash", "val", "epoch", "settings", "mpbench_version",
+                "torch_version", "history"):  # fmt: skip
+        assert key in extra, key
+    assert extra["data"] == DATA and extra["settings"]["batch"] == 16
+    side = json.loads((tmp_path / "a.json").read_text())
+    assert "state_dict" not in side and side["val"] == extra["val"]
+    info = checkpoint_info(tmp_path / "a.pt")
+    assert info["parameters"] == model.n_parameters() and info["warnings"] == []
+    assert checkpoint_info(tmp_path / "a.pt", data_hash="other")["warnings"]
+
+    with pytest.raises(MpbenchError, match="hidden"):
+        StandIn(hidden=8).load_checkpoint(tmp_path / "a.pt")
+    with pytest.raises(MpbenchError, match=r"standin_train.*standin_other"):
+        OtherStandIn().load_checkpoint(tmp_path / "a.pt")
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "empty", "not a checkpoint"])
+def test_a_corrupt_checkpoint_is_a_clear_error(tmp_path, damage):
+    path = tmp_path / "m.pt"
+    model = StandIn()
+    model.save_checkpoint(path, {"epoch": 1})
+    raw = path.read_bytes()
+    if damage == "truncated":
+        path.write_bytes(raw[: len(raw) // 2])
+    elif damage == "garbage":
+        path.write_bytes(b"not a torch file at all" * 10)
+    elif damage == "empty":
+        path.write_bytes(b"")
+    else:
+        torch.save([1, 2, 3], path)
+    for load in (read_checkpoint, checkpoint_info, model.load_checkpoint):
+        with pytest.raises(MpbenchError, match=re.escape(str(path))):
+            load(path)
+
+
+def test_cli_trains_and_refuses_a_model_that_does_not_learn(tmp_path, cache, capsys):
+    out = tmp_path / "c.pt"
+    args = ["train", "standin_train", "--data", DATA, "--out", str(out), "--epochs", "1",
+            "--batch", "32", "--max-scenes", "32", "--cache-dir", str(cache)]  # fmt: skip
+    assert main(args) == 0
+    assert "val minFDE@6" in capsys.readouterr().out and out.exists()
+    assert main([*args[:1], "constant_velocity", *args[2:]]) == 2
+    assert "not a torch model" in capsys.readouterr().err
+
+
+def _torch_models() -> list[str]:
+    from mpbench.registry import list_models, model_info
+
+    return [n for n in list_models() if model_info(n).module.startswith(("mpbench.models",
+            "baselines.vectornet"))]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", _torch_models())
+def test_every_torch_model_of_the_registry_trains(name, tmp_path, cache):
+    from mpbench.registry import create_model
+
+    s = TrainSettings(epochs=1, batch=16, max_scenes=16, max_val_scenes=8)
+    out = tmp_path / f"{name}.pt"
+    info = train(name, DATA, "auto", out, s, load_options=LoadOptions(cache_dir=cache),
+                 progress=False)  # fmt: skip
+    assert math.isfinite(info["history"][0]["train"]["loss"])
+    assert info["augment"] != "off"  # every model gets the paper's augmentations
+    model = create_model(name, checkpoint=out)
+    saved = read_checkpoint(out)["state_dict"]
+    assert all(torch.equal(v, saved[k]) for k, v in model.state_dict().items())
+
+
+# --- data parallel ----------------------------------------------------------------------------
+def _gloo() -> bool:
+    import torch.distributed as dist
+
+    return dist.is_available() and dist.is_gloo_available()
+
+
+def test_micro_batches_give_the_gradient_of_the_whole_batch(tmp_path, cache):
+    """One forward of 16 scenes against two of 8, gradients accumulated: the same training to
+    float32 rounding (the sum runs in another order; ~1e-8 after 8 Adam steps, 1e-6 allowed).
+    The stand-in has no weight whose exact gradient is zero; the paper's models have (attention
+    key biases: softmax ignores a shift), and there Adam turns rounding noise into steps of up
+    to lr, so their weights differ by up to ~lr per step between the two ways."""
+    one = _train(tmp_path / "one.pt", cache, epochs=2, max_scenes=32)
+    two = _train(tmp_path / "two.pt", cache, epochs=2, max_scenes=32, micro_batches=2)
+    w1, w2 = (read_checkpoint(tmp_path / f)["state_dict"] for f in ("one.pt", "two.pt"))
+    assert one["epoch"] == two["epoch"]
+    for k, w in w2.items():
+        torch.testing.assert_close(w, w1[k], rtol=0, atol=1e-6)
+
+
+@pytest.mark.skipif(not _gloo(), reason="torch.distributed with the gloo backend is unavailable")
+def test_two_processes_train_as_one_on_the_same_global_batch(tmp_path, cache):
+    """torchrun, 2 processes x 8 scenes of each global batch of 16, against 1 process running
+    the same 16 scenes as its two halves (micro_batches=2), one thread each: the same
+    arithmetic, so the same weights bit for bit, with a paper model and its augmentations."""
+    name, threads = "set_transformer_goals", "1"
+    common = ["--data", DATA, "--epochs", "2", "--batch", "16", "--max-scenes", "32",
+              "--cache-dir", str(cache), "--threads", threads]  # fmt: skip
+    settings = TrainSettings(epochs=2, batch=16, max_scenes=32, micro_batches=2, num_threads=1)
+    one = train(name, DATA, "auto", tmp_path / "one.pt", settings,
+                load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": threads}
+    run = subprocess.run(
+        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
+         "-m", "mpbench.train", name, "--out", str(tmp_path / "two.pt"), *common],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-3000:]
+    two = read_checkpoint(tmp_path / "two.pt")
+    assert two["world_size"] == 2 and two["epoch"] == one["epoch"]
+    w1 = read_checkpoint(tmp_path / "one.pt")["state_dict"]
+    assert all(torch.equal(w, w1[k]) for k, w in two["state_dict"].items())
+    assert [r["train"] for r in two["history"]] == [r["train"] for r in one["history"]]
+    assert two["val"] == one["val"]
