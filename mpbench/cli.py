@@ -154,10 +154,9 @@ def cmd_goals(args: argparse.Namespace) -> int:
     from mpbench.goal_report import run_goals
     from mpbench.goals import GoalSettings
 
+    given = {"n_goals": args.n_goals, "forgetting": args.forgetting, "accel_mps2": args.accel}
     try:
-        settings = GoalSettings(
-            n_goals=args.n_goals, forgetting=args.forgetting, accel_mps2=args.accel
-        )
+        settings = GoalSettings(**{k: v for k, v in given.items() if v is not None})
     except ValueError as e:
         raise MpbenchError(f"--n-goals / --forgetting / --accel: {e}") from None
     out = run_goals(args.source, args.map, args.split, args.png, settings, _load_options(args))
@@ -360,16 +359,13 @@ def build_parser() -> argparse.ArgumentParser:
     goals.add_argument("source", metavar="SOURCE")
     goals.add_argument("--map", default="auto", metavar="SPEC", help=_MAP_HELP)
     goals.add_argument("--png", type=Path, metavar="FILE", help="draw a few scenes to FILE")
-    goals.add_argument("--n-goals", type=int, default=32, metavar="N", help="default 32")
-    goals.add_argument(
-        "--forgetting", type=float, default=0.8, metavar="L", help="λ in (0, 1), default 0.8"
-    )
+    goals.add_argument("--n-goals", type=int, metavar="N", help="goal points (default 32)")
+    goals.add_argument("--forgetting", type=float, metavar="L", help="λ in (0, 1) (default 0.8)")
     goals.add_argument(
         "--accel",
         type=float,
-        default=0.0,
         metavar="A",
-        help="widen the circle to H*v + A*H²/2 (m/s²; default 0, the paper's H*v)",
+        help="the circle's radius is H*v + A*H²/2 (m/s²; default 2; 0 is the paper's H*v)",
     )
     _add_load_options(goals)
     goals.set_defaults(split="val", func=cmd_goals)
