@@ -78,6 +78,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         out=args.out,
         settings=_metric_settings(args),
         imports=args.imports,
+        checkpoints=args.checkpoints,
         load_options=_load_options(args),
     )
     print(write_accuracy_tables(run), end="")
@@ -245,7 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run",
         help="fit (on train) and score models on a split; write DIR/run.json and tables",
-        description="Fits models whose fit does work on the train split of SOURCE, scores them "
+        description="Fits the models that learn by fitting (the baselines) on the train split of "
+        "SOURCE (torch models use their checkpoints), scores them "
         "on --split (default val) at K=1 and K=6, writes DIR/run.json after each model (a "
         "re-run into DIR skips models already there), then DIR/accuracy.md and accuracy.tex, "
         "and prints the Markdown table. Exit status 1 if a model failed (see run.json errors).",
@@ -268,6 +270,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="MODULE",
         help="import a module that registers models; repeatable",
+    )
+    run.add_argument(
+        "--checkpoints",
+        type=Path,
+        metavar="DIR",
+        help="a folder of MODEL.pt from `mpbench train`, used instead of the shipped weights",
     )
     _add_eval_options(run)
     run.set_defaults(func=cmd_run)

@@ -303,11 +303,14 @@ def run_accuracy(
     imports: Sequence[str] = (),
     load_options=None,
     batch: int = BATCH,
+    checkpoints: Path | None = None,
 ) -> RunFile:
     """Fit (on train) and score models on `split` of `data`; records in `out/run.json`.
 
     patterns: wildcard patterns on model names or `package.name` (None: every registered
     model, `--all`). settings: `mpbench.metrics.MetricSettings` (None: the official ones).
+    checkpoints: a folder of `<model>.pt` (from `mpbench train`) used instead of the shipped
+    weights for the models it has; its file is noted in the run header.
     """
     from mpbench.maps.provider import open_maps
     from mpbench.registry import create_model, import_models
@@ -327,7 +330,14 @@ def run_accuracy(
             continue
         meta = _model_meta(name)
         try:
-            model = create_model(name)
+            ckpt = Path(checkpoints) / f"{name}.pt" if checkpoints else None
+            if ckpt is not None and ckpt.is_file():
+                model = create_model(name, checkpoint=ckpt)
+                note = f"{name}: weights from {ckpt}"
+                if note not in run.header.notes:
+                    run.header.notes.append(note)
+            else:
+                model = create_model(name)
         except Exception as e:
             _fail(run, RunError(name, None, f"cannot create it: {type(e).__name__}: {e}"))
             continue

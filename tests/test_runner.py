@@ -189,3 +189,24 @@ def test_no_evaluable_scene(opts, monkeypatch):
     monkeypatch.setattr(sources, "load_source", no_future)
     with pytest.raises(MpbenchError, match=r"no scene with 20 observed.*fewer than 30 future"):
         load_eval_set(DATA, "val", opts)
+
+
+def test_checkpoint_folder_overrides_shipped_weights(tmp_path, opts):
+    """`checkpoints=DIR` loads DIR/<model>.pt and notes it; models it lacks use their own."""
+    import torch
+
+    from mpbench.registry import create_model
+
+    torch.set_num_threads(1)
+    model = create_model("set_transformer", pretrained=False, seed=7)
+    model.save_checkpoint(tmp_path / "ckpt" / "set_transformer.pt", {})
+    run = run_accuracy(
+        ["set_transformer", "constant_velocity"],
+        data=DATA,
+        out=tmp_path / "r",
+        load_options=opts,
+        checkpoints=tmp_path / "ckpt",
+    )
+    assert not run.errors
+    assert any("set_transformer: weights from" in n for n in run.header.notes)
+    assert not any(n.startswith("constant_velocity: weights") for n in run.header.notes)
