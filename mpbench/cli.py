@@ -15,6 +15,17 @@ from mpbench import __version__
 from mpbench.errors import MpbenchError
 
 
+def _add_import_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import a module that registers models; repeatable",
+    )
+
+
 def _add_load_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--split", default="all", help="train, val, test (80/10/10 by id hash) or all")
     p.add_argument("--strict", action="store_true", help="stop at the first bad file")
@@ -263,14 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--data", default="synthetic", metavar="SOURCE", help="data source (default: synthetic)"
     )
-    run.add_argument(
-        "--import",
-        dest="imports",
-        action="append",
-        default=[],
-        metavar="MODULE",
-        help="import a module that registers models; repeatable",
-    )
+    _add_import_option(run)
     run.add_argument(
         "--checkpoints",
         type=Path,
@@ -296,14 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     lst = sub.add_parser("list", help="the registered models")
     lst.add_argument("pattern", nargs="?", default="*", metavar="PATTERN", help="wildcard")
     lst.add_argument("--family", help="ours, baseline or user")
-    lst.add_argument(
-        "--import",
-        dest="imports",
-        action="append",
-        default=[],
-        metavar="MODULE",
-        help="import a module that registers models; repeatable",
-    )
+    _add_import_option(lst)
     lst.set_defaults(func=cmd_list)
 
     table = sub.add_parser("table", help="render a table from a run file's records")
@@ -344,14 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="M",
         help="run each process's share of a batch in M pieces, gradients accumulated (default 1)",
     )
-    tr.add_argument(
-        "--import",
-        dest="imports",
-        action="append",
-        default=[],
-        metavar="MODULE",
-        help="import a module that registers models; repeatable",
-    )
+    _add_import_option(tr)
     tr.add_argument("--strict", action="store_true", help="stop at the first bad file")
     tr.add_argument("--no-cache", action="store_true", help="parse again; neither read nor write")
     tr.add_argument("--cache-dir", type=Path, help="cache folder (as for data info)")
