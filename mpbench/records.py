@@ -10,7 +10,9 @@
             scenes evaluated and excluded, notes},
  "sessions": [{started, command, git sha, dirty}, ...],   # one per `mpbench run` into DIR
  "models": {name: {family, input_kind, modes, needs_map, qualname, predictions?}},
- "records": [{model, metric, value, k, split, n, kind, min_criterion}, ...],
+ "records": [{model, metric, value, k, split, n, kind, min_criterion,
+              n_agents?, counter?, runtime?, threads?, batch?}, ...],
+ "details": {kind: {model: {...}}},   # structured results behind the records (op lists, parity)
  "errors": [{model, scene_id, message}, ...]}
 ```
 
@@ -18,7 +20,11 @@ A record is one number: `value` of `metric` for `model` at `k` modes on `n` scen
 (`value` is null in the file where the metric is undefined, NaN in Python; `k` is null for
 metrics that have none, such as the timings `fit_s` and `predict_s`). `min_criterion` names how
 the best of k > 1 modes was chosen ("fde" is the official Argoverse rule) on the metrics where
-that applies. `kind` is "accuracy" (scenes through a model); later suites add "cost".
+that applies. `kind` names the suite: "accuracy" (scenes through a model), "complexity"
+(parameters and MAC counts of one scene of `n_agents` agents, by `counter`) or "latency" (timings
+of one call on `runtime` with `threads` threads and `batch` scenes). The cost fields are absent
+from accuracy records in the file. `details` keeps what is not one number: which ops a counter
+had no rule for, ONNX parity, the machine's GEMM peak.
 
 The whole file is rewritten atomically (`mpbench.atomic`) after each model, so a run killed midway
 keeps every model that finished; re-running into the same DIR skips models already recorded.
@@ -42,7 +48,9 @@ from mpbench.errors import MpbenchError
 
 SCHEMA_VERSION = 1
 RUN_FILE = "run.json"
-KINDS = ("accuracy", "cost")
+KINDS = ("accuracy", "complexity", "latency")
+#: Record fields of the cost suites, written only where set.
+COST_FIELDS = ("n_agents", "counter", "runtime", "threads", "batch")
 #: Header fields that say what a run measured: a DIR never mixes runs that differ in one of them.
 IDENTITY = ("data", "split", "content_hash", "map", "settings")
 
@@ -142,10 +150,18 @@ class Record:
     n: int  #: scenes the value is over
     kind: str = "accuracy"
     min_criterion: str | None = None  #: how the best of k > 1 modes was chosen, where it applies
+    n_agents: int | None = None  #: agents in the profiled scene (cost suites)
+    counter: str | None = None  #: the MAC counter ("fvcore", "torch", "thop", "analytic", ...)
+    runtime: str | None = None  #: what ran the call ("torch-eager", "onnxruntime", "predict")
+    threads: int | None = None  #: intra-op threads the call was allowed
+    batch: int | None = None  #: scenes per call
 
     def to_json(self) -> dict:
         d = asdict(self)
         d["value"] = None if math.isnan(self.value) else float(self.value)
+        for f in COST_FIELDS:
+            if d[f] is None:
+                del d[f]
         return d
 
     @classmethod
@@ -160,6 +176,7 @@ class Record:
             n=int(d["n"]),
             kind=d.get("kind", "accuracy"),
             min_criterion=d.get("min_criterion"),
+            **{f: d.get(f) for f in COST_FIELDS},
         )
 
 
@@ -170,10 +187,12 @@ class RunError:
     model: str
     scene_id: str | None
     message: str
+    kind: str = "accuracy"  #: the suite it failed in
 
     def __str__(self) -> str:
         where = f" on scene {self.scene_id}" if self.scene_id else ""
-        return f"{self.model} failed{where}: {self.message}"
+        suite = "" if self.kind == "accuracy" else f" ({self.kind})"
+        return f"{self.model} failed{suite}{where}: {self.message}"
 
 
 class RunFile:
@@ -187,6 +206,7 @@ class RunFile:
         errors: list[RunError] | None = None,
         models: dict[str, dict] | None = None,
         sessions: list[dict] | None = None,
+        details: dict[str, dict] | None = None,
     ):
         self.path = Path(path)
         self.header = header
@@ -194,6 +214,7 @@ class RunFile:
         self.errors = list(errors or [])
         self.models = dict(models or {})
         self.sessions = list(sessions or [])
+        self.details = dict(details or {})
 
     # --- opening -------------------------------------------------------------------------
     @classmethod
@@ -222,6 +243,7 @@ class RunFile:
                 [RunError(**e) for e in d.get("errors", [])],
                 d.get("models", {}),
                 d.get("sessions", []),
+                d.get("details", {}),
             )
         except (KeyError, TypeError, ValueError) as e:
             raise MpbenchError(f"{path}: malformed run file ({type(e).__name__}: {e})") from None
@@ -271,14 +293,18 @@ class RunFile:
         records: list[Record],
         model_meta: dict[str, dict] | None = None,
         errors: list[RunError] = (),
+        details: dict[str, dict] | None = None,
     ) -> None:
-        """Add one model's records (and its metadata), replacing earlier errors of the models
-        they are for, and rewrite the file atomically."""
+        """Add one model's records (its metadata, and `details` as {kind: {key: value}}),
+        replacing earlier errors of the models they are for; rewrite the file atomically."""
         names = {r.model for r in records} | {e.model for e in errors} | set(model_meta or {})
-        self.errors = [e for e in self.errors if e.model not in names]
+        kinds = {r.kind for r in records} | {e.kind for e in errors} or {"accuracy"}
+        self.errors = [e for e in self.errors if e.model not in names or e.kind not in kinds]
         self.records.extend(records)
         self.errors.extend(errors)
         self.models.update(model_meta or {})
+        for kind, entries in (details or {}).items():
+            self.details.setdefault(kind, {}).update(entries)
         self.save()
 
     def note_threads(self) -> None:
@@ -304,5 +330,6 @@ class RunFile:
             "sessions": self.sessions,
             "models": self.models,
             "records": [r.to_json() for r in self.records],
+            "details": self.details,
             "errors": [asdict(e) for e in self.errors],
         }

@@ -41,6 +41,7 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -176,7 +177,7 @@ def resolve_models(patterns: Sequence[str] | None) -> list[str]:
     return out
 
 
-def _model_meta(name: str) -> dict:
+def model_meta(name: str) -> dict:
     from mpbench.registry import model_info
 
     i = model_info(name)
@@ -293,6 +294,88 @@ def metric_settings(settings):
     return settings if settings is not None else MetricSettings()
 
 
+@dataclass
+class RunContext:
+    """An open run: its file, the evaluated scenes and maps, and what every suite shares (the
+    train split, loaded once and only if a model fits; the checkpoints folder)."""
+
+    run: RunFile
+    ev: EvalSet
+    settings: Any  #: mpbench.metrics.MetricSettings
+    maps: Any
+    scene_maps: list | None
+    load_options: Any = None
+    checkpoints: Path | None = None
+    _train: list[Scene] | None = None
+
+    def train(self) -> list[Scene]:
+        """The evaluable train scenes (loaded on first use), noted in the run header."""
+        if self._train is None:
+            tr = load_eval_set(self.ev.data, "train", self.load_options)
+            self.run.header.train_content_hash = tr.content_hash
+            note = f"fitted on {len(tr.scenes)} train scenes" + (f"; {tr.note}" if tr.note else "")
+            if note not in self.run.header.notes:
+                self.run.header.notes.append(note)
+            self._train = tr.scenes
+        return self._train
+
+    def create(self, name: str):
+        """Model `name` with the weights of `checkpoints/<name>.pt` if there is one (noted in
+        the header), else the shipped ones."""
+        from mpbench.registry import create_model
+
+        ckpt = Path(self.checkpoints) / f"{name}.pt" if self.checkpoints else None
+        if ckpt is None or not ckpt.is_file():
+            return create_model(name)
+        model = create_model(name, checkpoint=ckpt)
+        note = f"{name}: weights from {ckpt}"
+        if note not in self.run.header.notes:
+            self.run.header.notes.append(note)
+        return model
+
+    def fit(self, model, name: str, kind: str = "accuracy") -> Record | None:
+        """Fit `model` on the train split if it learns: the `fit_s` record (None if it has no
+        `fit`); raises RunError-worthy exceptions as MpbenchError."""
+        if not hasattr(model, "fit"):
+            return None
+        split = self.ev.split
+        if split in ("train", "all"):
+            raise MpbenchError(
+                f"it fits on the train split, which --split {split} includes: use val/test"
+            )
+        train = self.train()
+        t0 = time.perf_counter()
+        try:
+            model.fit(train, self.maps)
+        except Exception as e:
+            raise MpbenchError(f"fit failed: {type(e).__name__}: {e}") from None
+        return Record(name, "fit_s", time.perf_counter() - t0, None, "train", len(train), kind)
+
+    def fail(self, error: RunError) -> None:
+        say(str(error))
+        self.run.add_error(error)
+
+
+def open_run(
+    data: str = DEFAULT_DATA,
+    split: str = "val",
+    map_spec: str = "auto",
+    out: Path = DEFAULT_OUT,
+    settings=None,
+    load_options=None,
+    checkpoints: Path | None = None,
+) -> RunContext:
+    """Load the evaluated split and its maps and open (or resume) `out/run.json`."""
+    from mpbench.maps.provider import open_maps
+
+    ev = load_eval_set(data, split, load_options)
+    maps = open_maps(map_spec)
+    scene_maps = maps_of(ev.scenes, maps)
+    settings = metric_settings(settings)
+    run = RunFile.open(Path(out), run_header(ev, map_spec, settings, scene_maps))
+    return RunContext(run, ev, settings, maps, scene_maps, load_options, checkpoints)
+
+
 def run_accuracy(
     patterns: Sequence[str] | None = None,
     data: str = DEFAULT_DATA,
@@ -312,76 +395,43 @@ def run_accuracy(
     checkpoints: a folder of `<model>.pt` (from `mpbench train`) used instead of the shipped
     weights for the models it has; its file is noted in the run header.
     """
-    from mpbench.maps.provider import open_maps
-    from mpbench.registry import create_model, import_models
+    from mpbench.registry import import_models
 
-    settings = metric_settings(settings)
     import_models(list(imports))
     names = resolve_models(patterns)
-    ev = load_eval_set(data, split, load_options)
-    maps = open_maps(map_spec)
-    scene_maps = maps_of(ev.scenes, maps)
-    run = RunFile.open(Path(out), run_header(ev, map_spec, settings, scene_maps))
-    train: list[Scene] | None = None
+    ctx = open_run(data, split, map_spec, out, settings, load_options, checkpoints)
+    accuracy_suite(ctx, names, batch)
+    return ctx.run
 
+
+def accuracy_suite(ctx: RunContext, names: Sequence[str], batch: int = BATCH) -> None:
+    """Score each of `names` not yet in the run: the "accuracy" records."""
+    run, ev = ctx.run, ctx.ev
     for name in names:
         if run.done(name):
             say(f"{name}: already in {run.path}, skipped")
             continue
-        meta = _model_meta(name)
+        meta = model_meta(name)
         try:
-            ckpt = Path(checkpoints) / f"{name}.pt" if checkpoints else None
-            if ckpt is not None and ckpt.is_file():
-                model = create_model(name, checkpoint=ckpt)
-                note = f"{name}: weights from {ckpt}"
-                if note not in run.header.notes:
-                    run.header.notes.append(note)
-            else:
-                model = create_model(name)
+            model = ctx.create(name)
         except Exception as e:
-            _fail(run, RunError(name, None, f"cannot create it: {type(e).__name__}: {e}"))
-            continue
-        records = []
-        if hasattr(model, "fit"):
-            if split in ("train", "all"):
-                msg = f"it fits on the train split, which --split {split} includes: use val/test"
-                _fail(run, RunError(name, None, msg))
-                continue
-            if train is None:
-                train = _load_train(run, data, load_options)
-            try:
-                t0 = time.perf_counter()
-                model.fit(train, maps)
-                fit_s = time.perf_counter() - t0
-            except Exception as e:
-                _fail(run, RunError(name, None, f"fit failed: {type(e).__name__}: {e}"))
-                continue
-            records.append(Record(name, "fit_s", fit_s, None, "train", len(train)))
-        pred, err, predict_s = predict_all(model, name, ev.scenes, maps, batch, meta["modes"])
-        if err is not None:
-            _fail(run, err)
+            ctx.fail(RunError(name, None, f"cannot create it: {type(e).__name__}: {e}"))
             continue
         try:
-            records += score_records(name, pred, ev, settings, scene_maps)
-        except ValueError as e:
-            _fail(run, RunError(name, None, f"cannot be scored: {e}"))
+            fit = ctx.fit(model, name)
+        except MpbenchError as e:
+            ctx.fail(RunError(name, None, str(e)))
             continue
-        records.append(Record(name, "predict_s", predict_s, None, split, len(ev.scenes)))
+        records = [fit] if fit is not None else []
+        pred, err, predict_s = predict_all(model, name, ev.scenes, ctx.maps, batch, meta["modes"])
+        if err is not None:
+            ctx.fail(err)
+            continue
+        try:
+            records += score_records(name, pred, ev, ctx.settings, ctx.scene_maps)
+        except ValueError as e:
+            ctx.fail(RunError(name, None, f"cannot be scored: {e}"))
+            continue
+        records.append(Record(name, "predict_s", predict_s, None, ev.split, len(ev.scenes)))
         run.note_threads()
         run.add(records, {name: meta})
-    return run
-
-
-def _fail(run: RunFile, error: RunError) -> None:
-    say(str(error))
-    run.add_error(error)
-
-
-def _load_train(run: RunFile, data: str, load_options) -> list[Scene]:
-    """The evaluable train scenes, noted in the run header."""
-    tr = load_eval_set(data, "train", load_options)
-    run.header.train_content_hash = tr.content_hash
-    note = f"fitted on {len(tr.scenes)} train scenes" + (f"; {tr.note}" if tr.note else "")
-    if note not in run.header.notes:
-        run.header.notes.append(note)
-    return tr.scenes

@@ -74,7 +74,7 @@ def test_errors_replaced_when_a_model_is_retried(tmp_path):
     ]
     run.add([rec("a")])
     assert RunFile.load(tmp_path).errors == [RunError("b", None, "bad")]
-    assert run.done("a") and not run.done("b") and not run.done("a", "cost")
+    assert run.done("a") and not run.done("b") and not run.done("a", "latency")
 
 
 @pytest.mark.parametrize("field", ["data", "split", "content_hash", "map", "settings"])

@@ -190,8 +190,10 @@ def caption(run: RunFile | None, records: list[Record]) -> str:
     )
 
 
-def _errors(run: RunFile | None) -> list[str]:
-    return [f"not scored: {e}" for e in (run.errors if run is not None else [])]
+def run_errors(run: RunFile | None, kind: str = "accuracy", prefix: str = "not scored") -> list[str]:
+    """The run's failures in suite `kind`, as table notes."""
+    errors = run.errors if run is not None else []
+    return [f"{prefix}: {e}" for e in errors if e.kind == kind]
 
 
 # --- formats --------------------------------------------------------------------------------
@@ -326,7 +328,7 @@ def accuracy_table(run: RunFile | Sequence[Record], fmt: str = "md", reported: b
     report = reported_rows() if reported else []
     if fmt == "csv":
         return _csv(rows, report, file, records)
-    cap, crit, notes = caption(file, records), _criterion(file, records), _errors(file)
+    cap, crit, notes = caption(file, records), _criterion(file, records), run_errors(file)
     return (_md if fmt == "md" else _tex)(rows, report, cap, crit, notes)
 
 
