@@ -20,6 +20,8 @@ PACKAGES = (
     "pandas",
     "pyarrow",
     "torch",
+    "onnx",
+    "onnxscript",
     "onnxruntime",
     "fvcore",
     "thop",

@@ -138,13 +138,17 @@ def maps_of(scenes: list[Scene], maps) -> list | None:
     return out if any(m is not None for m in out) else None
 
 
-def run_header(ev: EvalSet, map_spec: str, settings, scene_maps: list | None) -> RunHeader:
+def run_header(
+    ev: EvalSet, map_spec: str, settings, scene_maps: list | None, extra: dict | None = None
+) -> RunHeader:
+    """The header of a run; `extra` joins the metric settings as identity (e.g. the cost
+    suites' quick mode, so quick and full timings never share a run)."""
     return RunHeader.new(
         data=ev.data,
         split=ev.split,
         content_hash=ev.content_hash,
         map=map_spec,
-        settings=asdict(settings),
+        settings={**asdict(settings), **(extra or {})},
         n_scenes=len(ev.scenes),
         n_excluded=sum(ev.excluded.values()),
         n_with_map=0 if scene_maps is None else sum(m is not None for m in scene_maps),
@@ -364,6 +368,7 @@ def open_run(
     settings=None,
     load_options=None,
     checkpoints: Path | None = None,
+    extra_settings: dict | None = None,
 ) -> RunContext:
     """Load the evaluated split and its maps and open (or resume) `out/run.json`."""
     from mpbench.maps.provider import open_maps
@@ -372,7 +377,7 @@ def open_run(
     maps = open_maps(map_spec)
     scene_maps = maps_of(ev.scenes, maps)
     settings = metric_settings(settings)
-    run = RunFile.open(Path(out), run_header(ev, map_spec, settings, scene_maps))
+    run = RunFile.open(Path(out), run_header(ev, map_spec, settings, scene_maps, extra_settings))
     return RunContext(run, ev, settings, maps, scene_maps, load_options, checkpoints)
 
 

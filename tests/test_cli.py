@@ -204,7 +204,7 @@ SYN = "synthetic:scenes=40,seed=2"
 
 def test_run_writes_records_and_tables(capsys, tmp_path):
     argv = ["run", "--model", "constant_velocity", "--data", SYN, "--out", str(tmp_path / "r")]
-    argv += ["--cache-dir", str(tmp_path / "c")]
+    argv += ["--cache-dir", str(tmp_path / "c"), "--suite", "accuracy"]
     code, out, err = run(capsys, *argv)
     assert code == 0, err
     assert "| constant_velocity | Traj." in out and f"Accuracy on {SYN}, split val" in out

@@ -24,7 +24,7 @@ from mpbench.errors import MpbenchError
 from mpbench.records import Record, RunFile
 
 FORMATS = ("md", "tex", "csv")
-TABLE_KINDS = ("accuracy",)
+TABLE_KINDS = ("accuracy", "efficiency", "latency", "latency-terms")
 OFFICIAL_CRITERION = "fde"
 MISSING = {"md": "—", "tex": "--", "csv": ""}
 
@@ -190,10 +190,12 @@ def caption(run: RunFile | None, records: list[Record]) -> str:
     )
 
 
-def run_errors(run: RunFile | None, kind: str = "accuracy", prefix: str = "not scored") -> list[str]:
-    """The run's failures in suite `kind`, as table notes."""
+def run_errors(
+    run: RunFile | None, kinds: tuple[str, ...] = ("accuracy",), prefix: str = "not scored"
+) -> list[str]:
+    """The run's failures in the suites `kinds`, as table notes."""
     errors = run.errors if run is not None else []
-    return [f"{prefix}: {e}" for e in errors if e.kind == kind]
+    return [f"{prefix}: {e}" for e in errors if e.kind in kinds]
 
 
 # --- formats --------------------------------------------------------------------------------
@@ -336,7 +338,20 @@ def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool =
     """`mpbench table RUN.json`: a table of a run file's records."""
     if kind not in TABLE_KINDS:
         raise MpbenchError(f"--kind {kind!r}: choose one of {', '.join(TABLE_KINDS)}")
-    return accuracy_table(RunFile.load(path), fmt, reported)
+    if fmt not in FORMATS:
+        raise MpbenchError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
+    run = RunFile.load(path)
+    if kind == "accuracy":
+        return accuracy_table(run, fmt, reported)
+    from mpbench.report import cost_tables
+    from mpbench.report.layout import render_table
+
+    build = {
+        "efficiency": lambda: cost_tables.efficiency_table(run, reported),
+        "latency": lambda: cost_tables.latency_table(run),
+        "latency-terms": lambda: cost_tables.latency_terms_table(run),
+    }
+    return render_table(build[kind](), fmt)
 
 
 def write_accuracy_tables(run: RunFile) -> str:

@@ -1,18 +1,25 @@
-"""The `mpbench` command line: argument parsing only; each command calls one function.
-
-Commands that need no model (`--help`, `data info`) must not import torch: imports of heavy
-modules live inside the command functions.
-"""
+"""The argument parser of `mpbench`: options and help texts only; `mpbench.cli.commands`
+does the work."""
 
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 from pathlib import Path
 
 from mpbench import __version__
-from mpbench.errors import MpbenchError
+from mpbench.cli.commands import (
+    cmd_data_export,
+    cmd_data_info,
+    cmd_goals,
+    cmd_list,
+    cmd_profile,
+    cmd_run,
+    cmd_score,
+    cmd_table,
+    cmd_train,
+)
+from mpbench.report.tables import TABLE_KINDS
+from mpbench.suites import SUITES
 
 
 def _add_import_option(p: argparse.ArgumentParser) -> None:
@@ -39,143 +46,6 @@ def _add_load_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, help="parser processes (default: all cores)")
 
 
-def _load_options(args: argparse.Namespace):
-    from mpbench.data.bulk import LoadOptions
-
-    if args.workers is not None and args.workers < 1:
-        raise MpbenchError(f"--workers {args.workers}: must be at least 1")
-    return LoadOptions(
-        strict=args.strict,
-        cache=not args.no_cache,
-        cache_dir=args.cache_dir,
-        workers=args.workers,
-    )
-
-
-def cmd_data_info(args: argparse.Namespace) -> int:
-    from mpbench.data.info import data_info
-
-    print(data_info(args.source, args.split, _load_options(args), args.map, args.against))
-    return 0
-
-
-def cmd_data_export(args: argparse.Namespace) -> int:
-    from mpbench.data.synthetic.export import export_av1
-
-    print(export_av1(args.source, args.split, _load_options(args), args.out))
-    return 0
-
-
-def _metric_settings(args: argparse.Namespace):
-    from mpbench.metrics import MetricSettings
-
-    try:
-        return MetricSettings(
-            miss_threshold_m=args.miss_threshold, min_criterion=args.min_criterion
-        )
-    except ValueError as e:
-        raise MpbenchError(f"--miss-threshold / --min-criterion: {e}") from None
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    from mpbench.report.tables import write_accuracy_tables
-    from mpbench.runner import run_accuracy
-
-    run = run_accuracy(
-        None if args.all else args.model,
-        data=args.data,
-        map_spec=args.map,
-        split=args.split,
-        out=args.out,
-        settings=_metric_settings(args),
-        imports=args.imports,
-        checkpoints=args.checkpoints,
-        load_options=_load_options(args),
-    )
-    print(write_accuracy_tables(run), end="")
-    return 1 if run.errors else 0
-
-
-def cmd_score(args: argparse.Namespace) -> int:
-    from mpbench.predictions import score_predictions
-    from mpbench.report.tables import write_accuracy_tables
-
-    run = score_predictions(
-        args.data,
-        args.pred,
-        split=args.split,
-        map_spec=args.map,
-        out=args.out,
-        settings=_metric_settings(args),
-        name=args.name,
-        load_options=_load_options(args),
-    )
-    print(write_accuracy_tables(run), end="")
-    return 0
-
-
-def cmd_list(args: argparse.Namespace) -> int:
-    from mpbench.registry import import_models
-    from mpbench.report.tables import models_table
-
-    import_models(args.imports)
-    print(models_table(args.pattern, args.family), end="")
-    return 0
-
-
-def cmd_table(args: argparse.Namespace) -> int:
-    from mpbench.report.tables import render
-
-    print(render(args.run, args.kind, args.format, args.reported), end="")
-    return 0
-
-
-def cmd_train(args: argparse.Namespace) -> int:
-    from mpbench.train import TrainSettings, train
-
-    settings = TrainSettings(
-        epochs=args.epochs,
-        batch=args.batch,
-        lr=args.lr,
-        seed=args.seed,
-        max_scenes=args.max_scenes,
-        max_val_scenes=args.max_val_scenes,
-        num_threads=args.threads,
-        micro_batches=args.micro_batches,
-        augment=not args.no_augment,
-    )
-    info = train(
-        args.model,
-        data=args.data,
-        map_spec=args.map,
-        out=args.out,
-        settings=settings,
-        imports=args.imports,
-        load_options=_load_options(args),
-    )
-    if os.environ.get("RANK", "0") == "0":  # under torchrun, process 0 speaks
-        val = info["val"]
-        print(
-            f"{info['out']}: epoch {info['epoch']} of {len(info['history'])}, val "
-            f"{val['select']} {val['value']:.4f} ({info['seconds']:.1f} s)"
-        )
-    return 0
-
-
-def cmd_goals(args: argparse.Namespace) -> int:
-    from mpbench.goal_report import run_goals
-    from mpbench.goals import GoalSettings
-
-    given = {"n_goals": args.n_goals, "forgetting": args.forgetting, "accel_mps2": args.accel}
-    try:
-        settings = GoalSettings(**{k: v for k, v in given.items() if v is not None})
-    except ValueError as e:
-        raise MpbenchError(f"--n-goals / --forgetting / --accel: {e}") from None
-    out = run_goals(args.source, args.map, args.split, args.png, settings, _load_options(args))
-    print(out, end="")
-    return 0
-
-
 _MAP_HELP = (
     "maps: auto (each scene's own map; default), none, osm:DIR, av1:DIR or av2:PATH, several "
     "joined by + (the first that covers a scene serves it)"
@@ -188,10 +58,9 @@ def _add_eval_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out",
         type=Path,
-        default=Path("runs/latest"),
         metavar="DIR",
-        help="folder for run.json, accuracy.md and accuracy.tex (default: runs/latest); "
-        "models already recorded there are skipped",
+        help="folder for run.json and its tables (default: runs/latest; runs/quick with "
+        "--quick); models already recorded there are skipped",
     )
     p.add_argument(
         "--min-criterion",
@@ -256,12 +125,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser(
         "run",
-        help="fit (on train) and score models on a split; write DIR/run.json and tables",
-        description="Fits the models that learn by fitting (the baselines) on the train split of "
-        "SOURCE (torch models use their checkpoints), scores them "
-        "on --split (default val) at K=1 and K=6, writes DIR/run.json after each model (a "
-        "re-run into DIR skips models already there), then DIR/accuracy.md and accuracy.tex, "
-        "and prints the Markdown table. Exit status 1 if a model failed (see run.json errors).",
+        help="the suites accuracy, complexity and latency; write DIR/run.json, tables and plots",
+        description="accuracy: fits the models that learn by fitting (the baselines) on the "
+        "train split of SOURCE (torch models use their checkpoints) and scores them on --split "
+        "(default val) at K=1 and K=6. complexity: parameters and MACs/FLOPs of one scene of N "
+        "agents from fvcore, torch's FlopCounterMode, thop and an analytic count, with coverage. "
+        "latency: CPU time per scene against N for torch eager, ONNX Runtime and predict, with "
+        "fits and the machine's compute floor. Writes DIR/run.json after each model (a re-run "
+        "into DIR skips what is there), then accuracy, efficiency and latency tables (.md, "
+        ".tex), latency.png, pareto.png and paper-check.md, and prints the Markdown tables. "
+        "Exit status 1 if a model failed (see run.json errors).",
     )
     which = run.add_mutually_exclusive_group(required=True)
     which.add_argument("--all", action="store_true", help="every registered model")
@@ -281,8 +154,34 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="a folder of MODEL.pt from `mpbench train`, used instead of the shipped weights",
     )
+    run.add_argument(
+        "--suite",
+        nargs="+",
+        choices=SUITES,
+        default=list(SUITES),
+        help="the suites to run (default: all three)",
+    )
+    run.add_argument(
+        "--quick",
+        action="store_true",
+        help="CI-sized timing repetitions (numbers for checking the pipeline, not for quoting)",
+    )
     _add_eval_options(run)
     run.set_defaults(func=cmd_run)
+
+    prof = sub.add_parser(
+        "profile",
+        help="one model's MACs per module and per op at several agent counts, with coverage",
+        description="The breakdown behind the complexity suite: MACs per module and per op for "
+        "one scene of N agents, the totals of every counter (fvcore, FlopCounterMode, thop, "
+        "analytic; corrected and raw) with the ops each had no rule for.",
+    )
+    prof.add_argument("model", metavar="MODEL", help="a registered torch model")
+    prof.add_argument(
+        "--agents", type=int, nargs="+", default=[1, 8, 32], metavar="N", help="default 1 8 32"
+    )
+    _add_import_option(prof)
+    prof.set_defaults(func=cmd_profile)
 
     score = sub.add_parser(
         "score",
@@ -305,12 +204,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     table = sub.add_parser("table", help="render a table from a run file's records")
     table.add_argument("run", type=Path, metavar="RUN.json", help="a run file, or its folder")
-    table.add_argument("--kind", default="accuracy", help="the table: accuracy")
+    table.add_argument(
+        "--kind",
+        default="accuracy",
+        choices=TABLE_KINDS,
+        help="accuracy (default), efficiency, latency or latency-terms",
+    )
     table.add_argument("--format", default="md", help="md, tex or csv")
     table.add_argument(
         "--reported",
         action="store_true",
-        help="add the paper's published Table 1 rows, as a separate block marked reported",
+        help="add the paper's published rows (Table 1 or 2), as a separate block marked reported",
     )
     table.set_defaults(func=cmd_table)
     tr = sub.add_parser(
@@ -368,19 +272,3 @@ def build_parser() -> argparse.ArgumentParser:
     _add_load_options(goals)
     goals.set_defaults(split="val", func=cmd_goals)
     return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except MpbenchError as e:
-        print(f"mpbench: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("mpbench: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,26 @@
+"""The `mpbench` command line: `parser` reads the arguments, `commands` does one call each."""
+
+from __future__ import annotations
+
+import sys
+
+from mpbench.cli.parser import build_parser
+from mpbench.errors import MpbenchError
+
+__all__ = ["build_parser", "main"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except MpbenchError as e:
+        print(f"mpbench: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mpbench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,167 @@
+"""The commands of `mpbench`: each turns parsed arguments into one call of the package.
+
+Commands that need no model (`--help`, `data info`) must not import torch: imports of heavy
+modules live inside the command functions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from mpbench.errors import MpbenchError
+
+DEFAULT_OUT = Path("runs/latest")
+QUICK_OUT = Path("runs/quick")  #: quick timings never share a folder with full ones
+
+
+def _load_options(args: argparse.Namespace):
+    from mpbench.data.bulk import LoadOptions
+
+    if args.workers is not None and args.workers < 1:
+        raise MpbenchError(f"--workers {args.workers}: must be at least 1")
+    return LoadOptions(
+        strict=args.strict,
+        cache=not args.no_cache,
+        cache_dir=args.cache_dir,
+        workers=args.workers,
+    )
+
+
+def cmd_data_info(args: argparse.Namespace) -> int:
+    from mpbench.data.info import data_info
+
+    print(data_info(args.source, args.split, _load_options(args), args.map, args.against))
+    return 0
+
+
+def cmd_data_export(args: argparse.Namespace) -> int:
+    from mpbench.data.synthetic.export import export_av1
+
+    print(export_av1(args.source, args.split, _load_options(args), args.out))
+    return 0
+
+
+def _metric_settings(args: argparse.Namespace):
+    from mpbench.metrics import MetricSettings
+
+    try:
+        return MetricSettings(
+            miss_threshold_m=args.miss_threshold, min_criterion=args.min_criterion
+        )
+    except ValueError as e:
+        raise MpbenchError(f"--miss-threshold / --min-criterion: {e}") from None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from mpbench.report.outputs import write_outputs
+    from mpbench.suites import run_suites
+
+    out = args.out or (QUICK_OUT if args.quick else DEFAULT_OUT)
+    run = run_suites(
+        None if args.all else args.model,
+        suites=args.suite,
+        data=args.data,
+        map_spec=args.map,
+        split=args.split,
+        out=out,
+        settings=_metric_settings(args),
+        imports=args.imports,
+        checkpoints=args.checkpoints,
+        load_options=_load_options(args),
+        quick=args.quick,
+    )
+    print(write_outputs(run), end="")
+    return 1 if run.errors else 0
+
+
+def cmd_profile(args: argparse.Namespace) -> int:
+    from mpbench.profile.counting.table import profile_table
+    from mpbench.registry import import_models
+
+    import_models(args.imports)
+    if any(n < 1 for n in args.agents):
+        raise MpbenchError(f"--agents {args.agents}: agent counts must be at least 1")
+    print(profile_table(args.model, args.agents), end="")
+    return 0
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    from mpbench.predictions import score_predictions
+    from mpbench.report.tables import write_accuracy_tables
+
+    run = score_predictions(
+        args.data,
+        args.pred,
+        split=args.split,
+        map_spec=args.map,
+        out=args.out or DEFAULT_OUT,
+        settings=_metric_settings(args),
+        name=args.name,
+        load_options=_load_options(args),
+    )
+    print(write_accuracy_tables(run), end="")
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from mpbench.registry import import_models
+    from mpbench.report.tables import models_table
+
+    import_models(args.imports)
+    print(models_table(args.pattern, args.family), end="")
+    return 0
+
+
+def cmd_table(args: argparse.Namespace) -> int:
+    from mpbench.report.tables import render
+
+    print(render(args.run, args.kind, args.format, args.reported), end="")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from mpbench.train import TrainSettings, train
+
+    settings = TrainSettings(
+        epochs=args.epochs,
+        batch=args.batch,
+        lr=args.lr,
+        seed=args.seed,
+        max_scenes=args.max_scenes,
+        max_val_scenes=args.max_val_scenes,
+        num_threads=args.threads,
+        micro_batches=args.micro_batches,
+        augment=not args.no_augment,
+    )
+    info = train(
+        args.model,
+        data=args.data,
+        map_spec=args.map,
+        out=args.out,
+        settings=settings,
+        imports=args.imports,
+        load_options=_load_options(args),
+    )
+    if os.environ.get("RANK", "0") == "0":  # under torchrun, process 0 speaks
+        val = info["val"]
+        print(
+            f"{info['out']}: epoch {info['epoch']} of {len(info['history'])}, val "
+            f"{val['select']} {val['value']:.4f} ({info['seconds']:.1f} s)"
+        )
+    return 0
+
+
+def cmd_goals(args: argparse.Namespace) -> int:
+    from mpbench.goal_report import run_goals
+    from mpbench.goals import GoalSettings
+
+    given = {"n_goals": args.n_goals, "forgetting": args.forgetting, "accel_mps2": args.accel}
+    try:
+        settings = GoalSettings(**{k: v for k, v in given.items() if v is not None})
+    except ValueError as e:
+        raise MpbenchError(f"--n-goals / --forgetting / --accel: {e}") from None
+    out = run_goals(args.source, args.map, args.split, args.png, settings, _load_options(args))
+    print(out, end="")
+    return 0

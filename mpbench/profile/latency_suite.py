@@ -1,0 +1,231 @@
+"""The latency suite: CPU time of one scene of N agents per model and runtime, records of kind
+"latency".
+
+Runtimes (`runtime` field):
+- "torch-eager": `module(*example_inputs(N))` under `torch.inference_mode`, 1 thread and all
+  cores;
+- "onnxruntime": the same module exported with the dynamo exporter and a dynamic agent axis
+  (`mpbench.profile.onnx`), checked against torch at `PARITY_AGENTS` (none the export size;
+  `onnx_parity_max_abs` records, refused above `PARITY_TOLERANCE`), sessions of 1 thread and of
+  all cores;
+- "predict": the whole contract call `predict([scene])` on a synthetic scene of N agents, 1
+  thread: feature encoding (goal points included) for torch models, the whole model for numpy
+  ones.
+The systems of one thread setting are interleaved in one measurement (`time_interleaved`), so
+their ratios come from the same minutes of the machine. Per (runtime, threads, N): p50 / p90 /
+p99 / IQR / mean / min (ms) and the peak resident memory one call adds (MB). Per model and
+runtime: batched throughput (`throughput_sps`, scenes per second at `THROUGHPUT_BATCH` scenes of
+`TABLE_AGENTS` agents), the fit of p50 against N (c0 + c1 N + c2 N^2) and, for torch models,
+against FLOPs (overhead + FLOPs / rate), and per N the compute floor (FLOPs / this machine's
+single-thread GEMM peak, measured at the start of the suite) and the ratio of p50 to it.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+from mpbench.contract import TorchPredictor
+from mpbench.env import usable_cores
+from mpbench.errors import MpbenchError
+from mpbench.profile.settings import (
+    PARITY_AGENTS,
+    PARITY_TOLERANCE,
+    REFERENCE_COUNTER,
+    SCENE_SEED,
+    THROUGHPUT_BATCH,
+    CostSettings,
+)
+from mpbench.records import Record, RunError
+from mpbench.runner import RunContext, model_meta, say
+
+KIND = "latency"
+EAGER, ORT, PREDICT = "torch-eager", "onnxruntime", "predict"
+STATS = ("p50_ms", "p90_ms", "p99_ms", "iqr_ms", "mean_ms", "min_ms", "peak_mem_mb")
+
+
+class _Model:
+    """One model prepared for timing: its torch module and ONNX sessions, if it has them."""
+
+    def __init__(self, ctx: RunContext, name: str, workdir: Path):
+        import torch
+
+        from mpbench.profile.onnx import check_parity, export_onnx, ort_session
+
+        self.name, self.ctx = name, ctx
+        self.model = ctx.create(name)
+        ctx.fit(self.model, name, KIND)
+        self.torch = isinstance(self.model, TorchPredictor)
+        self.sessions: dict[int, Callable] = {}
+        self.parity = None
+        self.export = None
+        if not self.torch:
+            return
+        self.module = self.model.module.eval()
+        path = workdir / f"{name}.onnx"
+        self.export = export_onnx(self.model, path)
+        probe = ort_session(path, 1)
+        self.parity = check_parity(self.model, probe, PARITY_AGENTS)
+        worst = max(self.parity.max_abs.values())
+        if worst >= PARITY_TOLERANCE:
+            raise MpbenchError(
+                f"ONNX Runtime differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:g}): "
+                "not timed"
+            )
+        self.sessions = {t: ort_session(path, t) for t in {1, usable_cores()}}
+        self._no_grad = torch.inference_mode
+
+    def eager(self, inputs) -> Callable:
+        def call():
+            with self._no_grad():
+                return self.module(*inputs)
+
+        return call
+
+    def systems(self, n_agents: int, threads: int, scene) -> dict[str, Callable]:
+        out: dict[str, Callable] = {}
+        if self.torch:
+            inputs = self.model.example_inputs(n_agents)
+            out[EAGER] = self.eager(inputs)
+            session = self.sessions[threads]
+            out[ORT] = lambda: session(inputs)
+        if threads == 1:
+            maps = self.ctx.maps
+            out[PREDICT] = lambda: self.model.predict([scene], maps)
+        return out
+
+
+def _stat_records(name: str, runtime: str, threads: int, n: int, batch: int, stats) -> list:
+    common = dict(k=None, split="", n=1, kind=KIND, n_agents=n, runtime=runtime, threads=threads)
+    values = asdict(stats)
+    recs = [Record(name, f"latency_{s}", float(values[s]), batch=batch, **common) for s in STATS]
+    recs.append(Record(name, "latency_reps", float(values["reps"]), batch=batch, **common))
+    return recs
+
+
+def _fit_records(name: str, per_n: dict, flops: dict[int, float]) -> list:
+    """Fits of p50 against N and FLOPs, per (runtime, threads)."""
+    from mpbench.profile.fit import fit_flops, fit_quadratic
+
+    out = []
+    for (runtime, threads), by_n in per_n.items():
+        ns = sorted(by_n)
+        if len(ns) < 4:
+            continue
+        p50 = [by_n[n].p50_ms for n in ns]
+        common = dict(k=None, split="", n=len(ns), kind=KIND, runtime=runtime, threads=threads)
+        q = fit_quadratic(ns, p50)
+        out += [
+            Record(name, "fit_c0_ms", q.c0, **common),
+            Record(name, "fit_c1_ms_per_agent", q.c1, **common),
+            Record(name, "fit_c2_ms_per_agent2", q.c2, **common),
+            Record(name, "fit_r2", q.r2, **common),
+        ]
+        if flops and runtime != PREDICT:
+            f = fit_flops([flops[n] for n in ns], p50)
+            out += [
+                Record(name, "fit_overhead_ms", f.overhead_ms, **common),
+                Record(name, "fit_gflops_per_s", f.gflops_per_s, **common),
+                Record(name, "fit_flops_r2", f.r2, **common),
+            ]
+    return out
+
+
+def _floor_records(name: str, per_n: dict, flops: dict[int, float], peak) -> list:
+    from mpbench.profile.floor import floor_ms
+
+    out = []
+    for (runtime, threads), by_n in per_n.items():
+        for n, stats in by_n.items():
+            if n not in flops:
+                continue
+            floor = floor_ms(flops[n], peak)
+            common = dict(k=None, split="", n=1, kind=KIND, n_agents=n, threads=threads)
+            out.append(Record(name, "floor_ms", floor, runtime=runtime, **common))
+            ratio = stats.p50_ms / floor if floor > 0 else math.nan
+            out.append(Record(name, "floor_ratio", ratio, runtime=runtime, **common))
+    return out
+
+
+def _flops(model, sweep: Sequence[int]) -> dict[int, float]:
+    from mpbench.profile.counting import count_macs
+
+    return {n: 2.0 * count_macs(model, n, REFERENCE_COUNTER).macs for n in sweep}
+
+
+def _throughput(m: _Model, settings, timing) -> list:
+    """Scenes per second at THROUGHPUT_BATCH scenes of TABLE_AGENTS agents, per runtime."""
+    from mpbench.profile.inputs import batched
+    from mpbench.profile.timing import thread_limit, time_interleaved
+
+    out = []
+    inputs = batched(m.model.example_inputs(settings.table_agents), THROUGHPUT_BATCH)
+    for threads in sorted({1, usable_cores()}):
+        session = m.sessions[threads]
+        systems = {EAGER: m.eager(inputs), ORT: lambda s=session: s(inputs)}
+        with thread_limit(threads):
+            stats = time_interleaved(systems, timing)
+        for runtime, st in stats.items():
+            sps = THROUGHPUT_BATCH / (st.p50_ms / 1e3)
+            out.append(
+                Record(
+                    m.name, "throughput_sps", sps, None, "", THROUGHPUT_BATCH, KIND,
+                    n_agents=settings.table_agents, runtime=runtime, threads=threads,
+                    batch=THROUGHPUT_BATCH,
+                )
+            )  # fmt: skip
+    return out
+
+
+def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings) -> None:
+    """Time each of `names` not yet timed in the run."""
+    from mpbench.profile.floor import gemm_peak
+    from mpbench.profile.inputs import scenes_of
+    from mpbench.profile.timing import FULL, QUICK, thread_limit, time_interleaved
+
+    run = ctx.run
+    timing = QUICK if settings.quick else FULL
+    todo = [n for n in names if not run.done(n, KIND)]
+    for n in names:
+        if n not in todo:
+            say(f"{n}: latency already in {run.path}, skipped")
+    if not todo:
+        return
+    peak = gemm_peak(threads=1)
+    machine = {"gemm": asdict(peak), "timing": asdict(timing), "cores": usable_cores()}
+    sweep = settings.sweep()
+    scenes = {n: scenes_of(n, 1, SCENE_SEED)[0] for n in sweep}
+    workdir = Path(tempfile.mkdtemp(prefix="mpbench-onnx-"))
+    for name in todo:
+        say(f"{name}: timing at {len(sweep)} agent counts")
+        try:
+            m = _Model(ctx, name, workdir)
+            per_n: dict = {}
+            records = []
+            for n in sweep:
+                for threads in sorted({1, usable_cores()}):
+                    systems = m.systems(n, threads, scenes[n])
+                    if not systems:
+                        continue
+                    with thread_limit(threads):
+                        stats = time_interleaved(systems, timing)
+                    for runtime, st in stats.items():
+                        per_n.setdefault((runtime, threads), {})[n] = st
+                        records += _stat_records(name, runtime, threads, n, 1, st)
+            flops = _flops(m.model, sweep) if m.torch else {}
+            records += _fit_records(name, per_n, flops)
+            records += _floor_records(name, per_n, flops, peak)
+            if m.torch:
+                records += _throughput(m, settings, timing)
+        except Exception as e:
+            msg = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
+            ctx.fail(RunError(name, None, msg, KIND))
+            continue
+        details = {"machine": machine}
+        if m.torch:
+            details[name] = {"export": asdict(m.export), "parity": asdict(m.parity)}
+        run.note_threads()
+        run.add(records, {name: model_meta(name)}, details={KIND: details})

@@ -1,0 +1,53 @@
+"""The cost suites' defaults, in one place: which agent counts, which table column, how long.
+
+A "scene of N agents" is what `example_inputs(N)` gives a torch model (B = 1) and what
+`synthetic:agents=N` gives a model's `predict`. Figures in the efficiency table are at
+`TABLE_AGENTS` agents, the paper's Table 2 being per scene.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+#: The agent counts every cost suite sweeps.
+AGENT_COUNTS: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
+#: Agents per scene of the efficiency table's columns (and of the batched throughput).
+TABLE_AGENTS = 10
+#: Scenes per call of the batched-throughput measurement.
+THROUGHPUT_BATCH = 64
+#: Agent counts at which an ONNX export is checked against torch (none is the export size).
+PARITY_AGENTS: tuple[int, ...] = (1, 3, 37, 200)
+#: Agents of the scene an ONNX model is exported with (its agent axis stays dynamic).
+EXPORT_AGENTS = 16
+#: Largest |ONNX Runtime - torch| accepted, metres (and logits).
+PARITY_TOLERANCE = 1e-4
+#: Counters the complexity suite runs on torch models; "fvcore" is the reference.
+REFERENCE_COUNTER = "fvcore"
+#: Counters run at TABLE_AGENTS and a few agent counts only (raw library counts: their gaps).
+RAW_AGENT_COUNTS: tuple[int, ...] = (1, 10, 64, 512)
+#: Seed of the synthetic scenes the latency suite predicts on.
+SCENE_SEED = 7
+
+
+@dataclass(frozen=True)
+class CostSettings:
+    """What the complexity and latency suites measure; `quick()` is the CI-sized variant."""
+
+    agent_counts: tuple[int, ...] = AGENT_COUNTS
+    table_agents: int = TABLE_AGENTS
+    quick: bool = False
+
+    def identity(self) -> dict:
+        """What makes two cost runs comparable (a run folder never mixes two of these)."""
+        return {
+            "agent_counts": list(self.agent_counts),
+            "table_agents": self.table_agents,
+            "quick": self.quick,
+        }
+
+    def sweep(self) -> tuple[int, ...]:
+        """Every agent count measured: the sweep and the table's column."""
+        return tuple(sorted(set(self.agent_counts) | {self.table_agents}))
+
+    def raw_sweep(self) -> tuple[int, ...]:
+        return tuple(sorted(set(RAW_AGENT_COUNTS) | {self.table_agents}))

@@ -1,0 +1,203 @@
+"""Cost tables from run records: the efficiency table (like the paper's Table 2) and the latency
+tables (model x agent count, and the fitted terms).
+
+**Efficiency** (one scene of N = the run's table agent count): Params (M), ADE (K=1, m, from the
+accuracy suite), MACs (M) and GFLOPs (= 2 x MACs) by mpbench's corrected fvcore count, the GFLOPs
+the paper's method prints (0.5 x fvcore's default MACs), p50 latency for torch eager and ONNX
+Runtime on one thread, and how much of the MACs each library counter sees by default (fvcore,
+torch's FlopCounterMode, thop). The paper's published rows follow in their own block, marked
+*reported*.
+
+**Latency**: p50 ms per model and agent count, one block per runtime and thread count; and the
+terms: p50 = c0 + c1 N + c2 N^2, p50 = overhead + FLOPs / rate, the ratio of p50 to the compute
+floor (FLOPs / single-thread GEMM peak) and batched throughput.
+"""
+
+from __future__ import annotations
+
+import math
+
+from mpbench.records import Record, RunFile
+from mpbench.report.layout import Table
+from mpbench.report.tables import run_errors
+
+MISSING = "—"
+RAW = (("fvcore-raw", "fvcore"), ("torch-raw", "FlopCounterMode"), ("thop", "thop"))
+
+
+def pick(records: list[Record], model: str, metric: str, **fields) -> float | None:
+    """The last recorded value of `metric` for `model` whose fields match; None if absent or
+    NaN."""
+    for r in reversed(records):
+        if (
+            r.model == model
+            and r.metric == metric
+            and all(getattr(r, k) == v for k, v in fields.items())
+        ):
+            return None if math.isnan(r.value) else r.value
+    return None
+
+
+def fmt(value: float | None, spec: str) -> str:
+    return MISSING if value is None else format(value, spec)
+
+
+def table_agents(run: RunFile) -> int:
+    from mpbench.profile.settings import TABLE_AGENTS
+
+    return int(run.header.settings.get("cost", {}).get("table_agents", TABLE_AGENTS))
+
+
+def models_of(run: RunFile, *kinds: str) -> list[str]:
+    return list(dict.fromkeys(r.model for r in run.records if r.kind in kinds))
+
+
+def _pct(v: float | None) -> str:
+    return MISSING if v is None else f"{100 * v:.0f} %"
+
+
+def efficiency_table(run: RunFile, reported: bool = True) -> Table:
+    """The Table 2-like efficiency table; the paper's rows in their own block if `reported`."""
+    n = table_agents(run)
+    recs = run.records
+    headers = [
+        "Model",
+        "Input",
+        "Params (M)",
+        "ADE K=1 (m)",
+        f"MACs (M), N={n}",
+        f"GFLOPs, N={n}",
+        "GFLOPs by the paper's method",
+        "eager p50 (ms), 1 thread",
+        "ORT p50 (ms), 1 thread",
+        *(f"{label} sees" for _, label in RAW),
+    ]
+    rows, raw = [], []
+    for m in models_of(run, "complexity", "latency"):
+        params = pick(recs, m, "params", kind="complexity")
+        macs = pick(recs, m, "macs", counter="fvcore", n_agents=n)
+        values = [
+            None if params is None else params / 1e6,
+            pick(recs, m, "ADE", kind="accuracy", k=1),
+            None if macs is None else macs / 1e6,
+            None if macs is None else 2 * macs / 1e9,
+            pick(recs, m, "gflops_paper_method", counter="fvcore-raw", n_agents=n),
+            pick(recs, m, "latency_p50_ms", runtime="torch-eager", threads=1, n_agents=n),
+            pick(recs, m, "latency_p50_ms", runtime="onnxruntime", threads=1, n_agents=n),
+        ]
+        coverage = [pick(recs, m, "coverage", counter=c, n_agents=n) for c, _ in RAW]
+        input_kind = run.models.get(m, {}).get("input_kind") or MISSING
+        specs = (".4f", ".2f", ".3f", ".4f", ".4f", ".3f", ".3f")
+        cells = [fmt(v, s) for v, s in zip(values, specs, strict=True)]
+        rows.append([m, input_kind, *cells, *(_pct(c) for c in coverage)])
+        raw.append([m, input_kind, *("" if v is None else repr(v) for v in values + coverage)])
+    from mpbench.report.paper import EFFICIENCY_CITATION, REPORTED_EFFICIENCY
+
+    published = [
+        [r.model, MISSING, f"{r.params_m:g}", f"{r.ade:.2f}", MISSING, f"{r.gflops:g}"]
+        + [MISSING] * (len(headers) - 6)
+        for r in (REPORTED_EFFICIENCY if reported else ())
+    ]
+    caption = (
+        f"Efficiency, one scene of {n} agents (B = 1). MACs: mpbench's count (fvcore with "
+        "mpbench's op rules; torch's FlopCounterMode with the same rules and the analytic count "
+        "agree within 1 %); GFLOPs = 2 x MACs. 'By the paper's method': 0.5 x fvcore's default "
+        "MACs, as the paper's script printed. '... sees': the share of the MACs a library "
+        "counter finds by default. ADE from the accuracy suite of this run "
+        f"({run.header.data}, split {run.header.split}). Latency: median of one call."
+    )
+    return Table(
+        caption,
+        headers,
+        rows,
+        reported=published,
+        reported_label=f"{EFFICIENCY_CITATION}; Argoverse 1 test set, published figures, not "
+        "measured by mpbench (the paper gives FLOPs, as GFLOPs = 2 x GMACs of fvcore)",
+        notes=run_errors(run, ("complexity", "latency"), "not measured"),
+        raw=raw,
+    )
+
+
+def runtime_settings(run: RunFile, metric: str = "latency_p50_ms") -> list[tuple[str, int]]:
+    keys = {(r.runtime, r.threads) for r in run.records if r.metric == metric and r.runtime}
+    order = {"torch-eager": 0, "onnxruntime": 1, "predict": 2}
+    return sorted(keys, key=lambda k: (order.get(k[0], 9), k[1]))
+
+
+def latency_table(run: RunFile) -> Table:
+    """p50 ms per model (rows) and agent count (columns), a row per runtime and threads."""
+    recs = [r for r in run.records if r.kind == "latency" and r.metric == "latency_p50_ms"]
+    ns = sorted({r.n_agents for r in recs if r.batch == 1})
+    rows = []
+    for runtime, threads in runtime_settings(run):
+        for m in models_of(run, "latency"):
+            cells = [
+                pick(recs, m, "latency_p50_ms", runtime=runtime, threads=threads, n_agents=n)
+                for n in ns
+            ]
+            if all(c is None for c in cells):
+                continue
+            rows.append([m, runtime, str(threads), *(fmt(c, ".3g") for c in cells)])
+    caption = (
+        "Latency of one scene of N agents (p50, ms; p90 / p99 / IQR / peak memory in run.json), "
+        "torch eager under inference_mode and ONNX Runtime on the model's module, 'predict' the "
+        "whole contract call on a synthetic scene (features and goal points included)."
+    )
+    headers = ["Model", "Runtime", "Threads", *(f"N={n}" for n in ns)]
+    return Table(caption, headers, rows, notes=run_errors(run, ("latency",), "not measured"))
+
+
+def latency_terms_table(run: RunFile) -> Table:
+    """The fitted terms, floor ratios and throughput per model, runtime and threads."""
+    recs = [r for r in run.records if r.kind == "latency"]
+    n_tab = table_agents(run)
+    n_max = max((r.n_agents or 0 for r in recs), default=0)
+    headers = [
+        "Model",
+        "Runtime",
+        "Threads",
+        "c0 (ms)",
+        "c1 (µs/agent)",
+        "c2 (µs/agent²)",
+        "R²",
+        "overhead (ms)",
+        "GFLOP/s",
+        "R² (FLOPs)",
+        f"p50 / floor, N={n_tab}",
+        f"p50 / floor, N={n_max}",
+        "scenes/s, batch 64",
+    ]
+    rows = []
+    for runtime, threads in runtime_settings(run, "fit_r2"):
+        for m in models_of(run, "latency"):
+            f = dict(runtime=runtime, threads=threads)
+            c0 = pick(recs, m, "fit_c0_ms", **f)
+            if c0 is None:
+                continue
+            us = [pick(recs, m, k, **f) for k in ("fit_c1_ms_per_agent", "fit_c2_ms_per_agent2")]
+            rows.append(
+                [
+                    m,
+                    runtime,
+                    str(threads),
+                    fmt(c0, ".3f"),
+                    *(fmt(None if u is None else 1e3 * u, ".3g") for u in us),
+                    fmt(pick(recs, m, "fit_r2", **f), ".3f"),
+                    fmt(pick(recs, m, "fit_overhead_ms", **f), ".3f"),
+                    fmt(pick(recs, m, "fit_gflops_per_s", **f), ".3g"),
+                    fmt(pick(recs, m, "fit_flops_r2", **f), ".3f"),
+                    fmt(pick(recs, m, "floor_ratio", n_agents=n_tab, **f), ".0f"),
+                    fmt(pick(recs, m, "floor_ratio", n_agents=n_max, **f), ".0f"),
+                    fmt(pick(recs, m, "throughput_sps", **f), ".4g"),
+                ]
+            )
+    gemm = run.details.get("latency", {}).get("machine", {}).get("gemm", {})
+    peak = gemm.get("best_gflops")
+    caption = (
+        "Latency terms: p50 fitted against the agent count N (weighted least squares, relative "
+        "errors) and against FLOPs (overhead + FLOPs / rate). Floor = FLOPs / this machine's "
+        f"single-thread fp32 GEMM peak ({fmt(peak, '.1f')} GFLOP/s, measured in the same run); "
+        "p50 / floor is how far a call is from the hardware limit (per-operator overhead "
+        "dominates where it is large)."
+    )
+    return Table(caption, headers, rows)

@@ -1,0 +1,57 @@
+"""Everything `mpbench run` writes beside `run.json`, each with the command and environment:
+
+accuracy.md / .tex (Table 1-like), efficiency.md / .tex / .csv (Table 2-like), latency.md / .tex
+(p50 per model and N, then the fitted terms), latency.png, pareto.png and paper-check.md. Files
+of a suite the run has no records of are not written.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+from mpbench.atomic import atomic_write_text
+from mpbench.records import RunFile
+from mpbench.report.layout import render_table
+
+
+def _footer(run: RunFile) -> str:
+    from mpbench.env import provenance
+
+    return provenance(asdict(run.header))
+
+
+def _has(run: RunFile, kind: str) -> bool:
+    return any(r.kind == kind for r in run.records)
+
+
+def write_outputs(run: RunFile) -> str:
+    """Write the tables, plots and paper check of `run`; return the Markdown to print."""
+    from mpbench.report.cost_tables import efficiency_table, latency_table, latency_terms_table
+    from mpbench.report.paper_check import paper_check
+    from mpbench.report.plots import latency_plot, pareto_plot
+    from mpbench.report.tables import write_accuracy_tables
+
+    folder = run.path.parent
+    footer = _footer(run)
+    tex_head = f"% {run.header.command} (git {run.header.git_sha})\n"
+    shown = []
+    if _has(run, "accuracy"):
+        shown.append(write_accuracy_tables(run))
+    if _has(run, "complexity") or _has(run, "latency"):
+        eff = efficiency_table(run)
+        md = render_table(eff, "md")
+        atomic_write_text(folder / "efficiency.md", md.rstrip() + "\n\n" + footer)
+        atomic_write_text(folder / "efficiency.tex", tex_head + render_table(eff, "tex"))
+        atomic_write_text(folder / "efficiency.csv", render_table(eff, "csv"))
+        shown.append(md)
+        atomic_write_text(folder / "paper-check.md", paper_check(run) + "\n" + footer)
+        pareto_plot(run, folder / "pareto.png")
+    if _has(run, "latency"):
+        tables = (latency_table(run), latency_terms_table(run))
+        md = "\n".join(render_table(t, "md") for t in tables)
+        atomic_write_text(folder / "latency.md", md.rstrip() + "\n\n" + footer)
+        tex = "\n".join(render_table(t, "tex") for t in tables)
+        atomic_write_text(folder / "latency.tex", tex_head + tex)
+        latency_plot(run, folder / "latency.png")
+        shown.append(md)
+    return "\n".join(shown)

@@ -1,0 +1,102 @@
+"""`paper-check.md`: the paper's Table 2 rows for its own model (and VectorNet) beside what
+mpbench measures for the same architectures, by the paper's method and correctly.
+
+The paper (Table 2, "Ours": 0.1 M parameters, 0.018 GFLOPs) counted with fvcore's default
+handles, which skip `aten::lstm` and every attention kernel without a handle, and its script
+printed 0.5 x MACs as FLOPs. The correct figure is 2 x MACs with every op counted. The paper
+does not say how many agents its scene had, so the correct count is given across the sweep and
+the agent count at which it would equal the published figure is interpolated.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+from mpbench.records import RunFile
+from mpbench.report.cost_tables import MISSING, fmt, pick, table_agents
+
+#: Published row -> the registered models of the same architecture.
+SAME_ARCHITECTURE = {
+    "Ours": ("set_transformer_goals", "set_transformer", "lstm_mhsa_goals", "lstm_mhsa"),
+    "VectorNet": ("vectornet",),
+}
+
+
+def _gflops(run: RunFile, model: str) -> dict[int, float]:
+    """Correct GFLOPs (2 x mpbench's MACs) per agent count."""
+    out = {}
+    for r in run.records:
+        if r.model == model and r.metric == "macs" and r.counter == "fvcore":
+            out[r.n_agents] = 2 * r.value / 1e9
+    return dict(sorted(out.items()))
+
+
+def agents_matching(curve: dict[int, float], target: float) -> float | None:
+    """The agent count at which `curve` (N -> GFLOPs, increasing) reaches `target`,
+    interpolated log-log; None outside the measured range."""
+    pts = sorted(curve.items())
+    for (n0, g0), (n1, g1) in itertools.pairwise(pts):
+        if g0 <= target <= g1 and g0 > 0:
+            if g1 == g0:
+                return float(n0)
+            t = (math.log(target) - math.log(g0)) / (math.log(g1) - math.log(g0))
+            return math.exp(math.log(n0) + t * (math.log(n1) - math.log(n0)))
+    return None
+
+
+def paper_check(run: RunFile) -> str:
+    from mpbench.report.paper import EFFICIENCY_CITATION, REPORTED_EFFICIENCY
+
+    n = table_agents(run)
+    reported = {r.model: r for r in REPORTED_EFFICIENCY}
+    lines = [
+        "# Paper check: the efficiency claim of Table 2",
+        "",
+        f"Published: {EFFICIENCY_CITATION}. Measured: this run ({run.header.data}), one scene of "
+        f"N agents, B = 1. GFLOPs by the paper's method = 0.5 x fvcore's default MACs (what its "
+        "script printed); correct = 2 x MACs with every op counted (mpbench's rules; fvcore, "
+        "torch's FlopCounterMode and the analytic count agree within 1 %).",
+        "",
+    ]
+    for row, models in SAME_ARCHITECTURE.items():
+        rep = reported[row]
+        lines += [
+            f"## {row} (published: {rep.params_m:g} M parameters, ADE {rep.ade:.2f} m, "
+            f"{rep.gflops:g} GFLOPs)",
+            "",
+            "| model | params (M) | GFLOPs, paper's method, N="
+            f"{n} | GFLOPs, correct, N={n} | correct / paper's method | fvcore default sees "
+            "| N where correct = published |",
+            "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+        ]
+        for m in models:
+            params = pick(run.records, m, "params", kind="complexity")
+            paper = pick(run.records, m, "gflops_paper_method", n_agents=n)
+            curve = _gflops(run, m)
+            correct = curve.get(n)
+            seen = pick(run.records, m, "coverage", counter="fvcore-raw", n_agents=n)
+            ratio = correct / paper if correct and paper else None
+            match = agents_matching(curve, rep.gflops)
+            lines.append(
+                f"| {m} | {fmt(None if params is None else params / 1e6, '.4f')} "
+                f"| {fmt(paper, '.5f')} | {fmt(correct, '.5f')} | {fmt(ratio, '.1f')}x "
+                f"| {MISSING if seen is None else f'{100 * seen:.0f} %'} "
+                f"| {MISSING if match is None else f'{match:.0f}'} |"
+            )
+        lines += ["", "Correct GFLOPs against the agent count:", ""]
+        ns = sorted({k for m in models for k in _gflops(run, m)})
+        lines.append("| model | " + " | ".join(f"N={k}" for k in ns) + " |")
+        lines.append("| --- |" + " ---: |" * len(ns))
+        for m in models:
+            curve = _gflops(run, m)
+            lines.append(f"| {m} | " + " | ".join(fmt(curve.get(k), ".4g") for k in ns) + " |")
+        lines.append("")
+    lines += [
+        "The architectures are mpbench's sound versions of the paper's models (see each "
+        "model's docstring for the deviations: e.g. the Set Transformer predicts 6 modes, "
+        "not the public code's 3). ADE is not compared here: the published figure is on the "
+        "Argoverse 1 test set, this run's on its own data.",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,118 @@
+"""PNG plots from run records: latency against agent count, and accuracy against FLOPs.
+
+- `latency_plot`: one panel per model, log-log, p50 against N per runtime and thread count with
+  a band up to p90, and the compute floor (FLOPs / GEMM peak) dashed where the model has FLOPs;
+- `pareto_plot`: ADE (K=1) against GFLOPs at the table's agent count, log x, the Pareto front
+  (no other model both cheaper and more accurate) joined. Only measured models: published rows
+  are on other data and are never drawn beside them.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from mpbench.atomic import atomic_write
+from mpbench.records import RunFile
+from mpbench.report.cost_tables import models_of, pick, runtime_settings, table_agents
+
+DPI = 120
+PANEL_INCHES = (3.4, 2.8)
+
+
+def _figure(rows: int, cols: int):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    w, h = PANEL_INCHES
+    return plt.subplots(rows, cols, figsize=(w * cols, h * rows), squeeze=False)
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    out = atomic_write(Path(path), lambda f: fig.savefig(f, format="png", dpi=DPI))
+    plt.close(fig)
+    return out
+
+
+def latency_plot(run: RunFile, path: Path) -> Path | None:
+    """Latency against N per model (panels) and runtime (lines); None if nothing was timed."""
+    recs = [r for r in run.records if r.kind == "latency" and r.batch in (1, None)]
+    models = models_of(run, "latency")
+    if not models:
+        return None
+    cols = min(4, len(models))
+    fig, axes = _figure(math.ceil(len(models) / cols), cols)
+    for ax in axes.flat[len(models) :]:
+        ax.set_visible(False)
+    for ax, m in zip(axes.flat, models, strict=False):
+        for runtime, threads in runtime_settings(run):
+            f = dict(runtime=runtime, threads=threads)
+            ns = sorted({r.n_agents for r in recs if r.model == m and r.runtime == runtime})
+            pts = [
+                (n, pick(recs, m, "latency_p50_ms", n_agents=n, **f),
+                 pick(recs, m, "latency_p90_ms", n_agents=n, **f))
+                for n in ns
+            ]  # fmt: skip
+            pts = [p for p in pts if p[1] is not None]
+            if not pts:
+                continue
+            x, p50, p90 = zip(*pts, strict=True)
+            (line,) = ax.plot(x, p50, marker=".", label=f"{runtime}, {threads} thr")
+            ax.fill_between(x, p50, p90, color=line.get_color(), alpha=0.2, linewidth=0)
+        floor = [(n, pick(recs, m, "floor_ms", n_agents=n, threads=1)) for n in _agent_counts(recs)]
+        floor = [p for p in floor if p[1]]
+        if floor:
+            ax.plot(*zip(*floor, strict=True), "k--", linewidth=0.8, label="compute floor")
+        ax.set(xscale="log", yscale="log", title=m, xlabel="agents N", ylabel="ms per scene")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6)
+    return _save(fig, path)
+
+
+def _agent_counts(recs) -> list[int]:
+    return sorted({r.n_agents for r in recs if r.n_agents is not None})
+
+
+def pareto_front(points: list[tuple[str, float, float]]) -> list[tuple[str, float, float]]:
+    """The (name, cost, error) points no other point beats on both, by increasing cost."""
+    front, best = [], math.inf
+    for p in sorted(points, key=lambda p: (p[1], p[2])):
+        if p[2] < best:
+            front.append(p)
+            best = p[2]
+    return front
+
+
+def pareto_plot(run: RunFile, path: Path) -> Path | None:
+    """ADE (K=1) against GFLOPs at the table's agent count; None without both."""
+    n = table_agents(run)
+    pts = []
+    for m in models_of(run, "complexity"):
+        macs = pick(run.records, m, "macs", counter="fvcore", n_agents=n)
+        ade = pick(run.records, m, "ADE", kind="accuracy", k=1)
+        if macs and ade is not None:
+            pts.append((m, 2 * macs / 1e9, ade))
+    if not pts:
+        return None
+    fig, axes = _figure(1, 1)
+    ax = axes[0, 0]
+    fig.set_size_inches(6, 4.2)
+    front = pareto_front(pts)
+    ax.scatter([p[1] for p in pts], [p[2] for p in pts], color="tab:blue", zorder=3)
+    ax.plot([p[1] for p in front], [p[2] for p in front], "r-", label="Pareto front")
+    for name, x, y in pts:
+        ax.annotate(name, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    ax.set(
+        xscale="log",
+        xlabel=f"GFLOPs, one scene of {n} agents (2 x MACs)",
+        ylabel="ADE, K=1 (m)",
+        title=f"Accuracy against compute ({run.header.data}, {run.header.split})",
+    )
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)

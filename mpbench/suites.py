@@ -1,0 +1,61 @@
+"""`mpbench run`: the suites accuracy, complexity and latency into one run folder, then its
+tables, plots and paper check.
+
+Every suite writes records into the same `run.json` after each model and skips models it has
+already recorded, so a killed `run --all` resumes where it stopped. The cost suites do not read
+the evaluated scenes (they profile one scene of N agents), but share the run's header, its
+train split (for models that learn a bank) and its maps (for `predict` on synthetic scenes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from mpbench.runner import (
+    BATCH,
+    DEFAULT_DATA,
+    DEFAULT_OUT,
+    accuracy_suite,
+    open_run,
+    resolve_models,
+)
+
+SUITES = ("accuracy", "complexity", "latency")
+
+
+def run_suites(
+    patterns: Sequence[str] | None = None,
+    suites: Sequence[str] = SUITES,
+    data: str = DEFAULT_DATA,
+    map_spec: str = "auto",
+    split: str = "val",
+    out: Path = DEFAULT_OUT,
+    settings=None,
+    imports: Sequence[str] = (),
+    load_options=None,
+    checkpoints: Path | None = None,
+    quick: bool = False,
+    batch: int = BATCH,
+):
+    """Run `suites` (in SUITES order) for the models matching `patterns` (None: all); returns
+    the RunFile. `quick`: CI-sized repetitions for the latency suite."""
+    from mpbench.profile.settings import CostSettings
+    from mpbench.registry import import_models
+
+    import_models(list(imports))
+    names = resolve_models(patterns)
+    cost = CostSettings(quick=quick)
+    extra = {"cost": cost.identity()}
+    ctx = open_run(data, split, map_spec, out, settings, load_options, checkpoints, extra)
+    if "accuracy" in suites:
+        accuracy_suite(ctx, names, batch)
+    if "complexity" in suites:
+        from mpbench.profile.complexity_suite import complexity_suite
+
+        complexity_suite(ctx, names, cost)
+    if "latency" in suites:
+        from mpbench.profile.latency_suite import latency_suite
+
+        latency_suite(ctx, names, cost)
+    return ctx.run
