@@ -37,15 +37,17 @@ def run_suites(
     checkpoints: Path | None = None,
     quick: bool = False,
     batch: int = BATCH,
+    cost=None,
 ):
     """Run `suites` (in SUITES order) for the models matching `patterns` (None: all); returns
-    the RunFile. `quick`: CI-sized repetitions for the latency suite."""
+    the RunFile. `quick`: CI-sized repetitions for the latency suite; `cost`: other
+    `mpbench.profile.settings.CostSettings` (agent counts) than the defaults."""
     from mpbench.profile.settings import CostSettings
     from mpbench.registry import import_models
 
     import_models(list(imports))
     names = resolve_models(patterns)
-    cost = CostSettings(quick=quick)
+    cost = cost or CostSettings(quick=quick)
     extra = {"cost": cost.identity()}
     ctx = open_run(data, split, map_spec, out, settings, load_options, checkpoints, extra)
     if "accuracy" in suites:

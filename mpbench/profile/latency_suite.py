@@ -51,50 +51,55 @@ class _Model:
     """One model prepared for timing: its torch module and ONNX sessions, if it has them."""
 
     def __init__(self, ctx: RunContext, name: str, workdir: Path):
-        import torch
-
         from mpbench.profile.onnx import check_parity, export_onnx, ort_session
 
         self.name, self.ctx = name, ctx
         self.model = ctx.create(name)
         ctx.fit(self.model, name, KIND)
         self.torch = isinstance(self.model, TorchPredictor)
-        self.sessions: dict[int, Callable] = {}
-        self.parity = None
-        self.export = None
+        self.sessions: dict = {}
+        self.parity = self.export = self.memory_session = None
         if not self.torch:
             return
         self.module = self.model.module.eval()
         path = workdir / f"{name}.onnx"
-        self.export = export_onnx(self.model, path)
-        probe = ort_session(path, 1)
-        self.parity = check_parity(self.model, probe, PARITY_AGENTS)
-        worst = max(self.parity.max_abs.values())
-        if worst >= PARITY_TOLERANCE:
+        self.export = export_onnx(self.model, path, dynamic_batch=True)
+        self.sessions = {t: ort_session(path, t) for t in sorted({1, usable_cores()})}
+        self.parity = check_parity(self.model, self.sessions[1], PARITY_AGENTS)
+        if not self.parity.ok(PARITY_TOLERANCE):
+            worst = max(self.parity.max_abs.values())
             raise MpbenchError(
-                f"ONNX Runtime differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:g}): "
-                "not timed"
+                f"ONNX Runtime differs from torch by {worst:.2e} (tolerance "
+                f"{PARITY_TOLERANCE:g}): not timed"
             )
-        self.sessions = {t: ort_session(path, t) for t in {1, usable_cores()}}
-        self._no_grad = torch.inference_mode
+        # ORT's memory arena keeps its warm-up peak: memory is measured on a session without it.
+        self.memory_session = ort_session(path, 1, cpu_mem_arena=False)
 
     def eager(self, inputs) -> Callable:
-        def call():
-            with self._no_grad():
-                return self.module(*inputs)
+        from mpbench.profile.timing import torch_call
 
-        return call
+        return torch_call(self.module, inputs)
 
-    def systems(self, n_agents: int, threads: int, scene) -> dict[str, Callable]:
-        out: dict[str, Callable] = {}
+    def systems(self, n_agents: int, threads: int, scene) -> tuple[dict, dict]:
+        """The calls timed together at `threads` threads, and their memory stand-ins."""
+        calls: dict[str, Callable] = {}
+        memory: dict[str, Callable] = {}
         if self.torch:
             inputs = self.model.example_inputs(n_agents)
-            out[EAGER] = self.eager(inputs)
-            session = self.sessions[threads]
-            out[ORT] = lambda: session(inputs)
+            calls[EAGER] = self.eager(inputs)
+            calls[ORT] = self.sessions[threads].bind(inputs)
+            memory[ORT] = self.memory_session.bind(inputs)
         if threads == 1:
             maps = self.ctx.maps
-            out[PREDICT] = lambda: self.model.predict([scene], maps)
+            calls[PREDICT] = lambda: self.model.predict([scene], maps)
+        return calls, memory
+
+    def parity_records(self) -> list:
+        out = []
+        for p in self.parity.points:
+            common = dict(k=None, split="", n=1, kind=KIND, n_agents=p.n_agents, runtime=ORT)
+            out.append(Record(self.name, "onnx_parity_max_abs_m", p.traj_max_abs_m, **common))
+            out.append(Record(self.name, "onnx_parity_logits_max_abs", p.logits_max_abs, **common))
         return out
 
 
@@ -164,8 +169,7 @@ def _throughput(m: _Model, settings, timing) -> list:
     out = []
     inputs = batched(m.model.example_inputs(settings.table_agents), THROUGHPUT_BATCH)
     for threads in sorted({1, usable_cores()}):
-        session = m.sessions[threads]
-        systems = {EAGER: m.eager(inputs), ORT: lambda s=session: s(inputs)}
+        systems = {EAGER: m.eager(inputs), ORT: m.sessions[threads].bind(inputs)}
         with thread_limit(threads):
             stats = time_interleaved(systems, timing)
         for runtime, st in stats.items():
@@ -184,7 +188,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
     """Time each of `names` not yet timed in the run."""
     from mpbench.profile.floor import gemm_peak
     from mpbench.profile.inputs import scenes_of
-    from mpbench.profile.timing import FULL, QUICK, thread_limit, time_interleaved
+    from mpbench.profile.timing import FULL, QUICK, memory_method, thread_limit, time_interleaved
 
     run = ctx.run
     timing = QUICK if settings.quick else FULL
@@ -195,7 +199,12 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
     if not todo:
         return
     peak = gemm_peak(threads=1)
-    machine = {"gemm": asdict(peak), "timing": asdict(timing), "cores": usable_cores()}
+    machine = {
+        "gemm": asdict(peak),
+        "timing": asdict(timing),
+        "cores": usable_cores(),
+        "memory_method": memory_method(),
+    }
     sweep = settings.sweep()
     scenes = {n: scenes_of(n, 1, SCENE_SEED)[0] for n in sweep}
     workdir = Path(tempfile.mkdtemp(prefix="mpbench-onnx-"))
@@ -207,11 +216,11 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             records = []
             for n in sweep:
                 for threads in sorted({1, usable_cores()}):
-                    systems = m.systems(n, threads, scenes[n])
+                    systems, memory = m.systems(n, threads, scenes[n])
                     if not systems:
                         continue
                     with thread_limit(threads):
-                        stats = time_interleaved(systems, timing)
+                        stats = time_interleaved(systems, timing, memory)
                     for runtime, st in stats.items():
                         per_n.setdefault((runtime, threads), {})[n] = st
                         records += _stat_records(name, runtime, threads, n, 1, st)
@@ -219,7 +228,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             records += _fit_records(name, per_n, flops)
             records += _floor_records(name, per_n, flops, peak)
             if m.torch:
-                records += _throughput(m, settings, timing)
+                records += _throughput(m, settings, timing) + m.parity_records()
         except Exception as e:
             msg = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
             ctx.fail(RunError(name, None, msg, KIND))

@@ -42,6 +42,7 @@ def _save(fig, path: Path) -> Path:
 def latency_plot(run: RunFile, path: Path) -> Path | None:
     """Latency against N per model (panels) and runtime (lines); None if nothing was timed."""
     recs = [r for r in run.records if r.kind == "latency" and r.batch in (1, None)]
+    timed = [r for r in recs if r.metric == "latency_p50_ms" and r.n_agents is not None]
     models = models_of(run, "latency")
     if not models:
         return None
@@ -52,7 +53,9 @@ def latency_plot(run: RunFile, path: Path) -> Path | None:
     for ax, m in zip(axes.flat, models, strict=False):
         for runtime, threads in runtime_settings(run):
             f = dict(runtime=runtime, threads=threads)
-            ns = sorted({r.n_agents for r in recs if r.model == m and r.runtime == runtime})
+            ns = sorted(
+                {r.n_agents for r in timed if (r.model, r.runtime, r.threads) == (m, *f.values())}
+            )
             pts = [
                 (n, pick(recs, m, "latency_p50_ms", n_agents=n, **f),
                  pick(recs, m, "latency_p90_ms", n_agents=n, **f))
@@ -61,10 +64,11 @@ def latency_plot(run: RunFile, path: Path) -> Path | None:
             pts = [p for p in pts if p[1] is not None]
             if not pts:
                 continue
-            x, p50, p90 = zip(*pts, strict=True)
+            x, p50, p90 = zip(*((n, a, a if b is None else b) for n, a, b in pts), strict=True)
             (line,) = ax.plot(x, p50, marker=".", label=f"{runtime}, {threads} thr")
             ax.fill_between(x, p50, p90, color=line.get_color(), alpha=0.2, linewidth=0)
-        floor = [(n, pick(recs, m, "floor_ms", n_agents=n, threads=1)) for n in _agent_counts(recs)]
+        ns = sorted({r.n_agents for r in timed if r.model == m})
+        floor = [(n, pick(recs, m, "floor_ms", n_agents=n, threads=1)) for n in ns]
         floor = [p for p in floor if p[1]]
         if floor:
             ax.plot(*zip(*floor, strict=True), "k--", linewidth=0.8, label="compute floor")
@@ -72,10 +76,6 @@ def latency_plot(run: RunFile, path: Path) -> Path | None:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=6)
     return _save(fig, path)
-
-
-def _agent_counts(recs) -> list[int]:
-    return sorted({r.n_agents for r in recs if r.n_agents is not None})
 
 
 def pareto_front(points: list[tuple[str, float, float]]) -> list[tuple[str, float, float]]:

@@ -1,0 +1,39 @@
+"""Exact MAC / FLOP counts of one forward pass, with each counter's coverage.
+
+The convention. A MAC is one multiply-add of a matrix product: linear layers, matmul / bmm /
+mm / addmm / baddbmm, convolutions, einsum, the gate matmuls of LSTM / GRU / RNN layers and
+cells, attention's Q K^T and A V and its projections. FLOPs = 2 x MACs, always labelled as
+such. Bias additions, activations, softmax, norms, masking, cumsum, pooling (amax) and every
+other elementwise or shape op are free by convention: counters list them apart with their call
+counts (`MacCount.free`), never mixed with unsupported ops. An op a counter meets that has no
+rule and is not free is unsupported: reported with its call count (`MacCount.unsupported`),
+never a silent zero, and with the MACs mpbench's own rule gives it where there is one
+(`unsupported_macs`); coverage = MACs / (MACs + those), None when one has no rule at all.
+
+The counters (`COUNTERS`), all on a frozen deep copy of the module in eval mode:
+- "fvcore": fvcore's FlopCountAnalysis (jit trace) with mpbench's rules as its handles;
+- "fvcore-raw": fvcore as a user runs it (its unit is MACs; it counts norms, misses nn.LSTM,
+  SDPA, ...): the paper's method, see `paper_method_gflops`;
+- "torch": torch's FlopCounterMode under inference mode with mpbench's rules added, its FLOPs
+  halved into MACs, coverage from an op recorder outside it;
+- "torch-raw": FlopCounterMode with its defaults (no nn.LSTM on CPU, no fused attention);
+- "thop": thop.profile as it reports itself, its blind spots (functional ops) listed;
+- "analytic": closed forms from the built-in models' configs (`analytic`).
+
+The rules are one table (`rules.RULES`) shared by the fvcore handles and the FlopCounterMode
+formulas; `table.profile_table` renders all of it for `mpbench profile`.
+"""
+
+from mpbench.profile.counting.count import COUNTERS, MacCount, count_macs, paper_method_gflops
+from mpbench.profile.counting.rules import FREE_OPS, RULES, classify_op, register_rule
+
+__all__ = [
+    "COUNTERS",
+    "FREE_OPS",
+    "RULES",
+    "MacCount",
+    "classify_op",
+    "count_macs",
+    "paper_method_gflops",
+    "register_rule",
+]

@@ -1,0 +1,140 @@
+"""Closed-form MAC counts of the built-in torch models, from their configs and N.
+
+Each form reads the model's `config` (the sizes its module is built from) and the fixed sizes of
+the contract (T_OBS = 20 observed steps, HORIZON = 30), and returns MACs per component, under
+the package's convention (matrix products only). They are written from the architectures in
+`mpbench/models/` and `baselines/vectornet.py`, independently of any tracer, so the counters
+can be checked against them. B = 1 scene of N agents, as `example_inputs(N)` builds it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from mpbench.contract import HORIZON, T_OBS
+from mpbench.errors import MpbenchError
+from mpbench.profile.counting.count import MacCount, model_name
+from mpbench.profile.counting.rules import attention_macs, linear_layer_macs, lstm_layer_macs
+
+AnalyticForm = Callable[[Any, int], dict[str, int]]
+_FORMS: dict[str, AnalyticForm] = {}
+
+#: Agent features per observed step (x, y, dx, dy, valid) the trajectory models embed.
+STEP_FEATURES = 5
+
+
+def register_analytic(model: str) -> Callable[[AnalyticForm], AnalyticForm]:
+    """Register `form(model, n_agents) -> {component: MACs}` for the registry name `model`."""
+
+    def add(fn: AnalyticForm) -> AnalyticForm:
+        _FORMS[model] = fn
+        return fn
+
+    return add
+
+
+def analytic_models() -> list[str]:
+    return sorted(_FORMS)
+
+
+def analytic_count(model: Any, n_agents: int) -> MacCount:
+    """The "analytic" count of a model with a registered closed form."""
+    name = model_name(model)
+    form = _FORMS.get(name)
+    if form is None:
+        raise MpbenchError(
+            f"{name}: no analytic MAC count (those with one: {', '.join(analytic_models())})"
+        )
+    parts = {k: int(v) for k, v in form(model, n_agents).items()}
+    return MacCount(
+        counter="analytic",
+        n_agents=n_agents,
+        macs=sum(parts.values()),
+        by_op=parts,
+        model=name,
+        note="closed form from the model's config (mpbench.profile.counting.analytic)",
+    )
+
+
+def mab_macs(q_rows: int, k_rows: int, dim_q: int, dim_k: int, dim: int) -> dict[str, int]:
+    """A multihead attention block (blocks.MAB / MultiHeadAttention): q, k, v projections,
+    scores, weighted values, output projection (on every query row)."""
+    return {
+        "projections": linear_layer_macs(q_rows, dim_q, dim)
+        + 2 * linear_layer_macs(k_rows, dim_k, dim)
+        + linear_layer_macs(q_rows, dim, dim),
+        "attention": attention_macs(q_rows, k_rows, dim),
+    }
+
+
+def _prefixed(prefix: str, parts: dict[str, int]) -> dict[str, int]:
+    return {f"{prefix} {k}": v for k, v in parts.items()}
+
+
+def _lstm_mhsa(model: Any, n: int) -> dict[str, int]:
+    c = model.config
+    h, e = c["hidden"], c["embed"]
+    out = {
+        "input embedding": linear_layer_macs(n * T_OBS, STEP_FEATURES, e),
+        "encoder LSTM": lstm_layer_macs(T_OBS, n, e, h),
+        "social attention projections": 4 * linear_layer_macs(n, h, h),
+        "social attention scores and values": attention_macs(n, n, h),
+    }
+    parts = 2
+    if model.goals:
+        g = c["n_goals"]
+        parts = 3
+        out["goal embedding"] = linear_layer_macs(g, 2, h) + linear_layer_macs(g, h, h)
+        out.update(_prefixed("goal attention", mab_macs(1, g, h, h, h)))
+    out["context"] = linear_layer_macs(1, parts * h, h)
+    out["decoder step embedding"] = linear_layer_macs(HORIZON, 2, e)
+    out["decoder LSTMCell"] = lstm_layer_macs(HORIZON, 1, e, h)
+    out["decoder output"] = linear_layer_macs(HORIZON, h, 2)
+    return out
+
+
+def _set_transformer(model: Any, n: int) -> dict[str, int]:
+    c = model.config
+    d, m, k = c["dim"], c["inducing"], model.modes
+    out = {"token embedding": linear_layer_macs(n, STEP_FEATURES * T_OBS, d)}
+    for b in range(c["blocks"]):
+        out.update(_prefixed(f"ISAB {b} inducing->agents", mab_macs(m, n, d, d, d)))
+        out.update(_prefixed(f"ISAB {b} agents->inducing", mab_macs(n, m, d, d, d)))
+    if model.goals:
+        g = c["n_goals"]
+        out["goal embedding"] = linear_layer_macs(g, 2, d) + linear_layer_macs(g, d, d)
+        out.update(_prefixed("goal MAB", mab_macs(k, g, d, d, d)))
+    out.update(_prefixed("PMA", mab_macs(k, n, d, d, d)))
+    out.update(_prefixed("SAB", mab_macs(k, k, d, d, d)))
+    out["trajectory head"] = linear_layer_macs(k, d, 2 * HORIZON)
+    out["score head"] = linear_layer_macs(k, d, 1)
+    return out
+
+
+def vectornet_polylines(model: Any, n: int) -> int:
+    """Polylines of `example_inputs(n)`: one per agent (every made-up agent has a valid
+    point) and `example_map_polylines` lanes."""
+    return n + model.config["example_map_polylines"]
+
+
+def _vectornet(model: Any, n: int) -> dict[str, int]:
+    c = model.config
+    h, p, k = c["hidden"], vectornet_polylines(model, n), model.modes
+    rows = p * T_OBS  # a polyline has one vector per observed step
+    features = model.module.subgraph[0].lin.in_features  # 9 values per vector
+    widths = [features] + [2 * h] * (c["layers"] - 1)
+    out = {f"subgraph layer {i}": linear_layer_macs(rows, w, h) for i, w in enumerate(widths)}
+    out["global attention projections"] = linear_layer_macs(1, 2 * h, h) + 2 * linear_layer_macs(
+        p, 2 * h, h
+    )
+    out["global attention scores and values"] = attention_macs(1, p, h)
+    out["head"] = linear_layer_macs(1, 3 * h, h) + linear_layer_macs(1, h, k * (2 * HORIZON + 1))
+    return out
+
+
+for _name in ("lstm_mhsa", "lstm_mhsa_goals"):
+    register_analytic(_name)(_lstm_mhsa)
+for _name in ("set_transformer", "set_transformer_goals"):
+    register_analytic(_name)(_set_transformer)
+register_analytic("vectornet")(_vectornet)

@@ -1,0 +1,118 @@
+"""`count_macs(model, n_agents, counter)`: one forward pass of a registry torch model, counted.
+
+Every counter runs on a deep copy of the model's module in eval mode, with no gradients
+(`torch.inference_mode`, or `torch.no_grad` where a library traces or hooks), on
+`model.example_inputs(n_agents)` (one scene, B = 1): the user's module is never touched.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from mpbench.contract import TorchPredictor
+from mpbench.errors import MpbenchError
+
+#: The counters, in the order tables show them (see the package docstring).
+COUNTERS = ("fvcore", "fvcore-raw", "torch", "torch-raw", "thop", "analytic")
+
+
+@dataclass(frozen=True)
+class MacCount:
+    """MACs of one forward pass by one counter, with what it counted, skipped and missed.
+
+    by_op: op (or analytic component) -> MACs. by_module: module path -> MACs, subtree
+    included ("" is the root), where the counter knows. free: op -> calls of ops free by
+    convention. unsupported: op -> calls of ops the counter met with no rule (or, for thop,
+    "op in module" it never saw). unsupported_macs: op -> the MACs those calls stand for by
+    mpbench's own rules, where mpbench has one (absent otherwise).
+    """
+
+    counter: str
+    n_agents: int
+    macs: int
+    by_op: dict[str, int] = field(default_factory=dict)
+    by_module: dict[str, int] = field(default_factory=dict)
+    free: dict[str, int] = field(default_factory=dict)
+    unsupported: dict[str, int] = field(default_factory=dict)
+    unsupported_macs: dict[str, int] = field(default_factory=dict)
+    model: str = ""
+    note: str = ""
+
+    @property
+    def flops(self) -> int:
+        """FLOPs = 2 x MACs (one multiply and one add each)."""
+        return 2 * self.macs
+
+    @property
+    def missed_macs(self) -> int:
+        """MACs of the unsupported ops that mpbench has a rule for."""
+        return sum(self.unsupported_macs.values())
+
+    @property
+    def coverage(self) -> float | None:
+        """macs / (macs + the unsupported ops' MACs); None when an unsupported op has no rule
+        at all, so that its share is unknown."""
+        if any(op not in self.unsupported_macs for op in self.unsupported):
+            return None
+        whole = self.macs + self.missed_macs
+        return 1.0 if whole == 0 else self.macs / whole
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-able dict: every field, with flops and coverage."""
+        return {**asdict(self), "flops": self.flops, "coverage": self.coverage}
+
+
+def paper_method_gflops(raw: MacCount) -> float:
+    """The paper's method for Table 2's "FLOPs (G)": fvcore with its default handles, and its
+    script's 0.5 x fvcore's count / 1e9 (the paper: "GMACs ~ 0.5 GFLOPs"). Give it the
+    "fvcore-raw" count. fvcore's count is MACs, so this is half the GMACs (a quarter of the
+    GFLOPs = 2 x GMACs), of fvcore's count only: what fvcore-raw did not support (nn.LSTM, ...)
+    is missing from it (see that count's coverage), and norms are in it."""
+    if raw.counter != "fvcore-raw":
+        raise ValueError(f"the paper's method is fvcore with its defaults, not {raw.counter!r}")
+    return 0.5 * raw.macs / 1e9
+
+
+def model_name(model: Any) -> str:
+    return str(getattr(model, "name", "") or type(model).__name__)
+
+
+def _check(model: Any, n_agents: int) -> None:
+    if not isinstance(model, TorchPredictor):
+        raise MpbenchError(f"{model_name(model)}: not a torch model, so it has no MACs to count")
+    if n_agents < 1:
+        raise MpbenchError(f"n_agents must be at least 1, got {n_agents}")
+
+
+def prepared(model: Any, n_agents: int) -> tuple[Any, tuple]:
+    """A frozen eval-mode deep copy of the model's module and its example inputs."""
+    _check(model, n_agents)
+    module = copy.deepcopy(model.module).eval().requires_grad_(False)
+    return module, tuple(model.example_inputs(n_agents))
+
+
+def count_macs(model: Any, n_agents: int, counter: str = "fvcore") -> MacCount:
+    """MACs of one forward pass of `model` (a registry TorchPredictor) on a scene of `n_agents`
+    agents, by `counter` (one of COUNTERS)."""
+    if counter not in COUNTERS:
+        raise MpbenchError(f"unknown counter {counter!r}; one of {', '.join(COUNTERS)}")
+    if counter == "analytic":
+        from mpbench.profile.counting.analytic import analytic_count
+
+        _check(model, n_agents)
+        return analytic_count(model, n_agents)
+    module, inputs = prepared(model, n_agents)
+    name = model_name(model)
+    if counter.startswith("fvcore"):
+        from mpbench.profile.counting.fvcore_count import fvcore_count
+
+        return fvcore_count(module, inputs, n_agents, name, raw=counter == "fvcore-raw")
+    if counter.startswith("torch"):
+        from mpbench.profile.counting.torch_count import torch_count
+
+        return torch_count(module, inputs, n_agents, name, raw=counter == "torch-raw")
+    from mpbench.profile.counting.thop_count import thop_count
+
+    return thop_count(module, inputs, n_agents, name)

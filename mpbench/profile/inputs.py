@@ -1,0 +1,109 @@
+"""Inputs for the latency profilers: batches of a model's example scene, the axes that follow the
+agent count, seeded random inputs with padding (for ONNX parity), and synthetic scenes of exactly
+N agents (for the numpy baselines, which only have `predict`).
+
+The agent axes are found from the contract alone: the dims that differ between
+`example_inputs(n)` and `example_inputs(n + 1)`. For VectorNet that is the polyline axis P = N +
+its map polylines, which moves with N all the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mpbench.errors import MpbenchError
+
+if TYPE_CHECKING:
+    from torch import Tensor
+
+    from mpbench.data.bulk import LoadOptions
+    from mpbench.scene import Scene
+
+
+@dataclass(frozen=True)
+class InputSettings:
+    """Defaults of this module."""
+
+    probe_agents: int = 16  #: agent count at which the agent axes are probed (and n + 1)
+    pad_fraction: float = 0.25  #: share of trailing agent slots `randomised` masks out
+    noise_scale: float = 1.0  #: noise std in units of each channel's std in the example
+
+
+SETTINGS = InputSettings()
+
+
+def batched(inputs: tuple[Tensor, ...], batch: int) -> tuple[Tensor, ...]:
+    """B = 1 inputs -> the same scene repeated `batch` times along axis 0 (contiguous copies),
+    for throughput in scenes per second."""
+    if batch < 1:
+        raise ValueError(f"batch must be at least 1, got {batch}")
+    for i, t in enumerate(inputs):
+        if t.ndim == 0 or t.shape[0] != 1:
+            raise ValueError(f"input {i} has shape {tuple(t.shape)}, not a batch of one scene")
+    return tuple(t.repeat(batch, *([1] * (t.ndim - 1))) for t in inputs)
+
+
+def agent_axes(model, n_agents: int = SETTINGS.probe_agents) -> tuple[tuple[int, ...], ...]:
+    """Per input of `model.example_inputs`, the axes whose size changes with the agent count
+    (compared at `n_agents` and `n_agents + 1`). MpbenchError if no input changes at all."""
+    name = getattr(model, "name", type(model).__name__)
+    a, b = model.example_inputs(n_agents), model.example_inputs(n_agents + 1)
+    if len(a) != len(b) or any(x.ndim != y.ndim for x, y in zip(a, b, strict=True)):
+        raise MpbenchError(f"model {name}: example_inputs change rank with the agent count")
+    axes = tuple(
+        tuple(i for i, (p, q) in enumerate(zip(x.shape, y.shape, strict=True)) if p != q)
+        for x, y in zip(a, b, strict=True)
+    )
+    if not any(axes):
+        raise MpbenchError(f"model {name}: no input of example_inputs changes with the agents")
+    return axes
+
+
+def randomised(
+    inputs: tuple[Tensor, ...],
+    axes: tuple[tuple[int, ...], ...],
+    seed: int = 0,
+    settings: InputSettings = SETTINGS,
+) -> tuple[Tensor, ...]:
+    """Inputs of the same shapes with random content: floats get seeded Gaussian noise scaled
+    per last-axis channel by that channel's std in `inputs` (so every channel keeps its range);
+    boolean masks are kept but their trailing `pad_fraction` of agent slots (along `axes`, the
+    first slot always kept) are set False, so padding is exercised too."""
+    import torch
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for t, ax in zip(inputs, axes, strict=True):
+        x = t.detach().numpy().copy()
+        if x.dtype == np.bool_:
+            for a in ax:
+                n = x.shape[a]
+                pad = int(n * settings.pad_fraction)
+                if pad:
+                    index = [slice(None)] * x.ndim
+                    index[a] = slice(n - pad, n)
+                    x[tuple(index)] = False
+        elif np.issubdtype(x.dtype, np.floating):
+            std = x.reshape(-1, x.shape[-1]).std(axis=0) if x.ndim else x.std()
+            noise = rng.standard_normal(x.shape) * settings.noise_scale * std
+            x = (x + noise).astype(x.dtype)
+        out.append(torch.from_numpy(x))
+    return tuple(out)
+
+
+def scenes_of(
+    n_agents: int, count: int, seed: int = 0, options: LoadOptions | None = None
+) -> list[Scene]:
+    """`count` synthetic scenes of exactly `n_agents` agents (the source
+    `synthetic:agents=N,scenes=M,seed=S`, every split), cached like any load."""
+    from mpbench.data.bulk import LoadOptions
+    from mpbench.data.sources import load_source
+
+    spec = f"synthetic:agents={n_agents},scenes={count},seed={seed}"
+    scenes = load_source(spec, "all", options or LoadOptions(progress=False)).scenes
+    if len(scenes) != count:
+        raise MpbenchError(f"{spec}: got {len(scenes)} scenes, not {count}")
+    return scenes

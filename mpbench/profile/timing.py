@@ -1,0 +1,262 @@
+"""Wall-clock latency of zero-argument calls, measured interleaved so that drift hits all alike.
+
+`time_interleaved(systems, settings)` warms every system up, sizes each one's repetitions from
+its warm-up time, then measures in rounds: each round runs every system one block of calls, the
+systems in a seeded shuffled order, so A and B share the same minutes of a noisy machine. Every
+call is timed alone with `time.perf_counter_ns`.
+
+Peak memory is measured in separate calls after the timed ones, never inside them: on Linux,
+writing "5" to /proc/self/clear_refs resets VmHWM (the peak resident set), so a call's peak is
+VmHWM after it minus VmRSS before it (`mem_method = "vmhwm"`). Before each such call the
+garbage collector runs and glibc's `malloc_trim` returns freed heap, so memory the allocator kept
+from earlier calls is not silently reused; arenas of other allocators (ONNX Runtime's) are kept
+and count as already resident. Where /proc is not writable, tracemalloc's peak is used
+(`"tracemalloc"`): it sees Python and numpy allocations only, not torch's or ONNX Runtime's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import functools
+import gc
+import math
+import time
+import tracemalloc
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+_STATUS = "/proc/self/status"
+_CLEAR_REFS = "/proc/self/clear_refs"
+_MIB = 1024 * 1024
+
+
+@dataclass(frozen=True)
+class TimingSettings:
+    """How long and how often to measure; see FULL and QUICK."""
+
+    warmup_calls: int = 5  #: untimed calls per system first (>= 1: they size the repetitions)
+    min_reps: int = 25  #: timed calls per system, at least
+    max_reps: int = 400  #: timed calls per system, at most
+    min_time_s: float = 0.5  #: measured time per system, seconds, aimed for within the bounds
+    rounds: int = 5  #: interleaved rounds; each system's reps are split into this many blocks
+    memory_calls: int = 1  #: separate calls measured for peak memory (0: not measured)
+    seed: int = 0  #: of the shuffled order of the systems in each round
+
+    def __post_init__(self) -> None:
+        if self.warmup_calls < 1 or self.rounds < 1 or self.memory_calls < 0:
+            raise ValueError("TimingSettings: warmup_calls and rounds >= 1, memory_calls >= 0")
+        if not 1 <= self.min_reps <= self.max_reps:
+            raise ValueError("TimingSettings: need 1 <= min_reps <= max_reps")
+
+    def reps_for(self, call_s: float) -> int:
+        """Timed calls for a system whose call takes `call_s` seconds: `min_time_s` worth within
+        [min_reps, max_reps], rounded up to whole blocks of `rounds`."""
+        want = math.ceil(self.min_time_s / max(call_s, 1e-9))
+        reps = min(max(want, self.min_reps), self.max_reps)
+        return math.ceil(reps / self.rounds) * self.rounds
+
+
+#: Stable medians for a committed run: a sweep of ~400 systems (8 models x 10 agent counts x ~5
+#: runtimes) takes about 0.5-1 s each, under 10 minutes on 2 cores.
+FULL = TimingSettings()
+#: CI-sized: a handful of calls, for tests and smoke runs.
+QUICK = TimingSettings(warmup_calls=1, min_reps=4, max_reps=8, min_time_s=0.0, rounds=2)
+
+
+@dataclass(frozen=True)
+class LatencyStats:
+    """Latency of one system over `reps` timed calls, milliseconds (numpy's linear-interpolated
+    percentiles), and the peak resident memory one call adds, MiB (`mem_method` says how it was
+    measured: "vmhwm", "tracemalloc" or "none")."""
+
+    reps: int
+    p50_ms: float
+    p90_ms: float
+    p99_ms: float
+    iqr_ms: float  #: p75 - p25
+    mean_ms: float
+    min_ms: float
+    peak_mem_mb: float
+    mem_method: str
+
+    @classmethod
+    def of(
+        cls, samples_ms: np.ndarray, peak_mem_mb: float = math.nan, mem_method: str = "none"
+    ) -> LatencyStats:
+        s = np.asarray(samples_ms, dtype=np.float64)
+        if s.ndim != 1 or not len(s):
+            raise ValueError("LatencyStats.of needs a non-empty 1-d array of samples")
+        p25, p50, p75, p90, p99 = np.percentile(s, [25, 50, 75, 90, 99])
+        return cls(
+            reps=len(s),
+            p50_ms=float(p50),
+            p90_ms=float(p90),
+            p99_ms=float(p99),
+            iqr_ms=float(p75 - p25),
+            mean_ms=float(s.mean()),
+            min_ms=float(s.min()),
+            peak_mem_mb=float(peak_mem_mb),
+            mem_method=mem_method,
+        )
+
+
+def schedule(blocks: dict[str, int], rounds: int, seed: int) -> list[tuple[str, int]]:
+    """The timed plan: per round, every system once as (name, calls in its block), in an order
+    shuffled by a generator seeded with `seed`."""
+    rng = np.random.default_rng(seed)
+    names = list(blocks)
+    order = [rng.permutation(len(names)) for _ in range(rounds)]
+    return [(names[i], blocks[names[i]]) for perm in order for i in perm]
+
+
+def _timed(fn: Callable[[], object]) -> int:
+    start = time.perf_counter_ns()
+    fn()
+    return time.perf_counter_ns() - start
+
+
+def time_interleaved(
+    systems: dict[str, Callable[[], object]],
+    settings: TimingSettings = FULL,
+    memory_systems: dict[str, Callable[[], object]] | None = None,
+) -> dict[str, LatencyStats]:
+    """Latency of each zero-argument call in `systems`, measured interleaved (module docstring);
+    the dict keeps the systems' order. `memory_systems` may give, per name, a stand-in whose
+    calls are measured for peak memory instead (warmed up first): an ONNX Runtime session
+    without its memory arena, say, since the arena keeps its warm-up peak and a timed session
+    then shows ~0 MiB a call."""
+    if not systems:
+        return {}
+    warm_s = {}
+    for name, fn in systems.items():
+        warm_ns = [_timed(fn) for _ in range(settings.warmup_calls)]
+        warm_s[name] = float(np.median(warm_ns)) * 1e-9
+    blocks = {n: settings.reps_for(s) // settings.rounds for n, s in warm_s.items()}
+    samples: dict[str, list[int]] = {n: [] for n in systems}
+    for name, calls in schedule(blocks, settings.rounds, settings.seed):
+        fn, out = systems[name], samples[name]
+        for _ in range(calls):
+            out.append(_timed(fn))
+    stand_ins = memory_systems or {}
+    return {
+        name: LatencyStats.of(
+            np.array(samples[name]) * 1e-6,
+            *_peak_of(stand_ins.get(name, fn), name in stand_ins, settings),
+        )
+        for name, fn in systems.items()
+    }
+
+
+def _peak_of(fn: Callable[[], object], cold: bool, settings: TimingSettings) -> tuple[float, str]:
+    """The largest peak over `settings.memory_calls` calls of `fn` (warmed up first if `cold`);
+    (nan, "none") for none."""
+    if not settings.memory_calls:
+        return math.nan, "none"
+    for _ in range(settings.warmup_calls if cold else 0):
+        fn()
+    peaks = [peak_memory_mb(fn) for _ in range(settings.memory_calls)]
+    return max(p for p, _ in peaks), peaks[0][1]
+
+
+# ---------------------------------------------------------------------------------- memory
+
+
+def _status_kib(*keys: str) -> dict[str, int]:
+    with open(_STATUS) as f:
+        found = {k: int(v.split()[0]) for k, _, v in (ln.partition(":") for ln in f) if k in keys}
+    return found
+
+
+@functools.cache
+def memory_method() -> str:
+    """The peak-memory method that works here: "vmhwm" if this process may reset its peak RSS
+    (/proc/self/clear_refs), else "tracemalloc"."""
+    try:
+        with open(_CLEAR_REFS, "w") as f:
+            f.write("5")
+        if len(_status_kib("VmHWM", "VmRSS")) == 2:
+            return "vmhwm"
+    except OSError:
+        pass
+    return "tracemalloc"
+
+
+@functools.cache
+def _libc() -> ctypes.CDLL | None:
+    name = ctypes.util.find_library("c")
+    try:
+        return ctypes.CDLL(name) if name else None
+    except OSError:
+        return None
+
+
+def _trim_heap() -> None:
+    """Return freed heap to the system (glibc's malloc_trim), where there is one."""
+    libc = _libc()
+    if libc is not None and hasattr(libc, "malloc_trim"):
+        libc.malloc_trim(0)
+
+
+def peak_memory_mb(fn: Callable[[], object]) -> tuple[float, str]:
+    """(peak resident memory one call of `fn` adds, MiB; the method used): see the module
+    docstring."""
+    method = memory_method()
+    gc.collect()
+    _trim_heap()
+    if method == "vmhwm":
+        with open(_CLEAR_REFS, "w") as f:
+            f.write("5")
+        before = _status_kib("VmRSS")["VmRSS"]
+        fn()
+        after = _status_kib("VmHWM")["VmHWM"]
+        return max(after - before, 0) * 1024 / _MIB, method
+    was_tracing = tracemalloc.is_tracing()
+    if not was_tracing:
+        tracemalloc.start()
+    tracemalloc.reset_peak()
+    base, _ = tracemalloc.get_traced_memory()
+    fn()
+    _, peak = tracemalloc.get_traced_memory()
+    if not was_tracing:
+        tracemalloc.stop()
+    return (peak - base) / _MIB, method
+
+
+# ---------------------------------------------------------------------------------- threads
+
+
+@contextlib.contextmanager
+def thread_limit(n: int) -> Iterator[None]:
+    """Run with `n` torch intra-op threads and `n` BLAS / OpenMP threads (threadpoolctl), then
+    restore both. Inter-op threads cannot be changed once torch has used them, so they are left
+    alone."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    if n < 1:
+        raise ValueError(f"thread_limit needs at least 1 thread, got {n}")
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        with threadpool_limits(limits=n):
+            yield
+    finally:
+        torch.set_num_threads(old)
+
+
+def torch_call(module, inputs: tuple) -> Callable[[], object]:
+    """A zero-argument call of `module(*inputs)` in eval mode under `torch.inference_mode()`,
+    as `TorchModel.predict` runs it."""
+    import torch
+
+    module.eval()
+
+    def call():
+        with torch.inference_mode():
+            return module(*inputs)
+
+    return call

@@ -1,0 +1,110 @@
+"""Every torch model in the registry, counted: the counters agree with each other and with the
+closed forms, grow with N as the architectures say, and the raw counters show their gaps."""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import numpy as np
+import pytest
+
+from mpbench.contract import TorchPredictor
+from mpbench.profile.counting import count_macs, paper_method_gflops
+from mpbench.profile.counting.analytic import analytic_count
+from mpbench.registry import create_model, list_models
+
+
+@functools.cache
+def model(name: str):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return create_model(name)
+
+
+TORCH_MODELS = [n for n in list_models() if isinstance(model(n), TorchPredictor)]
+SWEEP = (1, 2, 4, 8, 16, 32, 64)
+
+
+@functools.cache
+def counted(name: str, n: int, counter: str):
+    return count_macs(model(name), n, counter)
+
+
+def test_every_torch_model_is_covered():
+    assert {"lstm_mhsa", "set_transformer", "vectornet"} <= set(TORCH_MODELS)
+
+
+@pytest.mark.parametrize("n", [1, 10, 64])
+@pytest.mark.parametrize("name", TORCH_MODELS)
+def test_counters_agree_with_full_coverage(name, n):
+    fv, th, an = (counted(name, n, c) for c in ("fvcore", "torch", "analytic"))
+    assert an.macs > 0
+    for c in (fv, th):
+        assert c.macs == pytest.approx(an.macs, rel=0.01), (c.counter, c.by_op, an.by_op)
+        assert c.coverage == 1.0 and c.unsupported == {}
+        assert c.by_module[""] == c.macs
+        assert c.free  # views, activations, softmax... are listed, not hidden
+    assert fv.by_module == th.by_module  # one attribution, whichever tracer
+    assert fv.flops == 2 * fv.macs
+
+
+@pytest.mark.parametrize("name", TORCH_MODELS)
+def test_growth_with_agents_follows_the_closed_form(name):
+    """MACs as a polynomial in N: the measured coefficients are the closed form's (linear for
+    ISAB and VectorNet's per-target attention, quadratic for full self-attention)."""
+    ns = np.array(SWEEP, float)
+    measured = np.array([counted(name, n, "torch").macs for n in SWEEP], float)
+    closed = np.array([analytic_count(model(name), n).macs for n in SWEEP], float)
+    np.testing.assert_allclose(measured, closed, rtol=0.01)
+    got = np.polynomial.polynomial.polyfit(ns, measured, 3)
+    want = np.polynomial.polynomial.polyfit(ns, closed, 3)
+    scale = measured.max()
+    np.testing.assert_allclose(
+        got * ns.max() ** np.arange(4), want * ns.max() ** np.arange(4), atol=1e-6 * scale
+    )
+    assert abs(want[3]) * ns.max() ** 3 < 1e-6 * scale  # never cubic
+    quadratic = want[2] * ns.max() ** 2 > 1e-6 * scale
+    assert quadratic == name.startswith("lstm_mhsa")  # full self-attention over agents
+    assert np.all(np.diff(measured) > 0)
+
+
+def test_fvcore_raw_misses_the_lstm_the_papers_way():
+    raw = counted("lstm_mhsa", 10, "fvcore-raw")
+    assert raw.unsupported["aten::lstm"] == 1
+    assert raw.unsupported_macs["aten::lstm"] > 0
+    assert raw.coverage is not None and raw.coverage < 1
+    assert raw.by_op["aten::layer_norm"] > 0  # and counts a norm mpbench calls free
+    ours = counted("lstm_mhsa", 10, "fvcore")
+    assert raw.unsupported_macs["aten::lstm"] == ours.by_op["aten::lstm"]
+    assert paper_method_gflops(raw) == pytest.approx(0.5 * raw.macs / 1e9)
+    with pytest.raises(ValueError, match="fvcore with its defaults"):
+        paper_method_gflops(ours)
+
+
+def test_torch_raw_misses_the_lstm_on_cpu():
+    raw = counted("lstm_mhsa", 10, "torch-raw")
+    assert raw.unsupported == {"aten::mkldnn_rnn_layer": 1}
+    assert raw.macs + raw.missed_macs == counted("lstm_mhsa", 10, "torch").macs
+
+
+@pytest.mark.parametrize("name", TORCH_MODELS)
+def test_thop_is_shown_raw_with_its_gaps(name):
+    c = counted(name, 10, "thop")
+    assert c.macs > 0 and c.by_module[""] == c.macs
+    gaps = {op: m for op, m in c.unsupported_macs.items() if op.startswith("aten::bmm in ")}
+    assert gaps and all(m > 0 for m in gaps.values())  # functional attention matmuls
+    assert c.coverage is not None and c.coverage < 1
+    assert "Linear" in c.by_op
+
+
+def test_thop_and_the_others_leave_the_users_module_alone():
+    m = model("lstm_mhsa")
+    before = {k: v.clone() for k, v in m.module.state_dict().items()}
+    for counter in ("thop", "fvcore", "torch"):
+        count_macs(m, 4, counter)
+    for mod in m.module.modules():
+        assert "total_ops" not in mod._buffers and "total_params" not in mod._buffers
+    assert not m.module.training
+    after = m.module.state_dict()
+    assert before.keys() == after.keys() and all(before[k].equal(after[k]) for k in before)

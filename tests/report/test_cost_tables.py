@@ -1,0 +1,143 @@
+"""The cost tables, plots and paper check are rendered from records alone: made-up records in,
+the right cells, blocks and files out."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from mpbench.records import Record, RunError, RunFile, RunHeader
+from mpbench.report.cost_tables import (
+    efficiency_table,
+    latency_table,
+    latency_terms_table,
+    pick,
+)
+from mpbench.report.layout import render_table
+from mpbench.report.paper_check import agents_matching, paper_check
+from mpbench.report.plots import latency_plot, pareto_front, pareto_plot
+
+NS = (1, 10, 100)
+
+
+def _cost(model, metric, value, kind, **f):
+    return Record(model, metric, value, None, "", 1, kind, **f)
+
+
+def make_run(tmp_path) -> RunFile:
+    header = RunHeader(
+        data="synthetic", split="val", content_hash="abc", map="auto",
+        settings={"cost": {"table_agents": 10}}, command="mpbench run --all",
+    )  # fmt: skip
+    run = RunFile(tmp_path / "run.json", header)
+    recs = [Record("net", "ADE", 1.5, 1, "val", 500), Record("cv", "ADE", 3.0, 1, "val", 500)]
+    recs += [
+        _cost("net", "params", 120_000.0, "complexity"),
+        _cost("cv", "params", 0, "complexity"),
+    ]
+    for n in NS:
+        macs = 1e5 * n + 1e3 * n * n
+        c = dict(n_agents=n)
+        recs += [
+            _cost("net", "macs", macs, "complexity", counter="fvcore", **c),
+            _cost("net", "macs", macs / 20, "complexity", counter="fvcore-raw", **c),
+            _cost("net", "coverage", 0.05, "complexity", counter="fvcore-raw", **c),
+            _cost("net", "coverage", math.nan, "complexity", counter="thop", **c),
+            _cost("net", "gflops_paper_method", 0.5 * macs / 20 / 1e9, "complexity",
+                  counter="fvcore-raw", **c),
+        ]  # fmt: skip
+        for runtime, ms in (("torch-eager", 0.5 + 0.01 * n), ("onnxruntime", 0.1 + 0.01 * n)):
+            f = dict(runtime=runtime, threads=1, batch=1, **c)
+            recs += [
+                _cost("net", "latency_p50_ms", ms, "latency", **f),
+                _cost("net", "latency_p90_ms", 1.2 * ms, "latency", **f),
+                _cost("net", "floor_ms", macs * 2 / 100e9 * 1e3, "latency", **f),
+            ]
+        recs.append(
+            _cost("cv", "latency_p50_ms", 0.02, "latency", runtime="predict", threads=1, batch=1,
+                  **c)
+        )  # fmt: skip
+    f = dict(runtime="torch-eager", threads=1)
+    recs += [
+        _cost("net", "fit_c0_ms", 0.5, "latency", **f),
+        _cost("net", "fit_c1_ms_per_agent", 0.01, "latency", **f),
+        _cost("net", "fit_c2_ms_per_agent2", 0.0, "latency", **f),
+        _cost("net", "fit_r2", 0.999, "latency", **f),
+    ]
+    run.records = recs
+    run.models = {"net": {"input_kind": "Traj."}, "cv": {"input_kind": "Traj."}}
+    run.errors = [RunError("bad", None, "ONNX export failed", "latency")]
+    run.details = {"latency": {"machine": {"gemm": {"best_gflops": 123.4}}}}
+    return run
+
+
+def test_pick_matches_fields_and_hides_nan(tmp_path):
+    run = make_run(tmp_path)
+    assert pick(run.records, "net", "macs", counter="fvcore", n_agents=10) == 1e6 + 1e5
+    assert pick(run.records, "net", "coverage", counter="thop", n_agents=10) is None
+    assert pick(run.records, "net", "macs", counter="torch", n_agents=10) is None
+
+
+def test_efficiency_table_cells_and_reported_block(tmp_path):
+    run = make_run(tmp_path)
+    t = efficiency_table(run)
+    net = next(r for r in t.rows if r[0] == "net")
+    assert net[2] == "0.1200" and net[3] == "1.50"  # params (M), ADE
+    assert net[4] == "1.100" and net[5] == "0.0022"  # MACs (M), GFLOPs = 2 x MACs
+    assert net[7] == "0.600" and net[8] == "0.200"  # eager and ORT p50 at N=10
+    assert net[9] == "5 %" and net[11] == "—"  # fvcore default sees 5 %; thop unknown
+    cv = next(r for r in t.rows if r[0] == "cv")
+    assert cv[4] == "—"  # no MACs for a numpy model: missing, not zero
+    assert any(r[0] == "Ours" and r[5] == "0.018" for r in t.reported)
+    md = render_table(t, "md")
+    assert md.index("| net") < md.index("*reported*") < md.index("| Ours")
+    assert "not measured: bad failed (latency): ONNX export failed" in md
+    assert not efficiency_table(run, reported=False).reported
+    tex = render_table(t, "tex")
+    assert r"\textit{reported:" in tex and tex.count(r"\toprule") == 1
+    csv = render_table(t, "csv").splitlines()
+    assert csv[0].startswith("source,Model") and any(x.startswith("reported,Ours") for x in csv)
+
+
+def test_latency_tables(tmp_path):
+    run = make_run(tmp_path)
+    t = latency_table(run)
+    assert t.headers[3:] == ["N=1", "N=10", "N=100"]
+    eager = next(r for r in t.rows if r[:2] == ["net", "torch-eager"])
+    assert eager[3:] == ["0.51", "0.6", "1.5"]
+    assert any(r[:2] == ["cv", "predict"] for r in t.rows)
+    terms = latency_terms_table(run)
+    row = next(r for r in terms.rows if r[:2] == ["net", "torch-eager"])
+    assert row[3] == "0.500" and row[4] == "10" and row[6] == "0.999"
+    assert "123.4 GFLOP/s" in terms.caption
+
+
+def test_paper_check_and_matching_agents(tmp_path):
+    assert agents_matching({1: 0.001, 10: 0.01, 100: 0.1}, 0.01) == pytest.approx(10)
+    assert agents_matching({1: 0.001, 100: 0.1}, 0.01) == pytest.approx(10)
+    assert agents_matching({1: 0.001, 10: 0.01}, 1.0) is None
+    run = make_run(tmp_path)
+    run.records = [
+        dataclasses.replace(r, model="set_transformer_goals") if r.model == "net" else r
+        for r in run.records
+    ]
+    md = paper_check(run)
+    assert "Ours (published: 0.1 M parameters, ADE 1.74 m, 0.018 GFLOPs)" in md
+    assert "| set_transformer_goals | 0.1200 | 0.00003 | 0.00220 | 80.0x | 5 % |" in md
+
+
+def test_pareto_front():
+    pts = [("a", 1.0, 3.0), ("b", 2.0, 2.0), ("c", 3.0, 2.5), ("d", 0.5, 4.0)]
+    assert [p[0] for p in pareto_front(pts)] == ["d", "a", "b"]
+
+
+def test_plots_are_pngs(tmp_path):
+    run = make_run(tmp_path)
+    for plot, name in ((latency_plot, "latency.png"), (pareto_plot, "pareto.png")):
+        path = plot(run, tmp_path / name)
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    empty = RunFile(tmp_path / "e.json", run.header)
+    assert latency_plot(empty, tmp_path / "x.png") is None
+    assert pareto_plot(empty, tmp_path / "y.png") is None

@@ -1,0 +1,70 @@
+"""`mpbench run` with all three suites, end to end on a small synthetic source and two models
+(one numpy, one torch), quick timings: records of every kind, resumable, and every output file."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from mpbench.cli import main
+from mpbench.data.bulk import LoadOptions
+from mpbench.profile.settings import CostSettings
+from mpbench.suites import run_suites
+
+DATA = "synthetic:scenes=60,seed=5"
+MODELS = ["constant_velocity", "lstm_mhsa"]
+COST = CostSettings(agent_counts=(1, 4, 16, 64), table_agents=10, quick=True)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    opts = LoadOptions(cache_dir=out / "cache", progress=False)
+    return run_suites(MODELS, data=DATA, out=out, load_options=opts, cost=COST, quick=True)
+
+
+def test_records_of_every_suite(run):
+    kinds = {(r.model, r.kind) for r in run.records}
+    assert kinds == {(m, k) for m in MODELS for k in ("accuracy", "complexity", "latency")}
+    assert not run.errors
+    macs = {
+        r.n_agents: r.value for r in run.records if r.metric == "macs" and r.counter == "fvcore"
+    }
+    assert sorted(macs) == [1, 4, 10, 16, 64] and macs[64] > macs[16] > macs[1] > 0
+    timed = {
+        (r.runtime, r.threads)
+        for r in run.records
+        if r.model == "lstm_mhsa" and r.metric == "latency_p50_ms"
+    }
+    assert ("torch-eager", 1) in timed and ("onnxruntime", 1) in timed and ("predict", 1) in timed
+    cv = {r.runtime for r in run.records if r.model == "constant_velocity" and r.kind == "latency"}
+    assert cv == {"predict"}
+    parity = [r.value for r in run.records if r.metric == "onnx_parity_max_abs_m"]
+    assert len(parity) >= 3 and max(parity) < 1e-4
+    assert run.details["latency"]["machine"]["gemm"]
+
+
+def test_outputs_and_resume(run, capsys):
+    from mpbench.report.outputs import write_outputs
+
+    write_outputs(run)
+    folder = run.path.parent
+    for name in ("accuracy.md", "efficiency.md", "efficiency.tex", "latency.md", "latency.tex",
+                 "latency.png", "pareto.png", "paper-check.md"):  # fmt: skip
+        assert (folder / name).stat().st_size > 0, name
+    eff = (folder / "efficiency.md").read_text()
+    assert "| lstm_mhsa" in eff and "*reported*" in eff and "Command: `" in eff
+    before = len(json.loads(run.path.read_text())["records"])
+    again = run_suites(
+        MODELS, data=DATA, out=folder, cost=COST, quick=True,
+        load_options=LoadOptions(cache_dir=folder / "cache", progress=False),
+    )  # fmt: skip
+    assert len(again.records) == before  # everything was recorded: nothing measured twice
+    assert "latency already in" in capsys.readouterr().err
+
+
+def test_quick_and_full_runs_never_share_a_folder(run):
+    code = main(["run", "--model", "constant_velocity", "--data", DATA, "--out",
+                 str(run.path.parent), "--suite", "accuracy"])  # fmt: skip
+    assert code == 2  # the folder holds a quick run with other agent counts
