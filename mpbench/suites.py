@@ -47,7 +47,7 @@ def run_suites(
 
     import_models(list(imports))
     names = resolve_models(patterns)
-    cost = cost or CostSettings(quick=quick)
+    cost = cost or CostSettings.of(quick)
     extra = {"cost": cost.identity()}
     ctx = open_run(data, split, map_spec, out, settings, load_options, checkpoints, extra)
     if "accuracy" in suites:

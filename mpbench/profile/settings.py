@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 #: The agent counts every cost suite sweeps.
 AGENT_COUNTS: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
+#: The sweep of `--quick` runs (CI-sized): enough points for the fits.
+QUICK_AGENT_COUNTS: tuple[int, ...] = (1, 4, 16, 64, 256)
 #: Agents per scene of the efficiency table's columns (and of the batched throughput).
 TABLE_AGENTS = 10
 #: Scenes per call of the batched-throughput measurement.
@@ -31,11 +33,16 @@ SCENE_SEED = 7
 
 @dataclass(frozen=True)
 class CostSettings:
-    """What the complexity and latency suites measure; `quick()` is the CI-sized variant."""
+    """What the complexity and latency suites measure; `of(quick=True)` the CI-sized variant."""
 
     agent_counts: tuple[int, ...] = AGENT_COUNTS
     table_agents: int = TABLE_AGENTS
     quick: bool = False
+
+    @classmethod
+    def of(cls, quick: bool = False) -> CostSettings:
+        """The default settings of a full run, or of a quick one."""
+        return cls(agent_counts=QUICK_AGENT_COUNTS, quick=True) if quick else cls()
 
     def identity(self) -> dict:
         """What makes two cost runs comparable (a run folder never mixes two of these)."""
@@ -50,4 +57,7 @@ class CostSettings:
         return tuple(sorted(set(self.agent_counts) | {self.table_agents}))
 
     def raw_sweep(self) -> tuple[int, ...]:
+        """The agent counts of the raw library counters (their gaps, not a curve)."""
+        if self.quick:
+            return (self.table_agents,)
         return tuple(sorted(set(RAW_AGENT_COUNTS) | {self.table_agents}))

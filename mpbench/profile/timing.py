@@ -8,9 +8,11 @@ call is timed alone with `time.perf_counter_ns`.
 Peak memory is measured in separate calls after the timed ones, never inside them: on Linux,
 writing "5" to /proc/self/clear_refs resets VmHWM (the peak resident set), so a call's peak is
 VmHWM after it minus VmRSS before it (`mem_method = "vmhwm"`). Before each such call the
-garbage collector runs and glibc's `malloc_trim` returns freed heap, so memory the allocator kept
-from earlier calls is not silently reused; arenas of other allocators (ONNX Runtime's) are kept
-and count as already resident. Where /proc is not writable, tracemalloc's peak is used
+garbage collector's young generations are collected (a full collection costs ~0.3 s with a
+loaded run in memory, and tensors are freed by reference counting anyway) and glibc's
+`malloc_trim` returns freed heap, so memory the allocator kept from earlier calls is not
+silently reused; arenas of other allocators (ONNX Runtime's) are kept and count as already
+resident. Where /proc is not writable, tracemalloc's peak is used
 (`"tracemalloc"`): it sees Python and numpy allocations only, not torch's or ONNX Runtime's.
 """
 
@@ -32,6 +34,7 @@ import numpy as np
 _STATUS = "/proc/self/status"
 _CLEAR_REFS = "/proc/self/clear_refs"
 _MIB = 1024 * 1024
+YOUNG_GENERATIONS = 1  #: `gc.collect(1)`: generations 0 and 1, before each memory call
 
 
 @dataclass(frozen=True)
@@ -205,7 +208,7 @@ def peak_memory_mb(fn: Callable[[], object]) -> tuple[float, str]:
     """(peak resident memory one call of `fn` adds, MiB; the method used): see the module
     docstring."""
     method = memory_method()
-    gc.collect()
+    gc.collect(YOUNG_GENERATIONS)
     _trim_heap()
     if method == "vmhwm":
         with open(_CLEAR_REFS, "w") as f:

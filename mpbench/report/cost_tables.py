@@ -52,8 +52,24 @@ def models_of(run: RunFile, *kinds: str) -> list[str]:
     return list(dict.fromkeys(r.model for r in run.records if r.kind in kinds))
 
 
-def _pct(v: float | None) -> str:
-    return MISSING if v is None else f"{100 * v:.0f} %"
+def _raw_cell(recs: list[Record], model: str, counter: str, n: int) -> tuple[str, list]:
+    """A library counter's default count at N: 'MACs (M) (coverage)', and its raw values."""
+    macs = pick(recs, model, "macs", counter=counter, n_agents=n)
+    cov = pick(recs, model, "coverage", counter=counter, n_agents=n)
+    if macs is None:
+        return MISSING, [None, None]
+    share = "share unknown" if cov is None else f"{100 * cov:.0f} %"
+    return f"{macs / 1e6:.3f} ({share})", [macs, cov]
+
+
+def _bank_notes(run: RunFile) -> list[str]:
+    """What the models without parameters store instead (the nearest-neighbour banks)."""
+    out = []
+    for m, d in run.details.get("complexity", {}).items():
+        p = d.get("params", {}) if isinstance(d, dict) else {}
+        if p.get("total") == 0 and p.get("note"):
+            out.append(f"{m}: {p['note']}")
+    return out
 
 
 def efficiency_table(run: RunFile, reported: bool = True) -> Table:
@@ -68,29 +84,33 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
         f"MACs (M), N={n}",
         f"GFLOPs, N={n}",
         "GFLOPs by the paper's method",
-        "eager p50 (ms), 1 thread",
-        "ORT p50 (ms), 1 thread",
-        *(f"{label} sees" for _, label in RAW),
+        "eager p50 (ms)",
+        "ORT p50 (ms)",
+        "predict p50 (ms)",
+        *(f"{label} default: MACs (M) (sees)" for _, label in RAW),
     ]
     rows, raw = [], []
     for m in models_of(run, "complexity", "latency"):
         params = pick(recs, m, "params", kind="complexity")
         macs = pick(recs, m, "macs", counter="fvcore", n_agents=n)
+        lat = dict(threads=1, n_agents=n, batch=1)
         values = [
             None if params is None else params / 1e6,
             pick(recs, m, "ADE", kind="accuracy", k=1),
             None if macs is None else macs / 1e6,
             None if macs is None else 2 * macs / 1e9,
             pick(recs, m, "gflops_paper_method", counter="fvcore-raw", n_agents=n),
-            pick(recs, m, "latency_p50_ms", runtime="torch-eager", threads=1, n_agents=n),
-            pick(recs, m, "latency_p50_ms", runtime="onnxruntime", threads=1, n_agents=n),
+            pick(recs, m, "latency_p50_ms", runtime="torch-eager", **lat),
+            pick(recs, m, "latency_p50_ms", runtime="onnxruntime", **lat),
+            pick(recs, m, "latency_p50_ms", runtime="predict", **lat),
         ]
-        coverage = [pick(recs, m, "coverage", counter=c, n_agents=n) for c, _ in RAW]
-        input_kind = run.models.get(m, {}).get("input_kind") or MISSING
-        specs = (".4f", ".2f", ".3f", ".4f", ".4f", ".3f", ".3f")
+        specs = (".4f", ".2f", ".3f", ".4f", ".5f", ".3f", ".3f", ".3f")
         cells = [fmt(v, s) for v, s in zip(values, specs, strict=True)]
-        rows.append([m, input_kind, *cells, *(_pct(c) for c in coverage)])
-        raw.append([m, input_kind, *("" if v is None else repr(v) for v in values + coverage)])
+        counted = [_raw_cell(recs, m, c, n) for c, _ in RAW]
+        input_kind = run.models.get(m, {}).get("input_kind") or MISSING
+        rows.append([m, input_kind, *cells, *(c for c, _ in counted)])
+        flat = values + [v for _, vs in counted for v in vs]
+        raw.append([m, input_kind, *("" if v is None else repr(v) for v in flat)])
     from mpbench.report.paper import EFFICIENCY_CITATION, REPORTED_EFFICIENCY
 
     published = [
@@ -102,19 +122,27 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
         f"Efficiency, one scene of {n} agents (B = 1). MACs: mpbench's count (fvcore with "
         "mpbench's op rules; torch's FlopCounterMode with the same rules and the analytic count "
         "agree within 1 %); GFLOPs = 2 x MACs. 'By the paper's method': 0.5 x fvcore's default "
-        "MACs, as the paper's script printed. '... sees': the share of the MACs a library "
-        "counter finds by default. ADE from the accuracy suite of this run "
-        f"({run.header.data}, split {run.header.split}). Latency: median of one call."
+        "MACs, as the paper's script printed. '... default': what a library counter reports "
+        "as it ships, and the share of mpbench's MACs it sees (thop adds elementwise extras of "
+        "its own, so its count can exceed mpbench's while it misses attention). Latency: p50 "
+        "of one call, 1 thread: the module on torch eager and ONNX Runtime; 'predict' the whole "
+        f"contract call, features and goal points included. ADE from this run's accuracy suite "
+        f"({run.header.data}, split {run.header.split})."
     )
+    csv_headers = headers[:10] + [
+        f"{label} default {x}" for _, label in RAW for x in ("MACs", "sees")
+    ]
     return Table(
         caption,
         headers,
         rows,
+        align=["left", "left"] + ["right"] * (len(headers) - 2),
         reported=published,
         reported_label=f"{EFFICIENCY_CITATION}; Argoverse 1 test set, published figures, not "
         "measured by mpbench (the paper gives FLOPs, as GFLOPs = 2 x GMACs of fvcore)",
-        notes=run_errors(run, ("complexity", "latency"), "not measured"),
+        notes=_bank_notes(run) + run_errors(run, ("complexity", "latency"), "not measured"),
         raw=raw,
+        csv_headers=csv_headers,
     )
 
 

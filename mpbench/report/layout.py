@@ -23,6 +23,7 @@ class Table:
     reported_label: str = ""  #: what the reported block is (citation), shown above it
     notes: list[str] = field(default_factory=list)
     raw: list[list[str]] | None = None  #: full-precision cells for CSV (default: rows)
+    csv_headers: list[str] | None = None  #: the columns of `raw` (default: headers)
 
     def aligns(self) -> list[str]:
         return self.align or ["left"] + ["right"] * (len(self.headers) - 1)
@@ -75,11 +76,12 @@ def to_tex(t: Table) -> str:
 def to_csv(t: Table) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["source", *t.headers])
+    w.writerow(["source", *(t.csv_headers or t.headers)])
     for r in t.raw if t.raw is not None else t.rows:
         w.writerow(["measured", *r])
+    width = len(t.csv_headers or t.headers)
     for r in t.reported:
-        w.writerow(["reported", *r])
+        w.writerow(["reported", *r, *[""] * (width - len(r))])
     return buf.getvalue()
 
 

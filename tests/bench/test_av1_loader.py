@@ -1,6 +1,7 @@
 """pytest-benchmark: the Argoverse 1 loader and the argoverse-api reference path, on one set of
-real files. Run with `pytest tests/bench --benchmark-enable`; in the plain test run each body runs
-once, unmeasured. The full side-by-side comparison is `python -m mpbench.bench.av1_loader`."""
+real files. Every test run measures it briefly (pyproject's pytest options); with
+`--benchmark-disable` each body runs once, unmeasured. The full side-by-side comparison is
+`python -m mpbench.bench.av1_loader`."""
 
 from __future__ import annotations
 

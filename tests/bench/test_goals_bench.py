@@ -1,8 +1,7 @@
 """pytest-benchmark: the map-based goal points of real scenes, the Argoverse 1 sample's val split
 with the OpenStreetMap drivable area (maps looked up beforehand, as a data loader caches them).
-Run with `pytest tests/bench/test_goals_bench.py --benchmark-enable`; the target is under 1 ms
-per scene (`extra_info["ms_per_scene"]`). In the plain test run the body runs once, unmeasured,
-and nothing asserts on time."""
+Every test run measures it briefly (pyproject's pytest options); the target is under 1 ms
+per scene (`extra_info["ms_per_scene"]`). Nothing asserts on time."""
 
 from __future__ import annotations
 
@@ -43,6 +42,6 @@ def test_goal_points_av1_osm(benchmark, scenes_and_maps):
     out = benchmark(goal_points_batch, scenes, maps, settings)
     assert out.shape == (len(scenes), settings.n_goals, 2)
     assert np.isfinite(out).all()
-    if benchmark.stats is not None:  # measured (--benchmark-enable)
+    if benchmark.stats is not None:  # measured (not --benchmark-disable)
         benchmark.extra_info["scenes"] = len(scenes)
         benchmark.extra_info["ms_per_scene"] = 1e3 * benchmark.stats["mean"] / len(scenes)

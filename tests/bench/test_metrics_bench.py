@@ -1,7 +1,7 @@
 """pytest-benchmark: score 40,000 scenes x 6 modes x 30 steps (the size of the Argoverse 1
-validation set, 39,472 scenes) without maps. Run with
-`pytest tests/bench/test_metrics_bench.py --benchmark-enable`; in the plain test run the body runs
-once, unmeasured, and nothing asserts on time."""
+validation set, 39,472 scenes) without maps. Every test run measures it briefly (pyproject's
+pytest options); with `--benchmark-disable` the body runs once, unmeasured. Nothing asserts on
+time."""
 
 from __future__ import annotations
 

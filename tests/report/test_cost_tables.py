@@ -44,7 +44,8 @@ def make_run(tmp_path) -> RunFile:
             _cost("net", "macs", macs, "complexity", counter="fvcore", **c),
             _cost("net", "macs", macs / 20, "complexity", counter="fvcore-raw", **c),
             _cost("net", "coverage", 0.05, "complexity", counter="fvcore-raw", **c),
-            _cost("net", "coverage", math.nan, "complexity", counter="thop", **c),
+            _cost("net", "coverage", math.nan, "complexity", counter="torch-raw", **c),
+            _cost("net", "macs", macs, "complexity", counter="torch-raw", **c),
             _cost("net", "gflops_paper_method", 0.5 * macs / 20 / 1e9, "complexity",
                   counter="fvcore-raw", **c),
         ]  # fmt: skip
@@ -76,7 +77,7 @@ def make_run(tmp_path) -> RunFile:
 def test_pick_matches_fields_and_hides_nan(tmp_path):
     run = make_run(tmp_path)
     assert pick(run.records, "net", "macs", counter="fvcore", n_agents=10) == 1e6 + 1e5
-    assert pick(run.records, "net", "coverage", counter="thop", n_agents=10) is None
+    assert pick(run.records, "net", "coverage", counter="torch-raw", n_agents=10) is None
     assert pick(run.records, "net", "macs", counter="torch", n_agents=10) is None
 
 
@@ -87,9 +88,10 @@ def test_efficiency_table_cells_and_reported_block(tmp_path):
     assert net[2] == "0.1200" and net[3] == "1.50"  # params (M), ADE
     assert net[4] == "1.100" and net[5] == "0.0022"  # MACs (M), GFLOPs = 2 x MACs
     assert net[7] == "0.600" and net[8] == "0.200"  # eager and ORT p50 at N=10
-    assert net[9] == "5 %" and net[11] == "—"  # fvcore default sees 5 %; thop unknown
+    assert net[10] == "0.055 (5 %)"  # fvcore's default count and the share it sees
+    assert net[12] == "—"  # thop: no count recorded
     cv = next(r for r in t.rows if r[0] == "cv")
-    assert cv[4] == "—"  # no MACs for a numpy model: missing, not zero
+    assert cv[4] == "—" and cv[9] == "0.020"  # no MACs for a numpy model; its predict p50
     assert any(r[0] == "Ours" and r[5] == "0.018" for r in t.reported)
     md = render_table(t, "md")
     assert md.index("| net") < md.index("*reported*") < md.index("| Ours")
@@ -97,6 +99,7 @@ def test_efficiency_table_cells_and_reported_block(tmp_path):
     assert not efficiency_table(run, reported=False).reported
     tex = render_table(t, "tex")
     assert r"\textit{reported:" in tex and tex.count(r"\toprule") == 1
+    assert net[11] == "1.100 (share unknown)"
     csv = render_table(t, "csv").splitlines()
     assert csv[0].startswith("source,Model") and any(x.startswith("reported,Ours") for x in csv)
 
