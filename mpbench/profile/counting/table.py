@@ -123,7 +123,7 @@ def profile_table(
     summary = parameter_summary(model)
     head = [f"{model_name}: {summary.note}"]
     if not isinstance(model, TorchPredictor):
-        return "\n".join([*head, "not a torch model: no MACs to count"])
+        return "\n".join([*head, "not a torch model: no MACs to count"]) + "\n"
     counters = [c for c in s.counters if c in COUNTERS]
     counts = _counts(model, ns, list(dict.fromkeys([s.breakdown, *counters])))
     cols = [f"N={n}" for n in ns]
