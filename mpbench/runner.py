@@ -141,14 +141,18 @@ def maps_of(scenes: list[Scene], maps) -> list | None:
 def run_header(
     ev: EvalSet, map_spec: str, settings, scene_maps: list | None, extra: dict | None = None
 ) -> RunHeader:
-    """The header of a run; `extra` joins the metric settings as identity (e.g. the cost
-    suites' quick mode, so quick and full timings never share a run)."""
+    """The header of a run; `extra` joins the metric settings as identity. The cost suites'
+    settings are always part of it (the defaults unless `extra` has others), so quick and full
+    timings never share a run, while `score` can add to a folder that `run` wrote."""
+    from mpbench.profile.settings import CostSettings
+
+    extra = {"cost": CostSettings().identity(), **(extra or {})}
     return RunHeader.new(
         data=ev.data,
         split=ev.split,
         content_hash=ev.content_hash,
         map=map_spec,
-        settings={**asdict(settings), **(extra or {})},
+        settings={**asdict(settings), **extra},
         n_scenes=len(ev.scenes),
         n_excluded=sum(ev.excluded.values()),
         n_with_map=0 if scene_maps is None else sum(m is not None for m in scene_maps),
@@ -381,32 +385,13 @@ def open_run(
     return RunContext(run, ev, settings, maps, scene_maps, load_options, checkpoints)
 
 
-def run_accuracy(
-    patterns: Sequence[str] | None = None,
-    data: str = DEFAULT_DATA,
-    map_spec: str = "auto",
-    split: str = "val",
-    out: Path = DEFAULT_OUT,
-    settings=None,
-    imports: Sequence[str] = (),
-    load_options=None,
-    batch: int = BATCH,
-    checkpoints: Path | None = None,
-) -> RunFile:
-    """Fit (on train) and score models on `split` of `data`; records in `out/run.json`.
+def run_accuracy(patterns: Sequence[str] | None = None, **options) -> RunFile:
+    """Fit (on train) and score models on a split: `mpbench.suites.run_suites` with the
+    accuracy suite alone (same options: data, map_spec, split, out, settings, imports,
+    load_options, batch, checkpoints)."""
+    from mpbench.suites import run_suites
 
-    patterns: wildcard patterns on model names or `package.name` (None: every registered
-    model, `--all`). settings: `mpbench.metrics.MetricSettings` (None: the official ones).
-    checkpoints: a folder of `<model>.pt` (from `mpbench train`) used instead of the shipped
-    weights for the models it has; its file is noted in the run header.
-    """
-    from mpbench.registry import import_models
-
-    import_models(list(imports))
-    names = resolve_models(patterns)
-    ctx = open_run(data, split, map_spec, out, settings, load_options, checkpoints)
-    accuracy_suite(ctx, names, batch)
-    return ctx.run
+    return run_suites(patterns, ("accuracy",), **options)
 
 
 def accuracy_suite(ctx: RunContext, names: Sequence[str], batch: int = BATCH) -> None:

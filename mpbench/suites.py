@@ -39,8 +39,11 @@ def run_suites(
     batch: int = BATCH,
     cost=None,
 ):
-    """Run `suites` (in SUITES order) for the models matching `patterns` (None: all); returns
-    the RunFile. `quick`: CI-sized repetitions for the latency suite; `cost`: other
+    """Run `suites` (in SUITES order) for the models matching `patterns` (wildcards on names or
+    `package.name`; None: every registered model, `--all`); returns the RunFile. settings:
+    `mpbench.metrics.MetricSettings` (None: the official ones). checkpoints: a folder of
+    `<model>.pt` (from `mpbench train`) used instead of the shipped weights for the models it
+    has, noted in the run header. `quick`: CI-sized repetitions for the latency suite; `cost`: other
     `mpbench.profile.settings.CostSettings` (agent counts) than the defaults."""
     from mpbench.profile.settings import CostSettings
     from mpbench.registry import import_models
