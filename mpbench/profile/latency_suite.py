@@ -162,14 +162,21 @@ def _flops(model, sweep: Sequence[int]) -> dict[int, float]:
 
 
 def _throughput(m: _Model, settings, timing) -> list:
-    """Scenes per second at THROUGHPUT_BATCH scenes of TABLE_AGENTS agents, per runtime."""
-    from mpbench.profile.inputs import batched
+    """Scenes per second at THROUGHPUT_BATCH scenes of TABLE_AGENTS agents: the module on
+    eager and ONNX Runtime (the scene repeated), `predict` on that many synthetic scenes."""
+    from mpbench.profile.inputs import batched, scenes_of
     from mpbench.profile.timing import thread_limit, time_interleaved
 
     out = []
-    inputs = batched(m.model.example_inputs(settings.table_agents), THROUGHPUT_BATCH)
+    n = settings.table_agents
+    scenes = scenes_of(n, THROUGHPUT_BATCH, SCENE_SEED)
+    inputs = batched(m.model.example_inputs(n), THROUGHPUT_BATCH) if m.torch else ()
     for threads in sorted({1, usable_cores()}):
-        systems = {EAGER: m.eager(inputs), ORT: m.sessions[threads].bind(inputs)}
+        systems = {}
+        if m.torch:
+            systems = {EAGER: m.eager(inputs), ORT: m.sessions[threads].bind(inputs)}
+        if threads == 1:
+            systems[PREDICT] = lambda: m.model.predict(scenes, m.ctx.maps)
         with thread_limit(threads):
             stats = time_interleaved(systems, timing)
         for runtime, st in stats.items():
@@ -177,8 +184,7 @@ def _throughput(m: _Model, settings, timing) -> list:
             out.append(
                 Record(
                     m.name, "throughput_sps", sps, None, "", THROUGHPUT_BATCH, KIND,
-                    n_agents=settings.table_agents, runtime=runtime, threads=threads,
-                    batch=THROUGHPUT_BATCH,
+                    n_agents=n, runtime=runtime, threads=threads, batch=THROUGHPUT_BATCH,
                 )
             )  # fmt: skip
     return out
@@ -227,8 +233,9 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             flops = _flops(m.model, sweep) if m.torch else {}
             records += _fit_records(name, per_n, flops)
             records += _floor_records(name, per_n, flops, peak)
+            records += _throughput(m, settings, timing)
             if m.torch:
-                records += _throughput(m, settings, timing) + m.parity_records()
+                records += m.parity_records()
         except Exception as e:
             msg = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
             ctx.fail(RunError(name, None, msg, KIND))
@@ -238,3 +245,5 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             details[name] = {"export": asdict(m.export), "parity": asdict(m.parity)}
         run.note_threads()
         run.add(records, {name: model_meta(name)}, details={KIND: details})
+    machine["gemm_after"] = asdict(gemm_peak(threads=1))  # drift over the suite
+    run.add([], details={KIND: {"machine": machine}})
