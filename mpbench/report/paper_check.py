@@ -32,6 +32,16 @@ def _gflops(run: RunFile, model: str) -> dict[int, float]:
     return dict(sorted(out.items()))
 
 
+def _paper_gflops(run: RunFile, model: str) -> dict[int, float]:
+    """GFLOPs by the paper's method per agent count (the raw sweep)."""
+    recs = (r for r in run.records if r.model == model and r.metric == "gflops_paper_method")
+    return dict(sorted((r.n_agents, r.value) for r in recs))
+
+
+def _n(x: float | None) -> str:
+    return "beyond the sweep" if x is None else f"{x:.0f}"
+
+
 def agents_matching(curve: dict[int, float], target: float) -> float | None:
     """The agent count at which `curve` (N -> GFLOPs, increasing) reaches `target`,
     interpolated log-log; None outside the measured range."""
@@ -43,6 +53,25 @@ def agents_matching(curve: dict[int, float], target: float) -> float | None:
             t = (math.log(target) - math.log(g0)) / (math.log(g1) - math.log(g0))
             return math.exp(math.log(n0) + t * (math.log(n1) - math.log(n0)))
     return None
+
+
+def _summary(run: RunFile, rep, models: tuple[str, ...], n: int) -> list[str]:
+    """One paragraph: the paper's claim against the counts of its own architectures."""
+    parts = []
+    for m in models:
+        correct = _gflops(run, m).get(n)
+        paper = pick(run.records, m, "gflops_paper_method", n_agents=n)
+        if correct is None or paper is None:
+            continue
+        match = agents_matching(_gflops(run, m), rep.gflops)
+        parts.append(
+            f"`{m}`: {correct:.4f} GFLOPs correctly, {paper:.5f} by the paper's method "
+            f"({correct / paper:.1f}x less); the published {rep.gflops:g} GFLOPs is its correct "
+            f"count at about {_n(match)} agents"
+        )
+    if not parts:
+        return []
+    return [f"**Summary** (one scene of {n} agents): " + "; ".join(parts) + ".", ""]
 
 
 def paper_check(run: RunFile) -> str:
@@ -59,6 +88,7 @@ def paper_check(run: RunFile) -> str:
         "torch's FlopCounterMode and the analytic count agree within 1 %).",
         "",
     ]
+    lines += _summary(run, reported["Ours"], SAME_ARCHITECTURE["Ours"][:1], n)
     for row, models in SAME_ARCHITECTURE.items():
         rep = reported[row]
         lines += [
@@ -67,8 +97,8 @@ def paper_check(run: RunFile) -> str:
             "",
             "| model | params (M) | GFLOPs, paper's method, N="
             f"{n} | GFLOPs, correct, N={n} | correct / paper's method | fvcore default sees "
-            "| N where correct = published |",
-            "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+            "| N where correct = published | N where the paper's method = published |",
+            "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
         ]
         for m in models:
             params = pick(run.records, m, "params", kind="complexity")
@@ -78,11 +108,13 @@ def paper_check(run: RunFile) -> str:
             seen = pick(run.records, m, "coverage", counter="fvcore-raw", n_agents=n)
             ratio = correct / paper if correct and paper else None
             match = agents_matching(curve, rep.gflops)
+            by_paper = agents_matching(_paper_gflops(run, m), rep.gflops)
             lines.append(
                 f"| {m} | {fmt(None if params is None else params / 1e6, '.4f')} "
                 f"| {fmt(paper, '.5f')} | {fmt(correct, '.5f')} | {fmt(ratio, '.1f')}x "
                 f"| {MISSING if seen is None else f'{100 * seen:.0f} %'} "
-                f"| {MISSING if match is None else f'{match:.0f}'} |"
+                f"| {_n(match) if curve else MISSING} "
+                f"| {_n(by_paper) if paper is not None else MISSING} |"
             )
         lines += ["", "Correct GFLOPs against the agent count:", ""]
         ns = sorted({k for m in models for k in _gflops(run, m)})
