@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-import contextlib
 from typing import ClassVar
 
 import numpy as np
 import pytest
 
 from baselines.constant_velocity import ConstantVelocity
-from mpbench import registry
 from mpbench.contract import Prediction
 from mpbench.data.bulk import LoadOptions
 from mpbench.errors import MpbenchError
 from mpbench.records import RunFile
 from mpbench.runner import exclusion_reason, load_eval_set, run_accuracy
+from tests.registry_util import temp_model
 
 DATA = "synthetic:scenes=40,seed=2"  #: 32 train, 4 val, 4 test scenes
 K1 = {"ADE", "FDE", "MR", "DAC"}
@@ -29,17 +28,6 @@ def opts(tmp_path_factory) -> LoadOptions:
 @pytest.fixture(scope="module")
 def val_ids(opts) -> list[str]:
     return [s.scene_id for s in load_eval_set(DATA, "val", opts).scenes]
-
-
-@contextlib.contextmanager
-def temp_model(name: str, factory, modes: int = 1, **kw):
-    """Register a throwaway model for the duration of a test."""
-    registry.list_models()  # the built-ins first
-    registry.register_model(name, family="user", input_kind="Traj.", modes=modes, **kw)(factory)
-    try:
-        yield name
-    finally:
-        registry._MODELS.pop(name, None)
 
 
 class FailsOn(ConstantVelocity):

@@ -48,29 +48,36 @@ STATS = ("p50_ms", "p90_ms", "p99_ms", "iqr_ms", "mean_ms", "min_ms", "peak_mem_
 
 
 class _Model:
-    """One model prepared for timing: its torch module and ONNX sessions, if it has them."""
+    """One model prepared for timing: its torch module and, if it exports and matches torch,
+    its ONNX Runtime sessions. An export that fails or differs costs the ONNX rows only:
+    `ort_error` says why, and eager and predict are timed all the same."""
 
     def __init__(self, ctx: RunContext, name: str, workdir: Path):
-        from mpbench.profile.onnx import check_parity, export_onnx, ort_session
-
         self.name, self.ctx = name, ctx
         self.model = ctx.create(name)
         ctx.fit(self.model, name, KIND)
         self.torch = isinstance(self.model, TorchPredictor)
         self.sessions: dict = {}
-        self.parity = self.export = self.memory_session = None
+        self.parity = self.export = self.memory_session = self.ort_error = None
         if not self.torch:
             return
         self.module = self.model.module.eval()
-        path = workdir / f"{name}.onnx"
+        try:
+            self._onnx(workdir / f"{name}.onnx")
+        except Exception as e:
+            why = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
+            self.ort_error, self.sessions = f"onnxruntime not timed: {why}", {}
+
+    def _onnx(self, path: Path) -> None:
+        from mpbench.profile.onnx import check_parity, export_onnx, ort_session
+
         self.export = export_onnx(self.model, path, dynamic_batch=True)
         self.sessions = {t: ort_session(path, t) for t in sorted({1, usable_cores()})}
         self.parity = check_parity(self.model, self.sessions[1], PARITY_AGENTS)
         if not self.parity.ok(PARITY_TOLERANCE):
             worst = max(self.parity.max_abs.values())
             raise MpbenchError(
-                f"ONNX Runtime differs from torch by {worst:.2e} (tolerance "
-                f"{PARITY_TOLERANCE:g}): not timed"
+                f"it differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:g})"
             )
         # ORT's memory arena keeps its warm-up peak: memory is measured on a session without it.
         self.memory_session = ort_session(path, 1, cpu_mem_arena=False)
@@ -87,8 +94,9 @@ class _Model:
         if self.torch:
             inputs = self.model.example_inputs(n_agents)
             calls[EAGER] = self.eager(inputs)
-            calls[ORT] = self.sessions[threads].bind(inputs)
-            memory[ORT] = self.memory_session.bind(inputs)
+            if self.sessions:
+                calls[ORT] = self.sessions[threads].bind(inputs)
+                memory[ORT] = self.memory_session.bind(inputs)
         if threads == 1:
             maps = self.ctx.maps
             calls[PREDICT] = lambda: self.model.predict([scene], maps)
@@ -96,7 +104,7 @@ class _Model:
 
     def parity_records(self) -> list:
         out = []
-        for p in self.parity.points:
+        for p in self.parity.points if self.parity is not None else ():
             common = dict(k=None, split="", n=1, kind=KIND, n_agents=p.n_agents, runtime=ORT)
             out.append(Record(self.name, "onnx_parity_max_abs_m", p.traj_max_abs_m, **common))
             out.append(Record(self.name, "onnx_parity_logits_max_abs", p.logits_max_abs, **common))
@@ -174,7 +182,9 @@ def _throughput(m: _Model, settings, timing) -> list:
     for threads in sorted({1, usable_cores()}):
         systems = {}
         if m.torch:
-            systems = {EAGER: m.eager(inputs), ORT: m.sessions[threads].bind(inputs)}
+            systems = {EAGER: m.eager(inputs)}
+        if m.sessions:
+            systems[ORT] = m.sessions[threads].bind(inputs)
         if threads == 1:
             systems[PREDICT] = lambda: m.model.predict(scenes, m.ctx.maps)
         with thread_limit(threads):
@@ -242,8 +252,15 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             continue
         details = {"machine": machine}
         if m.torch:
-            details[name] = {"export": asdict(m.export), "parity": asdict(m.parity)}
+            details[name] = {
+                "export": None if m.export is None else asdict(m.export),
+                "parity": None if m.parity is None else asdict(m.parity),
+                "ort_error": m.ort_error,
+            }
+        errors = [RunError(name, None, m.ort_error, KIND)] if m.ort_error else []
+        if m.ort_error:
+            say(f"{name}: {m.ort_error}")
         run.note_threads()
-        run.add(records, {name: model_meta(name)}, details={KIND: details})
+        run.add(records, {name: model_meta(name)}, errors, details={KIND: details})
     machine["gemm_after"] = asdict(gemm_peak(threads=1))  # drift over the suite
     run.add([], details={KIND: {"machine": machine}})

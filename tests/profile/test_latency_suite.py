@@ -1,0 +1,87 @@
+"""The latency suite on user models: a torch model the ONNX exporter cannot take is still timed on
+eager and predict, and the run says why its ONNX rows are missing; every number lands in
+records of the right runtime, threads and agent count."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from baselines.constant_velocity import ConstantVelocity
+from mpbench.contract import HORIZON
+from mpbench.data.bulk import LoadOptions
+from mpbench.env import usable_cores
+from mpbench.profile.settings import CostSettings
+from mpbench.suites import run_suites
+from tests.registry_util import temp_model
+
+DATA = "synthetic:scenes=30,seed=9"
+COST = CostSettings(agent_counts=(1, 4, 16, 64), table_agents=4, quick=True)
+
+
+class DataDependent(nn.Module):
+    """Control flow on a tensor's value: runs eagerly, cannot be exported."""
+
+    def __init__(self):
+        super().__init__()
+        self.out = nn.Linear(2, HORIZON * 2)
+
+    def forward(self, xy):
+        h = xy.mean(dim=(1, 2))
+        if float(h.sum()) > 1e9:  # data-dependent: torch.export refuses it
+            h = -h
+        return self.out(h).reshape(-1, 1, HORIZON, 2), torch.zeros(xy.shape[0], 1)
+
+
+class Unexportable(ConstantVelocity):
+    """Constant velocity for `predict`, and a small torch module for the cost suites."""
+
+    def __init__(self):
+        super().__init__()
+        self.module = DataDependent().eval()
+
+    def example_inputs(self, n_agents: int):
+        return (torch.rand(1, n_agents, 20, 2, generator=torch.Generator().manual_seed(0)),)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("latency")
+    opts = LoadOptions(cache_dir=out / "cache", progress=False)
+    with temp_model("unexportable", Unexportable):
+        yield run_suites(
+            ["unexportable"], ("latency",), data=DATA, out=out, load_options=opts, cost=COST
+        )
+
+
+def test_unexportable_model_is_timed_without_onnx(run):
+    (error,) = run.errors
+    assert error.kind == "latency" and error.message.startswith("onnxruntime not timed:")
+    runtimes = {(r.runtime, r.threads) for r in run.records if r.metric == "latency_p50_ms"}
+    assert ("torch-eager", 1) in runtimes and ("predict", 1) in runtimes
+    assert ("torch-eager", usable_cores()) in runtimes
+    assert not any(r.runtime == "onnxruntime" for r in run.records)
+    assert run.details["latency"]["unexportable"]["ort_error"] == error.message
+
+
+def test_records_cover_the_sweep_and_the_fits(run):
+    p50 = {
+        r.n_agents: r.value
+        for r in run.records
+        if r.metric == "latency_p50_ms" and r.runtime == "torch-eager" and r.threads == 1
+    }
+    assert sorted(p50) == [1, 4, 16, 64] and all(v > 0 for v in p50.values())
+    metrics = {r.metric for r in run.records}
+    for m in ("latency_p90_ms", "latency_p99_ms", "latency_iqr_ms", "latency_peak_mem_mb"):
+        assert m in metrics
+    for m in ("fit_c0_ms", "fit_c1_ms_per_agent", "fit_c2_ms_per_agent2", "fit_gflops_per_s"):
+        assert m in metrics
+    floors = [r for r in run.records if r.metric == "floor_ms" and r.runtime == "torch-eager"]
+    assert floors and all(np.isfinite(r.value) and r.value > 0 for r in floors)
+    tput = [r for r in run.records if r.metric == "throughput_sps"]
+    assert {r.runtime for r in tput} == {"torch-eager", "predict"}
+    assert all(r.batch == 64 and r.n_agents == 4 for r in tput)
+    gemm = run.details["latency"]["machine"]
+    assert gemm["gemm"]["best_gflops"] > 0 and gemm["gemm_after"]["best_gflops"] > 0
