@@ -2,8 +2,9 @@
 
 - `latency_plot`: one panel per model, log-log, p50 against N per runtime and thread count with
   a band up to p90, and the compute floor (FLOPs / GEMM peak) dashed where the model has FLOPs;
-- `pareto_plot`: ADE (K=1) against GFLOPs at the table's agent count, log x, the Pareto front
-  (no other model both cheaper and more accurate) joined. Only measured models: published rows
+- `pareto_plot`: ADE (K=1, every model) and minFDE (K=6, models of six modes) against GFLOPs
+  at the table's agent count, log x, the Pareto front (no other model both cheaper and more
+  accurate) joined. Only measured models: published rows
   are on other data and are never drawn beside them.
 """
 
@@ -41,6 +42,8 @@ def _save(fig, path: Path) -> Path:
 
 def latency_plot(run: RunFile, path: Path) -> Path | None:
     """Latency against N per model (panels) and runtime (lines); None if nothing was timed."""
+    from matplotlib.ticker import NullFormatter
+
     recs = [r for r in run.records if r.kind == "latency" and r.batch in (1, None)]
     timed = [r for r in recs if r.metric == "latency_p50_ms" and r.n_agents is not None]
     models = models_of(run, "latency")
@@ -73,8 +76,9 @@ def latency_plot(run: RunFile, path: Path) -> Path | None:
         if floor:
             ax.plot(*zip(*floor, strict=True), "k--", linewidth=0.8, label="compute floor")
         ax.set(xscale="log", yscale="log", title=m, xlabel="agents N", ylabel="ms per scene")
+        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6)
+        ax.legend(fontsize=5, loc="upper left")
     return _save(fig, path)
 
 
@@ -88,31 +92,39 @@ def pareto_front(points: list[tuple[str, float, float]]) -> list[tuple[str, floa
     return front
 
 
+#: The panels of the Pareto plot: (record metric, k, axis label).
+PARETO_PANELS = (("ADE", 1, "ADE, K=1 (m)"), ("minFDE", 6, "minFDE, K=6 (m)"))
+
+
 def pareto_plot(run: RunFile, path: Path) -> Path | None:
-    """ADE (K=1) against GFLOPs at the table's agent count; None without both."""
+    """Error against GFLOPs at the table's agent count, one panel per PARETO_PANELS entry (a
+    model appears where it has both); None if no model has both for any panel."""
+    from matplotlib.ticker import NullFormatter
+
     n = table_agents(run)
-    pts = []
-    for m in models_of(run, "complexity"):
-        macs = pick(run.records, m, "macs", counter="fvcore", n_agents=n)
-        ade = pick(run.records, m, "ADE", kind="accuracy", k=1)
-        if macs and ade is not None:
-            pts.append((m, 2 * macs / 1e9, ade))
-    if not pts:
+    panels = []
+    for metric, k, label in PARETO_PANELS:
+        pts = []
+        for m in models_of(run, "complexity"):
+            macs = pick(run.records, m, "macs", counter="fvcore", n_agents=n)
+            err = pick(run.records, m, metric, kind="accuracy", k=k)
+            if macs and err is not None:
+                pts.append((m, 2 * macs / 1e9, err))
+        if pts:
+            panels.append((label, pts))
+    if not panels:
         return None
-    fig, axes = _figure(1, 1)
-    ax = axes[0, 0]
-    fig.set_size_inches(6, 4.2)
-    front = pareto_front(pts)
-    ax.scatter([p[1] for p in pts], [p[2] for p in pts], color="tab:blue", zorder=3)
-    ax.plot([p[1] for p in front], [p[2] for p in front], "r-", label="Pareto front")
-    for name, x, y in pts:
-        ax.annotate(name, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
-    ax.set(
-        xscale="log",
-        xlabel=f"GFLOPs, one scene of {n} agents (2 x MACs)",
-        ylabel="ADE, K=1 (m)",
-        title=f"Accuracy against compute ({run.header.data}, {run.header.split})",
-    )
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    fig, axes = _figure(1, len(panels))
+    fig.set_size_inches(5.2 * len(panels), 4.2)
+    for ax, (label, pts) in zip(axes.flat, panels, strict=True):
+        front = pareto_front(pts)
+        ax.scatter([p[1] for p in pts], [p[2] for p in pts], color="tab:blue", zorder=3)
+        ax.plot([p[1] for p in front], [p[2] for p in front], "r-", label="Pareto front")
+        for name, x, y in pts:
+            ax.annotate(name, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        ax.set(xscale="log", xlabel=f"GFLOPs, one scene of {n} agents (2 x MACs)", ylabel=label)
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Accuracy against compute ({run.header.data}, split {run.header.split})")
     return _save(fig, path)
