@@ -172,7 +172,20 @@ def latency_table(run: RunFile) -> Table:
         "whole contract call on a synthetic scene (features and goal points included)."
     )
     headers = ["Model", "Runtime", "Threads", *(f"N={n}" for n in ns)]
-    return Table(caption, headers, rows, notes=run_errors(run, ("latency",), "not measured"))
+    notes = _parity_notes(run) + run_errors(run, ("latency",), "not measured")
+    return Table(caption, headers, rows, notes=notes)
+
+
+def _parity_notes(run: RunFile) -> list[str]:
+    """Per torch model, the largest |ONNX Runtime - torch| over the checked agent counts."""
+    out = []
+    for m in models_of(run, "latency"):
+        recs = [r for r in run.records if r.model == m and r.metric == "onnx_parity_max_abs_m"]
+        if recs:
+            ns = ", ".join(str(r.n_agents) for r in recs)
+            worst = max(r.value for r in recs)
+            out.append(f"{m}: ONNX Runtime matches torch within {worst:.1e} m at N = {ns}")
+    return out
 
 
 def latency_terms_table(run: RunFile) -> Table:
@@ -194,6 +207,7 @@ def latency_terms_table(run: RunFile) -> Table:
         f"p50 / floor, N={n_tab}",
         f"p50 / floor, N={n_max}",
         "scenes/s, batch 64",
+        f"peak MB / call, N={n_max}",
     ]
     rows = []
     for runtime, threads in runtime_settings(run, "fit_r2"):
@@ -217,6 +231,7 @@ def latency_terms_table(run: RunFile) -> Table:
                     fmt(pick(recs, m, "floor_ratio", n_agents=n_tab, **f), ".0f"),
                     fmt(pick(recs, m, "floor_ratio", n_agents=n_max, **f), ".0f"),
                     fmt(pick(recs, m, "throughput_sps", **f), ".4g"),
+                    fmt(pick(recs, m, "latency_peak_mem_mb", n_agents=n_max, batch=1, **f), ".3g"),
                 ]
             )
     gemm = run.details.get("latency", {}).get("machine", {}).get("gemm", {})
