@@ -253,7 +253,8 @@ class RunFile:
         """Create `out/run.json`, or resume it if its header measures the same thing.
 
         A run file of another data source, content hash, split, map or metric settings is
-        refused: numbers that do not compare must not share a table.
+        refused: numbers that do not compare must not share a table. A setting the file lacks
+        (it was written before the setting existed) is taken from `header`.
         """
         path = Path(out) / RUN_FILE
         session = {
@@ -267,6 +268,8 @@ class RunFile:
             run.save()
             return run
         run = cls.load(path)
+        for key, value in header.settings.items():  # a file older than a setting lacks it
+            run.header.settings.setdefault(key, value)
         old, new = run.header.identity(), header.identity()
         diff = [k for k in IDENTITY if old[k] != new[k]]
         if diff:

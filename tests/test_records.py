@@ -12,7 +12,8 @@ from mpbench import atomic
 from mpbench.errors import MpbenchError
 from mpbench.records import SCHEMA_VERSION, Record, RunError, RunFile, RunHeader
 from mpbench.runner import run_accuracy
-from tests.test_runner import DATA, opts, temp_model  # noqa: F401 (opts is a fixture)
+from tests.registry_util import temp_model
+from tests.test_runner import DATA, opts  # noqa: F401 (opts is a fixture)
 
 IDENTITY = {
     "data": "synthetic:scenes=40,seed=2",
@@ -154,3 +155,16 @@ def test_runner_refuses_another_source_in_the_same_dir(tmp_path, opts):  # noqa:
             out=tmp_path,
             load_options=opts,
         )
+
+
+def test_a_file_older_than_a_setting_resumes(tmp_path):
+    """A run file written before a setting existed takes it from the run that resumes it."""
+
+    def header(**settings) -> RunHeader:
+        return RunHeader(data="d", split="val", content_hash="h", map="auto", settings=settings)
+
+    RunFile.open(tmp_path, header(a=1))
+    run = RunFile.open(tmp_path, header(a=1, b=2))
+    assert run.header.settings == {"a": 1, "b": 2} and len(run.sessions) == 2
+    with pytest.raises(MpbenchError, match="holds another run"):
+        RunFile.open(tmp_path, header(a=1, b=3))
