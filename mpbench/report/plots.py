@@ -76,7 +76,9 @@ def latency_plot(run: RunFile, path: Path) -> Path | None:
         if floor:
             ax.plot(*zip(*floor, strict=True), "k--", linewidth=0.8, label="compute floor")
         ax.set(xscale="log", yscale="log", title=m, xlabel="agents N", ylabel="ms per scene")
-        ax.yaxis.set_minor_formatter(NullFormatter())
+        low, high = ax.get_ylim()
+        if high > 10 * low:  # a decade or more: major labels suffice
+            ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=5, loc="upper left")
     return _save(fig, path)
