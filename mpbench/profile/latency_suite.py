@@ -200,11 +200,44 @@ def _throughput(m: _Model, settings, timing) -> list:
     return out
 
 
+def _time_model(m: _Model, sweep, scenes: dict, settings, timing, peak) -> list:
+    """Every record of one prepared model: the sweep per runtime and threads, the fits, the
+    floor ratios, throughput and ONNX parity."""
+    from mpbench.profile.timing import thread_limit, time_interleaved
+
+    per_n: dict = {}
+    records = []
+    for n in sweep:
+        for threads in sorted({1, usable_cores()}):
+            systems, memory = m.systems(n, threads, scenes[n])
+            if not systems:
+                continue
+            with thread_limit(threads):
+                stats = time_interleaved(systems, timing, memory)
+            for runtime, st in stats.items():
+                per_n.setdefault((runtime, threads), {})[n] = st
+                records += _stat_records(m.name, runtime, threads, n, 1, st)
+    flops = _flops(m.model, sweep) if m.torch else {}
+    records += _fit_records(m.name, per_n, flops)
+    records += _floor_records(m.name, per_n, flops, peak)
+    records += _throughput(m, settings, timing)
+    return records + m.parity_records()
+
+
+def _details(m: _Model) -> dict:
+    """What a torch model's ONNX export and parity check found."""
+    return {
+        "export": None if m.export is None else asdict(m.export),
+        "parity": None if m.parity is None else asdict(m.parity),
+        "ort_error": m.ort_error,
+    }
+
+
 def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings) -> None:
     """Time each of `names` not yet timed in the run."""
     from mpbench.profile.floor import gemm_peak
     from mpbench.profile.inputs import scenes_of
-    from mpbench.profile.timing import FULL, QUICK, memory_method, thread_limit, time_interleaved
+    from mpbench.profile.timing import FULL, QUICK, memory_method
 
     run = ctx.run
     timing = QUICK if settings.quick else FULL
@@ -223,44 +256,23 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
     }
     sweep = settings.sweep()
     scenes = {n: scenes_of(n, 1, SCENE_SEED)[0] for n in sweep}
-    workdir = Path(tempfile.mkdtemp(prefix="mpbench-onnx-"))
-    for name in todo:
-        say(f"{name}: timing at {len(sweep)} agent counts")
-        try:
-            m = _Model(ctx, name, workdir)
-            per_n: dict = {}
-            records = []
-            for n in sweep:
-                for threads in sorted({1, usable_cores()}):
-                    systems, memory = m.systems(n, threads, scenes[n])
-                    if not systems:
-                        continue
-                    with thread_limit(threads):
-                        stats = time_interleaved(systems, timing, memory)
-                    for runtime, st in stats.items():
-                        per_n.setdefault((runtime, threads), {})[n] = st
-                        records += _stat_records(name, runtime, threads, n, 1, st)
-            flops = _flops(m.model, sweep) if m.torch else {}
-            records += _fit_records(name, per_n, flops)
-            records += _floor_records(name, per_n, flops, peak)
-            records += _throughput(m, settings, timing)
+    with tempfile.TemporaryDirectory(prefix="mpbench-onnx-") as workdir:
+        for name in todo:
+            say(f"{name}: timing at {len(sweep)} agent counts")
+            try:
+                m = _Model(ctx, name, Path(workdir))
+                records = _time_model(m, sweep, scenes, settings, timing, peak)
+            except Exception as e:
+                msg = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
+                ctx.fail(RunError(name, None, msg, KIND))
+                continue
+            details = {"machine": machine}
             if m.torch:
-                records += m.parity_records()
-        except Exception as e:
-            msg = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
-            ctx.fail(RunError(name, None, msg, KIND))
-            continue
-        details = {"machine": machine}
-        if m.torch:
-            details[name] = {
-                "export": None if m.export is None else asdict(m.export),
-                "parity": None if m.parity is None else asdict(m.parity),
-                "ort_error": m.ort_error,
-            }
-        errors = [RunError(name, None, m.ort_error, KIND)] if m.ort_error else []
-        if m.ort_error:
-            say(f"{name}: {m.ort_error}")
-        run.note_threads()
-        run.add(records, {name: model_meta(name)}, errors, details={KIND: details})
+                details[name] = _details(m)
+            errors = [RunError(name, None, m.ort_error, KIND)] if m.ort_error else []
+            if m.ort_error:
+                say(f"{name}: {m.ort_error}")
+            run.note_threads()
+            run.add(records, {name: model_meta(name)}, errors, details={KIND: details})
     machine["gemm_after"] = asdict(gemm_peak(threads=1))  # drift over the suite
     run.add([], details={KIND: {"machine": machine}})
