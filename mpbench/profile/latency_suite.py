@@ -163,10 +163,20 @@ def _floor_records(name: str, per_n: dict, flops: dict[int, float], peak) -> lis
     return out
 
 
-def _flops(model, sweep: Sequence[int]) -> dict[int, float]:
+def _flops(m: _Model, sweep: Sequence[int]) -> dict[int, float]:
+    """FLOPs (2 x the reference MACs) per agent count: the complexity suite's records of this
+    run where it has them, a count otherwise."""
     from mpbench.profile.counting import count_macs
 
-    return {n: 2.0 * count_macs(model, n, REFERENCE_COUNTER).macs for n in sweep}
+    recorded = {
+        r.n_agents: r.value
+        for r in m.ctx.run.records
+        if r.model == m.name and r.metric == "macs" and r.counter == REFERENCE_COUNTER
+    }
+    return {
+        n: 2.0 * (recorded[n] if n in recorded else count_macs(m.model, n, REFERENCE_COUNTER).macs)
+        for n in sweep
+    }
 
 
 def _throughput(m: _Model, settings, timing) -> list:
@@ -217,7 +227,7 @@ def _time_model(m: _Model, sweep, scenes: dict, settings, timing, peak) -> list:
             for runtime, st in stats.items():
                 per_n.setdefault((runtime, threads), {})[n] = st
                 records += _stat_records(m.name, runtime, threads, n, 1, st)
-    flops = _flops(m.model, sweep) if m.torch else {}
+    flops = _flops(m, sweep) if m.torch else {}
     records += _fit_records(m.name, per_n, flops)
     records += _floor_records(m.name, per_n, flops, peak)
     records += _throughput(m, settings, timing)
