@@ -39,7 +39,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -305,7 +305,8 @@ def metric_settings(settings):
 @dataclass
 class RunContext:
     """An open run: its file, the evaluated scenes and maps, and what every suite shares (the
-    train split, loaded once and only if a model fits; the checkpoints folder)."""
+    train split, loaded once and only if a model fits; the checkpoints folder; each model,
+    created and fitted once for all suites)."""
 
     run: RunFile
     ev: EvalSet
@@ -315,6 +316,8 @@ class RunContext:
     load_options: Any = None
     checkpoints: Path | None = None
     _train: list[Scene] | None = None
+    _models: dict = field(default_factory=dict)  #: name -> the model every suite uses
+    _fit_s: dict = field(default_factory=dict)  #: name -> (seconds its fit took, train scenes)
 
     def train(self) -> list[Scene]:
         """The evaluable train scenes (loaded on first use), noted in the run header."""
@@ -329,23 +332,31 @@ class RunContext:
 
     def create(self, name: str):
         """Model `name` with the weights of `checkpoints/<name>.pt` if there is one (noted in
-        the header), else the shipped ones."""
+        the header), else the shipped ones; the same instance for every suite of the run."""
         from mpbench.registry import create_model
 
+        if name in self._models:
+            return self._models[name]
         ckpt = Path(self.checkpoints) / f"{name}.pt" if self.checkpoints else None
         if ckpt is None or not ckpt.is_file():
-            return create_model(name)
-        model = create_model(name, checkpoint=ckpt)
-        note = f"{name}: weights from {ckpt}"
-        if note not in self.run.header.notes:
-            self.run.header.notes.append(note)
+            model = create_model(name)
+        else:
+            model = create_model(name, checkpoint=ckpt)
+            note = f"{name}: weights from {ckpt}"
+            if note not in self.run.header.notes:
+                self.run.header.notes.append(note)
+        self._models[name] = model
         return model
 
     def fit(self, model, name: str, kind: str = "accuracy") -> Record | None:
-        """Fit `model` on the train split if it learns: the `fit_s` record (None if it has no
-        `fit`); raises RunError-worthy exceptions as MpbenchError."""
+        """Fit `model` on the train split if it learns, once per run (a suite after the first
+        gets the first fit's time): the `fit_s` record (None if it has no `fit`); raises
+        RunError-worthy exceptions as MpbenchError."""
         if not hasattr(model, "fit"):
             return None
+        if name in self._fit_s:
+            seconds, n = self._fit_s[name]
+            return Record(name, "fit_s", seconds, None, "train", n, kind)
         split = self.ev.split
         if split in ("train", "all"):
             raise MpbenchError(
@@ -357,7 +368,8 @@ class RunContext:
             model.fit(train, self.maps)
         except Exception as e:
             raise MpbenchError(f"fit failed: {type(e).__name__}: {e}") from None
-        return Record(name, "fit_s", time.perf_counter() - t0, None, "train", len(train), kind)
+        self._fit_s[name] = (time.perf_counter() - t0, len(train))
+        return Record(name, "fit_s", self._fit_s[name][0], None, "train", len(train), kind)
 
     def fail(self, error: RunError) -> None:
         say(str(error))
