@@ -11,7 +11,8 @@
  "sessions": [{started, command, git sha, dirty}, ...],   # one per `mpbench run` into DIR
  "models": {name: {family, input_kind, modes, needs_map, qualname, predictions?}},
  "records": [{model, metric, value, k, split, n, kind, min_criterion,
-              n_agents?, counter?, runtime?, threads?, batch?, session?}, ...],
+              n_agents?, n_polylines?, counter?, runtime?, threads?, batch?, device?,
+              source?, scene_id?, session?}, ...],
  "details": {kind: {model: {...}}},   # structured results behind the records (op lists, parity)
  "errors": [{model, scene_id, message}, ...]}
 ```
@@ -22,8 +23,11 @@ metrics that have none, such as the timings `fit_s` and `predict_s`). `min_crite
 the best of k > 1 modes was chosen ("fde" is the official Argoverse rule) on the metrics where
 that applies. `kind` names the suite: "accuracy" (scenes through a model), "complexity"
 (parameters and MAC counts of one scene of `n_agents` agents, by `counter`) or "latency" (timings
-of one call on `runtime` with `threads` threads and `batch` scenes). The cost fields are absent
-from accuracy records in the file. `details` keeps what is not one number: which ops a counter
+of one call on `runtime` with `threads` threads and `batch` scenes, in a scene of `n_agents`
+agents and, for models that read a map, `n_polylines` map polylines; `device` where not the
+CPU) or "latency-data" (the same timings over a dataset's own scenes, one record per `scene_id`
+of `source`, and their percentiles). The cost and scene fields are absent from accuracy records
+in the file. `details` keeps what is not one number: which ops a counter
 had no rule for, ONNX parity, the machine's GEMM peak.
 
 The whole file is rewritten atomically (`mpbench.atomic`) after each model, so a run killed midway
@@ -50,11 +54,13 @@ from mpbench.errors import MpbenchError
 
 SCHEMA_VERSION = 1
 RUN_FILE = "run.json"
-KINDS = ("accuracy", "complexity", "latency")
+KINDS = ("accuracy", "complexity", "latency", "latency-data")
 #: Record fields of the cost suites, written only where set.
-COST_FIELDS = ("n_agents", "counter", "runtime", "threads", "batch")
+COST_FIELDS = ("n_agents", "n_polylines", "counter", "runtime", "threads", "batch", "device")
+#: Fields of records about one scene of a dataset (the latency-data suite), written where set.
+SCENE_FIELDS = ("source", "scene_id")
 #: Optional record fields, written only where set: the cost fields, and `session`.
-OPTIONAL_FIELDS = (*COST_FIELDS, "session")
+OPTIONAL_FIELDS = (*COST_FIELDS, *SCENE_FIELDS, "session")
 #: Header fields that say what a run measured: a DIR never mixes runs that differ in one of them.
 IDENTITY = ("task", "data", "split", "content_hash", "map", "settings", "train_data")
 #: Split kinds: a source's own folders, mpbench's hash split, or generated per split (synthetic).
@@ -181,6 +187,11 @@ class Record:
     runtime: str | None = None  #: what ran the call ("torch-eager", "onnxruntime", "predict")
     threads: int | None = None  #: intra-op threads the call was allowed
     batch: int | None = None  #: scenes per call
+    #: map polylines in the profiled scene, for models that read a map (None: not an axis)
+    n_polylines: int | None = None
+    device: str | None = None  #: torch device of the call where not the CPU ("cuda:0")
+    source: str | None = None  #: the data source of the scene (latency-data: one real scene)
+    scene_id: str | None = None  #: the scene a latency-data record times
     #: index into the run file's `sessions` of the invocation that wrote it (set by `add`)
     session: int | None = None
 
