@@ -38,11 +38,14 @@ class CostSettings:
     agent_counts: tuple[int, ...] = AGENT_COUNTS
     table_agents: int = TABLE_AGENTS
     quick: bool = False
+    device: str = "cpu"  #: torch device of the timed calls (`mpbench.device.resolve_device`)
 
     @classmethod
-    def of(cls, quick: bool = False) -> CostSettings:
-        """The default settings of a full run, or of a quick one."""
-        return cls(agent_counts=QUICK_AGENT_COUNTS, quick=True) if quick else cls()
+    def of(cls, quick: bool = False, device: str = "cpu") -> CostSettings:
+        """The default settings of a full run, or of a quick one, on `device`."""
+        if quick:
+            return cls(agent_counts=QUICK_AGENT_COUNTS, quick=True, device=device)
+        return cls(device=device)
 
     def identity(self) -> dict:
         """What makes two cost runs comparable (a run folder never mixes two of these)."""
@@ -50,6 +53,7 @@ class CostSettings:
             "agent_counts": list(self.agent_counts),
             "table_agents": self.table_agents,
             "quick": self.quick,
+            **({"device": self.device} if self.device != "cpu" else {}),
         }
 
     def sweep(self) -> tuple[int, ...]:
