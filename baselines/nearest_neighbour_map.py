@@ -356,6 +356,32 @@ class NearestNeighbourMap:
         self.fallbacks_ += len(plain)
         return Prediction(traj, prob, tuple(s.scene_id for s in scenes))
 
+    def lane_use(self, scenes: list[Scene], maps: MapLookup | None) -> Counter:
+        """How `predict` treats each of `scenes`: on a centre line ("centre line") or by the
+        plain model, by reason."""
+        if not self._fitted:
+            raise NotFittedError("nearest neighbour + map: call fit (on the train split) first")
+        if self.lane_bank_ is None:
+            return Counter({"fewer than 6 train lanes": len(scenes)})
+        use = Counter()
+        for s in scenes:
+            path, why = self.lane(s, maps, focal_observed(s, self.t_obs))
+            use["centre line" if path is not None else why] += 1
+        return use
+
+    def accuracy_notes(self, scenes: list[Scene], maps: MapLookup | None) -> list[str]:
+        """For the accuracy table: how many scenes used a centre line, how many fell back."""
+        use = self.lane_use(scenes, maps)
+        lanes = use.pop("centre line", 0)
+        why = ", ".join(f"{k}: {v}" for k, v in sorted(use.items()))
+        back = sum(use.values())
+        fit = self.fit_fallbacks_
+        return [
+            f"centre lines for {lanes} of {len(scenes)} scenes scored; {back} fell back to "
+            f"nearest_neighbour" + (f" ({why})" if why else "") + f"; {fit} training scenes "
+            "without a lane went to the fallback's bank only"
+        ]
+
     def bank_summary(self) -> dict:
         """What the fitted model stores: the lane bank and the plain (fallback) bank."""
         if not self._fitted:

@@ -149,6 +149,15 @@ def score_records(
     return out
 
 
+def _notes(model, name: str, ev: EvalSet, maps) -> dict:
+    """What a model says about how it predicted the scored scenes (`accuracy_notes(scenes,
+    maps) -> list[str]`, optional: a map baseline's fallbacks, say), for the table's notes."""
+    notes_of = getattr(model, "accuracy_notes", None)
+    if not callable(notes_of):
+        return {}
+    return {"accuracy": {name: {"notes": [f"{name}: {n}" for n in notes_of(ev.scenes, maps)]}}}
+
+
 def accuracy_suite(ctx: RunContext, names: Sequence[str], batch: int = BATCH) -> None:
     """Score each of `names` not yet in the run: the "accuracy" records."""
     run, ev = ctx.run, ctx.ev
@@ -181,4 +190,4 @@ def accuracy_suite(ctx: RunContext, names: Sequence[str], batch: int = BATCH) ->
             continue
         records.append(Record(name, "predict_s", predict_s, None, ev.split, len(ev.scenes)))
         run.note_threads()
-        run.add(records, {name: meta})
+        run.add(records, {name: meta}, details=_notes(model, name, ev, ctx.maps))

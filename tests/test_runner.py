@@ -217,3 +217,19 @@ def test_checkpoint_folder_overrides_shipped_weights(tmp_path, opts):
     assert not run.errors
     assert any("set_transformer: weights from" in n for n in run.header.notes)
     assert not any(n.startswith("constant_velocity: weights") for n in run.header.notes)
+
+
+class Noting(ConstantVelocity):
+    """Constant velocity that says how many scenes it saw."""
+
+    def accuracy_notes(self, scenes, maps):
+        return [f"saw {len(scenes)} scenes"]
+
+
+def test_a_models_notes_reach_the_accuracy_table(tmp_path, opts):
+    from mpbench.report.accuracy import accuracy_table
+
+    with temp_model("noting", Noting):
+        run = run_accuracy(["noting"], data=DATA, out=tmp_path, load_options=opts, map_spec="none")
+    assert run.details["accuracy"]["noting"]["notes"] == ["noting: saw 4 scenes"]
+    assert "- noting: saw 4 scenes" in accuracy_table(run)

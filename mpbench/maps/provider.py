@@ -133,7 +133,7 @@ def _backend(spec: str, cache_dir: Path | None) -> MapSet:
 
         hw = _options(spec, opts).get("half_width", DEFAULT_HALF_WIDTH_M)
         maps = [
-            _cached_raster(f, f"osm hw={hw}", lambda f=f: load_osm_map(f, hw), cache_dir)
+            _cached_map(f, f"osm hw={hw} lines", lambda f=f: load_osm_map(f, hw), cache_dir)
             for f in list_osm_graphs(Path(path))
         ]
     elif opts:
@@ -149,19 +149,23 @@ def _backend(spec: str, cache_dir: Path | None) -> MapSet:
     return MapSet(spec, maps)
 
 
-def _cached_raster(path: Path, what: str, build, cache_dir: Path | None) -> DrivableMap:
-    """A rasterised map without centre lines from the disk cache (bit-packed), keyed by its
-    file's contents and the settings `what`; built and saved on a miss."""
+def _cached_map(path: Path, what: str, build, cache_dir: Path | None) -> DrivableMap:
+    """A rasterised map and its centre lines from the disk cache (the raster bit-packed, the
+    lines as their points end to end and each line's length), keyed by its file's contents and
+    the settings `what`; built and saved on a miss."""
     digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()
     file = (cache_dir or default_cache_dir()) / f"map-{cache_key('map', what, digest)}.npz"
     try:
         with np.load(file, allow_pickle=False) as z:
             raster = np.unpackbits(z["bits"], count=int(np.prod(z["shape"]))).reshape(z["shape"])
+            cuts = np.cumsum(z["line_lengths"])[:-1]
+            lines = np.split(z["line_points"], cuts) if len(z["line_lengths"]) else []
             return DrivableMap(
                 city=str(z["city"]),
                 raster=raster.astype(bool),
                 city_to_pixel=z["city_to_pixel"],
                 source=str(z["source"]),
+                centerlines=tuple(lines),
             )
     except (OSError, ValueError, KeyError):
         pass
@@ -175,6 +179,8 @@ def _cached_raster(path: Path, what: str, build, cache_dir: Path | None) -> Driv
             city=m.city,
             city_to_pixel=m.city_to_pixel,
             source=m.source,
+            line_points=np.concatenate(m.centerlines or [np.empty((0, 2))]),
+            line_lengths=np.array([len(c) for c in m.centerlines], np.int64),
         ),
     )
     return m

@@ -321,5 +321,11 @@ def accuracy_table(run: RunFile | Sequence[Record], fmt: str = "md", reported: b
     view = View(
         rows, report, caption(file, records), _criterion(file, records), run_errors(file), cells
     )
-    view.notes += origin
+    view.notes += origin + (_model_notes(file, rows) if file is not None else [])
     return (_md if fmt == "md" else _tex)(view)
+
+
+def _model_notes(run: RunFile, rows: list[Row]) -> list[str]:
+    """What the models of the rows said about their predictions (`accuracy_notes`)."""
+    details = run.details.get("accuracy", {})
+    return [n for r in rows for n in details.get(r.model, {}).get("notes", [])]

@@ -432,6 +432,11 @@ def test_map_variant_mixes_lanes_and_fallbacks_by_scene():
     summary = model.bank_summary()
     assert summary["lane"]["trajectories"] == 30 and summary["plain"]["trajectories"] == 30
     assert summary["bytes"] == summary["lane"]["bytes"] + summary["plain"]["bytes"]
+    # what the accuracy table notes: the same split, counted over the scored scenes alone
+    use = model.lane_use(val, val_maps)
+    assert use == {"centre line": 3, NO_MAP: 1, NO_CENTERLINES: 1, NO_LANE: 1}
+    (note,) = model.accuracy_notes(val, val_maps)
+    assert note.startswith("centre lines for 3 of 6 scenes scored; 3 fell back")
 
 
 def test_the_lane_path_reaches_as_far_as_the_task_looks():

@@ -11,13 +11,18 @@ import pytest
 from networkx.readwrite import json_graph
 
 from mpbench.errors import DataError
-from mpbench.maps.osm import list_osm_graphs, load_osm_map, road_segments
+from mpbench.maps.osm import list_osm_graphs, load_osm_map, road_centerlines, road_segments
 
 NAVMAP = Path(__file__).resolve().parents[2].parent / "shared/data/osm/argoverse-navmap"
 
 
-def write_graph(path: Path, edges: list[tuple[tuple[float, float], tuple[float, float]]]) -> Path:
-    """A directed road graph in networkx's adjacency JSON, both directions of each road."""
+def write_graph(
+    path: Path,
+    edges: list[tuple[tuple[float, float], tuple[float, float]]],
+    one_way: bool = False,
+) -> Path:
+    """A directed road graph in networkx's adjacency JSON, both directions of each road (only
+    the given one if `one_way`)."""
     g = nx.DiGraph()
     ids: dict[tuple[float, float], int] = {}
     for a, b in edges:
@@ -26,7 +31,8 @@ def write_graph(path: Path, edges: list[tuple[tuple[float, float], tuple[float, 
                 ids[p] = len(ids)
                 g.add_node(ids[p], x=p[0], y=p[1])
         g.add_edge(ids[a], ids[b])
-        g.add_edge(ids[b], ids[a])
+        if not one_way:
+            g.add_edge(ids[b], ids[a])
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(json_graph.adjacency_data(g)))
     return path
@@ -62,6 +68,37 @@ def test_buffered_roads(cross, hw):
     area = m.raster.sum() * m.resolution**2
     expected = 2 * (2 * hw * 200) - (2 * hw) ** 2 + np.pi * hw**2
     assert area == pytest.approx(expected, rel=0.03)
+
+
+def _ends(lines) -> set:
+    return {(tuple(c[0]), tuple(c[-1])) for c in lines}
+
+
+def test_centre_lines_run_junction_to_junction_each_way(cross):
+    lines = road_centerlines(cross)
+    # 4 arms into the crossing and 4 out of it: a line each, in its direction of travel
+    assert len(lines) == 8 and all(len(c) == 2 for c in lines)
+    centre = (1000.0, 2000.0)
+    assert _ends(lines) >= {((900.0, 2000.0), centre), (centre, (900.0, 2000.0))}
+    kept = load_osm_map(cross, 3.0).centerlines
+    assert [c.tolist() for c in kept] == [c.tolist() for c in lines]
+
+
+def test_centre_lines_chain_through_nodes_where_the_road_goes_on(tmp_path):
+    # a two-way road of three edges bending at its middle nodes, and a one-way spur
+    road = [((0.0, 0.0), (50.0, 0.0)), ((50.0, 0.0), (100.0, 10.0)), ((100.0, 10.0), (150.0, 10.0))]
+    path = write_graph(tmp_path / "PIT.json", road)
+    lines = road_centerlines(path)
+    assert len(lines) == 2 and all(len(c) == 4 for c in lines)
+    assert _ends(lines) == {((0.0, 0.0), (150.0, 10.0)), ((150.0, 10.0), (0.0, 0.0))}
+    one = road_centerlines(write_graph(tmp_path / "one" / "PIT.json", road, one_way=True))
+    assert [c.tolist() for c in one] == [[[0, 0], [50, 0], [100, 10], [150, 10]]]
+
+
+def test_a_loop_without_junctions_is_one_line(tmp_path):
+    square = [((0.0, 0.0), (10.0, 0.0)), ((10.0, 0.0), (10.0, 10.0)), ((10.0, 10.0), (0.0, 0.0))]
+    lines = road_centerlines(write_graph(tmp_path / "PIT.json", square, one_way=True))
+    assert len(lines) == 1 and len(lines[0]) == 4 and (lines[0][0] == lines[0][-1]).all()
 
 
 def test_folder_listing(cross):
@@ -117,3 +154,8 @@ def test_real_graphs_in_city_frames():
     # the Argoverse 1 PIT sample's tracks lie in x 1,809..4,770, y 416..2,640 (data/SOURCES.md)
     assert pit[:, 0].min() < 1809 and pit[:, 0].max() > 4770
     assert pit[:, 1].min() < 416 and pit[:, 1].max() > 2640
+    lines = road_centerlines(files[1])
+    # every directed edge lies on exactly one line
+    edges = sum(len(c) - 1 for c in lines)
+    graph = json_graph.adjacency_graph(json.loads(files[1].read_text()))
+    assert edges == sum(1 for u, v in graph.edges() if u != v)

@@ -65,6 +65,9 @@ def test_osm_spec_and_disk_cache(osm_dir, tmp_path):
         np.testing.assert_array_equal(a.raster, b.raster)
         np.testing.assert_array_equal(a.city_to_pixel, b.city_to_pixel)
         assert a.source == b.source
+        assert len(a.centerlines) == len(b.centerlines) > 0
+        for la, lb in zip(a.centerlines, b.centerlines, strict=True):
+            np.testing.assert_array_equal(la, lb)
     # a scene on the road has a map, and its focal agent's last position is on it
     scene = make_scene(with_gaps=False)
     hit = again.lookup(scene)
@@ -111,3 +114,19 @@ def test_missing_map_folder(tmp_path):
     with pytest.raises(DataError) as e:
         open_maps(f"osm:{tmp_path / 'nope'}")
     assert e.value.kind == "not found"
+
+
+def test_the_disk_cache_keeps_centre_lines(osm_dir, tmp_path):
+    """A second open reads the cache file (the build is not called) and gets the lines back."""
+    from mpbench.maps.osm import load_osm_map
+    from mpbench.maps.provider import _cached_map
+
+    path = osm_dir / "PIT.json"
+    built = _cached_map(path, "t", lambda: load_osm_map(path, 4.0), tmp_path)
+
+    def fail():
+        raise AssertionError("built again instead of read from the cache")
+
+    read = _cached_map(path, "t", fail, tmp_path)
+    assert [c.tolist() for c in read.centerlines] == [c.tolist() for c in built.centerlines]
+    np.testing.assert_array_equal(read.raster, built.raster)
