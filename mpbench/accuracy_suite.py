@@ -7,7 +7,9 @@ For each model: create it for the run's task, fit it on the training source if i
 - K=6 (the task's largest K): the official top six (minADE, minFDE, MR, p-minADE, p-minFDE,
   p-MR, brier-minFDE, DAC), for models of six modes or more;
 - `fit_s` (wall seconds of `fit` over the training scenes; only when fit ran) and `predict_s`
-  (wall seconds of `predict` over the evaluated split) as records with k = null.
+  (wall seconds of `predict` over the evaluated split) as records with k = null;
+- the same ADE / FDE / MR per trajectory class of the focal agent and per agent-count bucket,
+  records of kind "breakdown" (`mpbench.breakdown`).
 
 A model that raises (or returns NaN, inf, a wrong shape, the wrong horizon or negative
 probabilities) is predicted again scene by scene to find the scene it fails on; the failure is
@@ -134,10 +136,12 @@ def score_records(
     name: str, pred: Prediction, ev: EvalSet, settings, scene_maps: list | None
 ) -> list[Record]:
     """Records at each K of the task the prediction has modes for (K=1, and K=6 for six modes
-    or more), over the task's horizon."""
+    or more), over the task's horizon, and their breakdown by group of scenes."""
+    from mpbench.breakdown import breakdown_records, scene_groups
     from mpbench.metrics import score
 
     truth = focal_truth(ev.scenes, ev.task.horizon)
+    groups = scene_groups(ev.scenes, ev.task.horizon)
     n = len(ev.scenes)
     out = []
     modes = pred.trajectories.shape[1]
@@ -146,6 +150,7 @@ def score_records(
         for metric, value in s.summary().items():
             crit = settings.min_criterion if k > 1 and metric in _MIN_METRICS else None
             out.append(Record(name, metric, value, k, ev.split, n, "accuracy", crit))
+        out += breakdown_records(name, s, groups, ev.split, settings.min_criterion)
     return out
 
 

@@ -12,7 +12,7 @@
  "models": {name: {family, input_kind, modes, needs_map, qualname, predictions?}},
  "records": [{model, metric, value, k, split, n, kind, min_criterion,
               n_agents?, n_polylines?, counter?, runtime?, threads?, batch?, device?,
-              source?, scene_id?, session?}, ...],
+              source?, scene_id?, group?, session?}, ...],
  "details": {kind: {model: {...}}},   # structured results behind the records (op lists, parity)
  "errors": [{model, scene_id, message}, ...]}
 ```
@@ -26,9 +26,11 @@ that applies. `kind` names the suite: "accuracy" (scenes through a model), "comp
 of one call on `runtime` with `threads` threads and `batch` scenes, in a scene of `n_agents`
 agents and, for models that read a map, `n_polylines` map polylines; `device` where not the
 CPU) or "latency-data" (the same timings over a dataset's own scenes, one record per `scene_id`
-of `source`, and their percentiles). The cost and scene fields are absent from accuracy records
-in the file. `details` keeps what is not one number: which ops a counter
-had no rule for, ONNX parity, the machine's GEMM peak.
+of `source`, and their percentiles) or "breakdown" (accuracy over the scenes of one `group`:
+a trajectory class of the focal agent, "class=left", or an agent-count bucket,
+"agents=11-30"; `mpbench.breakdown`). The cost, scene and group fields are absent from
+accuracy records in the file. `details` keeps what is not one number: which ops a counter had
+no rule for, ONNX parity, the machine's GEMM peak.
 
 The whole file is rewritten atomically (`mpbench.atomic`) after each model, so a run killed midway
 keeps every model that finished; re-running into the same DIR skips models already recorded.
@@ -54,13 +56,15 @@ from mpbench.errors import MpbenchError
 
 SCHEMA_VERSION = 1
 RUN_FILE = "run.json"
-KINDS = ("accuracy", "complexity", "latency", "latency-data")
+KINDS = ("accuracy", "breakdown", "complexity", "latency", "latency-data")
 #: Record fields of the cost suites, written only where set.
 COST_FIELDS = ("n_agents", "n_polylines", "counter", "runtime", "threads", "batch", "device")
 #: Fields of records about one scene of a dataset (the latency-data suite), written where set.
 SCENE_FIELDS = ("source", "scene_id")
+#: The field of accuracy broken down by a group of scenes ("breakdown" records).
+GROUP_FIELDS = ("group",)
 #: Optional record fields, written only where set: the cost fields, and `session`.
-OPTIONAL_FIELDS = (*COST_FIELDS, *SCENE_FIELDS, "session")
+OPTIONAL_FIELDS = (*COST_FIELDS, *SCENE_FIELDS, *GROUP_FIELDS, "session")
 #: Header fields that say what a run measured: a DIR never mixes runs that differ in one of them.
 IDENTITY = ("task", "data", "split", "content_hash", "map", "settings", "train_data")
 #: Split kinds: a source's own folders, mpbench's hash split, or generated per split (synthetic).
@@ -192,6 +196,7 @@ class Record:
     device: str | None = None  #: torch device of the call where not the CPU ("cuda:0")
     source: str | None = None  #: the data source of the scene (latency-data: one real scene)
     scene_id: str | None = None  #: the scene a latency-data record times
+    group: str | None = None  #: the scenes a breakdown record is over ("class=left")
     #: index into the run file's `sessions` of the invocation that wrote it (set by `add`)
     session: int | None = None
 

@@ -40,7 +40,7 @@ def test_fit_on_one_folder_score_another(tmp_path, opts):
     h = run.header
     assert h.train_data == train and h.train_split == "all" and h.data == data
     assert h.train_content_hash and h.train_content_hash != h.content_hash
-    assert {r.n for r in run.records if r.k == 1} == {5}
+    assert {r.n for r in run.select() if r.k == 1} == {5}
     assert any("fitted on 12 scenes of split all of " + train in n for n in h.notes)
     fit = [r for r in run.records if r.metric == "fit_s"]
     assert fit[0].split == "all" and fit[0].n == 12

@@ -72,7 +72,11 @@ class SixModes(ConstantVelocity):
 
 
 def by(run: RunFile, model: str, k: int | None = 1) -> dict[str, float]:
-    return {r.metric: r.value for r in run.records if r.model == model and r.k == k}
+    return {
+        r.metric: r.value
+        for r in run.records
+        if r.model == model and r.k == k and r.kind == "accuracy"
+    }
 
 
 def test_run_scores_and_records_a_failing_model(tmp_path, opts, test_ids):
@@ -94,7 +98,7 @@ def test_run_scores_and_records_a_failing_model(tmp_path, opts, test_ids):
     assert errors["test_nan"].scene_id == test_ids[1] and "NaN" in errors["test_nan"].message
     cv = by(run, "constant_velocity")
     assert set(cv) == K1 and 0 < cv["ADE"] < cv["FDE"]
-    assert all(r.n == 4 and r.split == "test" for r in run.records if r.k is not None)
+    assert all(r.n == 4 and r.split == "test" for r in run.select() if r.k is not None)
     timing = by(run, "constant_velocity", None)
     assert set(timing) == {"predict_s"}  # constant velocity's fit does nothing: not run
     assert not run.done("test_fails") and run.done("constant_velocity")
@@ -113,7 +117,7 @@ def test_fit_on_train_and_k6(tmp_path, opts, test_ids):
     assert set(by(run, "test_six", None)) == {"fit_s", "predict_s"}
     k6 = by(run, "test_six", 6)
     assert k6["minFDE"] <= by(run, "test_six")["FDE"]
-    crit = {r.metric: r.min_criterion for r in run.records if r.k == 6}
+    crit = {r.metric: r.min_criterion for r in run.select() if r.k == 6}
     assert crit["minADE"] == "fde" and crit["DAC"] is None
     assert run.header.train_content_hash and any("train" in n for n in run.header.notes)
 

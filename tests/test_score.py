@@ -55,7 +55,11 @@ def long_rows(ids, t, p) -> pd.DataFrame:
 
 
 def metrics(run, model, k=1):
-    return {r.metric: r.value for r in run.records if r.model == model and r.k == k}
+    return {
+        r.metric: r.value
+        for r in run.records
+        if r.model == model and r.k == k and r.kind == "accuracy"
+    }
 
 
 def test_npz_and_parquet_match_the_runner(tmp_path, opts, cv):  # noqa: F811

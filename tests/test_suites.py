@@ -26,7 +26,9 @@ def run(tmp_path_factory):
 
 def test_records_of_every_suite(run):
     kinds = {(r.model, r.kind) for r in run.records}
-    assert kinds == {(m, k) for m in MODELS for k in ("accuracy", "complexity", "latency")}
+    assert kinds == {
+        (m, k) for m in MODELS for k in ("accuracy", "breakdown", "complexity", "latency")
+    }
     assert not run.errors
     macs = {
         r.n_agents: r.value for r in run.records if r.metric == "macs" and r.counter == "fvcore"

@@ -13,7 +13,8 @@ MISSING = "—"  #: the cell of a value not measured
 
 def pick(records: list[Record], model: str, metric: str, **fields) -> float | None:
     """The last recorded value of `metric` for `model` whose fields match; None if absent or
-    NaN."""
+    NaN. Records over a group of scenes (breakdown) match only when `group` is given."""
+    fields.setdefault("group", None)
     for r in reversed(records):
         if (
             r.model == model

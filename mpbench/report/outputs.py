@@ -1,6 +1,7 @@
 """Everything `mpbench run` writes beside `run.json`, each with the command and environment:
 
-accuracy.md / .tex (Table 1-like), efficiency.md / .tex / .csv (Table 2-like), latency.md / .tex
+accuracy.md / .tex (Table 1-like), breakdown.md / .tex (errors by manoeuvre and scene size),
+efficiency.md / .tex / .csv (Table 2-like), latency.md / .tex
 (p50 per model and N, then the fitted terms), latency.png, pareto.png and paper-check.md. Files
 of a suite the run has no records of are not written.
 """
@@ -29,12 +30,21 @@ def _has(run: RunFile, kind: str) -> bool:
 
 
 def write_accuracy_tables(run: RunFile) -> str:
-    """Write `accuracy.md` and `accuracy.tex` beside the run file; return the Markdown."""
+    """Write `accuracy.md` and `accuracy.tex` (and the breakdown, `breakdown.md` and `.tex`)
+    beside the run file; return the accuracy table's Markdown."""
     from mpbench.report.accuracy import accuracy_table
+    from mpbench.report.breakdown import breakdown_tables
 
+    folder, footer, tex_head = run.path.parent, _footer(run), _tex_head(run)
     md = accuracy_table(run, "md")
-    atomic_write_text(run.path.parent / "accuracy.md", md.rstrip() + "\n\n" + _footer(run))
-    atomic_write_text(run.path.parent / "accuracy.tex", _tex_head(run) + accuracy_table(run, "tex"))
+    atomic_write_text(folder / "accuracy.md", md.rstrip() + "\n\n" + footer)
+    atomic_write_text(folder / "accuracy.tex", tex_head + accuracy_table(run, "tex"))
+    if _has(run, "breakdown"):
+        tables = breakdown_tables(run)
+        by_group = "\n".join(render_table(t, "md") for t in tables)
+        atomic_write_text(folder / "breakdown.md", by_group.rstrip() + "\n\n" + footer)
+        tex = "\n".join(render_table(t, "tex") for t in tables)
+        atomic_write_text(folder / "breakdown.tex", tex_head + tex)
     return md
 
 
@@ -50,6 +60,7 @@ def write_outputs(run: RunFile) -> str:
     shown = []
     if _has(run, "accuracy"):
         shown.append(write_accuracy_tables(run))
+
     if _has(run, "complexity") or _has(run, "latency"):
         eff = efficiency_table(run)
         md = render_table(eff, "md")

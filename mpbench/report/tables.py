@@ -11,7 +11,7 @@ from mpbench.report import cost_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
 
-TABLE_KINDS = ("accuracy", "efficiency", "latency", "latency-terms")
+TABLE_KINDS = ("accuracy", "breakdown", "efficiency", "latency", "latency-terms")
 
 
 def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool = False) -> str:
@@ -23,6 +23,10 @@ def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool =
     run = RunFile.load(path)
     if kind == "accuracy":
         return accuracy_table(run, fmt, reported)
+    if kind == "breakdown":
+        from mpbench.report.breakdown import breakdown_tables
+
+        return "\n".join(render_table(t, fmt) for t in breakdown_tables(run))
     build = {
         "efficiency": lambda: cost_tables.efficiency_table(run, reported),
         "latency": lambda: cost_tables.latency_table(run),

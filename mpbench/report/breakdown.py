@@ -1,0 +1,91 @@
+"""The breakdown tables: each model's error per trajectory class of the focal agent and per
+agent-count bucket (`mpbench.breakdown`), from a run's "breakdown" records.
+
+One row per model, at its largest K (minFDE and MR at K = 6 for six-mode models, FDE and MR at
+K = 1 otherwise); one column per group, headed by its scene count. Cells are "FDE (MR)"; the best
+FDE per column among the models of the same K is bold (where there are several).
+"""
+
+from __future__ import annotations
+
+import math
+
+from mpbench.breakdown import CLASSES, KIND, bucket_names
+from mpbench.records import Record, RunFile
+from mpbench.report.accuracy import caption as accuracy_caption
+from mpbench.report.layout import Table
+from mpbench.report.lookup import MISSING, models_of, pick
+
+#: (axis label, group prefix, group names in order)
+AXES = (("trajectory class", "class", CLASSES), ("agents in the scene", "agents", None))
+#: The error each row shows at its K: (FDE metric, miss metric).
+SHOWN = {1: ("FDE", "MR"), 6: ("minFDE", "MR")}
+
+
+def _k_of(recs: list[Record], model: str) -> int:
+    ks = {r.k for r in recs if r.model == model and r.k in SHOWN}
+    return max(ks) if ks else 1
+
+
+def _groups(recs: list[Record], prefix: str, order) -> list[tuple[str, int]]:
+    """(group, scenes) for the groups of `prefix` present, in `order` (or bucket order)."""
+    names = order or bucket_names()
+    n = {r.group: r.n for r in recs if r.group and r.group.startswith(f"{prefix}=")}
+    return [(f"{prefix}={g}", n[f"{prefix}={g}"]) for g in names if f"{prefix}={g}" in n]
+
+
+def breakdown_table(run: RunFile, axis: int = 0) -> Table:
+    """The breakdown of `run` along AXES[axis]."""
+    label, prefix, order = AXES[axis]
+    recs = run.select(KIND)
+    groups = _groups(recs, prefix, order)
+    models = models_of(run, KIND)
+    rows, raw = [], []
+    best: dict[tuple[int, str], float] = {}
+    values: dict[tuple[str, str], tuple[float | None, float | None]] = {}
+    for m in models:
+        k = _k_of(recs, m)
+        fde_m, mr_m = SHOWN[k]
+        for g, _ in groups:
+            fde = pick(recs, m, fde_m, k=k, group=g)
+            mr = pick(recs, m, mr_m, k=k, group=g)
+            values[m, g] = (fde, mr)
+            if fde is not None and fde < best.get((k, g), float("inf")):
+                best[k, g] = fde
+    per_k = {k: sum(_k_of(recs, m) == k for m in models) for k in SHOWN}
+    for m in models:
+        k = _k_of(recs, m)
+        cells, full = [m, f"{SHOWN[k][0]}@{k}"], [m, str(k)]
+        for g, _ in groups:
+            fde, mr = values[m, g]
+            text = MISSING if fde is None else f"{fde:.2f} ({mr:.2f})"
+            bold = fde is not None and fde == best.get((k, g)) and per_k[k] > 1
+            cells.append(f"**{text}**" if bold else text)
+            full += ["" if fde is None else repr(fde), "" if mr is None else repr(mr)]
+        rows.append(cells)
+        raw.append(full)
+    head = [g.split("=", 1)[1] for g, _ in groups]
+    headers = ["Model", "error", *(f"{h} (n={n})" for h, (_, n) in zip(head, groups, strict=True))]
+    csv_headers = ["model", "k", *(f"{h} {c}" for h in head for c in ("fde", "mr"))]
+    cap = (
+        f"Errors by {label}: FDE (miss rate) per group of scenes, at each model's largest K "
+        f"(minFDE at K=6, FDE at K=1). " + accuracy_caption(run, run.select("accuracy"))
+    )
+    notes = [] if axis else [_class_note()]
+    return Table(cap, headers, rows, notes=notes, raw=raw, csv_headers=csv_headers)
+
+
+def _class_note() -> str:
+    from mpbench import breakdown as b
+
+    return (
+        "classes of the focal agent's true future in its frame: stationary (under "
+        f"{b.STATIONARY_MPS:g} m/s at both ends and under {b.STATIONARY_M:g} m moved), straight "
+        f"(heading change under {math.degrees(b.STRAIGHT_RAD):.0f} degrees), "
+        f"U-turn (ending over {b.UTURN_BACK_M:g} m behind its start), else left or right"
+    )
+
+
+def breakdown_tables(run: RunFile) -> list[Table]:
+    """Both breakdowns of `run`."""
+    return [breakdown_table(run, a) for a in range(len(AXES))]
