@@ -190,7 +190,22 @@ def cmd_train(args: argparse.Namespace) -> int:
             f"{len(info['history'])}, val "
             f"{val['select']} {val['value']:.4f} ({info['seconds']:.1f} s)"
         )
+        _record_regression(info, _load_options(args))
     return 0
+
+
+def _record_regression(info: dict, load_options) -> None:
+    """The trained checkpoint's error on the regression set, into its sidecar
+    (`mpbench.models.regression`), so that a shipped copy of it is checked by the tests."""
+    from mpbench.models import regression
+    from mpbench.registry import create_model
+    from mpbench.task import Task
+
+    task = Task.from_json(info["task"])
+    model = create_model(info["model"], task=task, checkpoint=Path(info["out"]))
+    value = regression.measure(model, regression.regression_scenes(task, load_options))
+    regression.record(Path(info["out"]), value)
+    print(f"{info['out']}: regression set {value.metric}@{value.k} {value.value:.4f} m, recorded")
 
 
 def cmd_goals(args: argparse.Namespace) -> int:
