@@ -9,7 +9,9 @@ For each model: create it for the run's task, fit it on the training source if i
 - `fit_s` (wall seconds of `fit` over the training scenes; only when fit ran) and `predict_s`
   (wall seconds of `predict` over the evaluated split) as records with k = null;
 - the same ADE / FDE / MR per trajectory class of the focal agent and per agent-count bucket,
-  records of kind "breakdown" (`mpbench.breakdown`).
+  records of kind "breakdown" (`mpbench.breakdown`);
+- `mode_top1` for models of several modes: the share of scenes whose most probable mode is the
+  one of least FDE (`mpbench.metrics.mode_top1`), how well the model ranks its modes.
 
 A model that raises (or returns NaN, inf, a wrong shape, the wrong horizon or negative
 probabilities) is predicted again scene by scene to find the scene it fails on; the failure is
@@ -138,7 +140,7 @@ def score_records(
     """Records at each K of the task the prediction has modes for (K=1, and K=6 for six modes
     or more), over the task's horizon, and their breakdown by group of scenes."""
     from mpbench.breakdown import breakdown_records, scene_groups
-    from mpbench.metrics import score
+    from mpbench.metrics import mode_top1, score
 
     truth = focal_truth(ev.scenes, ev.task.horizon)
     groups = scene_groups(ev.scenes, ev.task.horizon)
@@ -151,6 +153,9 @@ def score_records(
             crit = settings.min_criterion if k > 1 and metric in _MIN_METRICS else None
             out.append(Record(name, metric, value, k, ev.split, n, "accuracy", crit))
         out += breakdown_records(name, s, groups, ev.split, settings.min_criterion)
+    if modes > 1:
+        top1 = mode_top1(pred.trajectories, pred.probabilities, truth)
+        out.append(Record(name, "mode_top1", top1, None, ev.split, n))
     return out
 
 

@@ -349,3 +349,14 @@ def score(
         n_modes=kk,
         settings=settings,
     )
+
+
+def mode_top1(trajectories, probabilities, truth) -> float:
+    """Top-1 accuracy of a model's mode ranking: the share of scenes whose most probable mode
+    (the first on a tie) is the one of least FDE (the first on a tie), the mode the min-over-K
+    metrics score. trajectories (S, M, T, 2), probabilities (S, M), truth (S, T, 2). A model
+    of one mode is always right."""
+    t, p = _check_predictions(trajectories, probabilities)
+    y = np.asarray(truth, np.float64)
+    fde = np.linalg.norm(t[:, :, -1] - y[:, None, -1], axis=-1)
+    return float(np.mean(p.argmax(axis=1) == fde.argmin(axis=1)))

@@ -114,7 +114,7 @@ def test_fit_on_train_and_k6(tmp_path, opts, test_ids):
     assert len(SixModes.fitted_on) == 32
     assert all("-train-" in i for i in SixModes.fitted_on)
     assert set(by(run, "test_six", 6)) == K6
-    assert set(by(run, "test_six", None)) == {"fit_s", "predict_s"}
+    assert set(by(run, "test_six", None)) == {"fit_s", "predict_s", "mode_top1"}
     k6 = by(run, "test_six", 6)
     assert k6["minFDE"] <= by(run, "test_six")["FDE"]
     crit = {r.metric: r.min_criterion for r in run.select() if r.k == 6}

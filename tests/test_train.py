@@ -34,9 +34,10 @@ from mpbench.models.base import Batch, TorchModel, as_tensors
 from mpbench.models.features import CHANNELS, encode_tracks, track_channels
 from mpbench.registry import create_model, register_model
 from mpbench.task import AV1, AV2, DEFAULT_TASK, Task
-from mpbench.train import TrainSettings, checkpoint_info, loss, read_checkpoint, train
+from mpbench.train import TrainSettings, checkpoint_info, read_checkpoint, train
 from mpbench.train import augment as aug
 from mpbench.train.data import check_collation, collate, global_batches, shard
+from mpbench.train.loss import loss
 from tests.models.helpers import EACH_TASK, task_scene
 from tests.scenes import make_scene
 
@@ -142,7 +143,7 @@ def test_nll_is_the_mixture_log_likelihood():
 def test_winner_takes_all_on_the_mode_of_least_fde():
     trajs, target = _modes(3.0, -1.0, 2.0)
     trajs = trajs.clone().requires_grad_(True)
-    s = TrainSettings(alpha=0.0)
+    s = TrainSettings(alpha=0.0, delta=0.0)
     total, parts = loss(trajs, torch.zeros(1, 3), target, s)
     assert parts["ade"] == pytest.approx(1.0) and parts["fde"] == pytest.approx(1.0)
     assert float(total.detach()) == pytest.approx(1.0 + 0.5)
@@ -156,6 +157,20 @@ def test_winner_takes_all_on_the_mode_of_least_fde():
     b = target + torch.tensor([0.0, 1.0])
     _, parts = loss(torch.stack([a[0], b[0]])[None], torch.zeros(1, 2), target, s)
     assert parts["fde"] == pytest.approx(1.0) and parts["ade"] == pytest.approx(1.0)
+
+
+def test_the_ranking_term_is_the_cross_entropy_on_the_least_fde_mode():
+    trajs, target = _modes(3.0, -1.0, 2.0)  # mode 1 ends nearest
+    logits = torch.tensor([[2.0, 0.0, 1.0]], requires_grad=True)
+    plain = TrainSettings(delta=0.0)
+    ranked = TrainSettings(delta=2.0)
+    base, _ = loss(trajs, logits, target, plain)
+    total, parts = loss(trajs, logits, target, ranked)
+    ce = -torch.log_softmax(logits, -1)[0, 1]
+    assert parts["ce"] == pytest.approx(float(ce))
+    assert float(total - base) == pytest.approx(2.0 * float(ce), rel=1e-6)
+    total.backward()
+    assert logits.grad[0, 1] < 0 < logits.grad[0, 0]  # the winner's probability is pushed up
 
 
 def test_loss_is_stable_far_off():
@@ -529,3 +544,24 @@ def test_the_default_checkpoints_script_takes_a_task_and_refuses_others():
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert run.returncode == 2 and "TASK must be av1 or av2, not 'av3'" in run.stderr
     assert 'OUT="${OUT:-mpbench/models/checkpoints/$TASK}"' in script.read_text()
+
+
+def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, cache, monkeypatch):
+    from mpbench.train import loop
+
+    script = iter([5.0, 4.0, 4.5, 4.2, 4.1, 3.0, 2.0])  # best at 2, then none better for 3
+    real = loop.evaluate
+
+    def scripted(*a, **kw):
+        out = real(*a, **kw)
+        return {**out, "value": next(script)}
+
+    monkeypatch.setattr(loop, "evaluate", scripted)
+    info = _train(tmp_path / "m.pt", cache, epochs=7, max_scenes=16, patience=3)
+    assert len(info["history"]) == 5 and info["epoch"] == 2
+    assert info["stopped"] == "early: no better val minFDE@6 in 3 epochs"
+    assert json.loads((tmp_path / "m.json").read_text())["stopped"] == info["stopped"]
+    assert "mode_top1" in info["val"]  # the ranking of the six modes, on val
+    monkeypatch.setattr(loop, "evaluate", real)
+    capped = _train(tmp_path / "c.pt", cache, epochs=2, max_scenes=16, patience=None)
+    assert len(capped["history"]) == 2 and capped["stopped"] == "at the epoch cap (2)"

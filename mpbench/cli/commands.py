@@ -162,11 +162,15 @@ def cmd_table(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from mpbench.train import TrainSettings, train
 
+    given = {
+        k: getattr(args, k)
+        for k in ("epochs", "batch", "lr", "delta", "seed")
+        if getattr(args, k) is not None
+    }
+    if args.patience is not None:
+        given["patience"] = args.patience or None
     settings = TrainSettings(
-        epochs=args.epochs,
-        batch=args.batch,
-        lr=args.lr,
-        seed=args.seed,
+        **given,
         max_scenes=args.max_scenes,
         max_val_scenes=args.max_val_scenes,
         num_threads=args.threads,

@@ -21,6 +21,7 @@ from mpbench.cli.commands import (
 )
 from mpbench.report.tables import TABLE_KINDS
 from mpbench.suites import SUITES
+from mpbench.train.settings import TrainSettings
 
 
 def _add_import_option(p: argparse.ArgumentParser) -> None:
@@ -293,10 +294,21 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--data", default="synthetic", metavar="SOURCE", help="default: synthetic")
     tr.add_argument("--map", default="auto", metavar="SPEC", help=_MAP_HELP)
     tr.add_argument("--out", type=Path, required=True, metavar="CKPT", help="checkpoint file")
-    tr.add_argument("--epochs", type=int, default=30, help="default 30")
-    tr.add_argument("--batch", type=int, default=64, help="global batch (default 64)")
-    tr.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate (1e-3)")
-    tr.add_argument("--seed", type=int, default=0)
+    d = TrainSettings()
+    tr.add_argument("--epochs", type=int, help=f"at most this many (default {d.epochs})")
+    tr.add_argument(
+        "--patience",
+        type=int,
+        help=f"stop after N epochs without a better val metric (default {d.patience}; 0: never)",
+    )
+    tr.add_argument("--batch", type=int, help=f"global batch (default {d.batch})")
+    tr.add_argument("--lr", type=float, help=f"Adam learning rate (default {d.lr:g})")
+    tr.add_argument(
+        "--delta",
+        type=float,
+        help=f"weight of the mode-ranking cross-entropy (default {d.delta:g}; 0: the paper's loss)",
+    )
+    tr.add_argument("--seed", type=int, help=f"default {d.seed}")
     tr.add_argument("--max-scenes", type=int, metavar="N", help="only N train scenes")
     tr.add_argument("--max-val-scenes", type=int, metavar="N", help="only N val scenes")
     tr.add_argument("--threads", type=int, metavar="N", help="torch threads per process")

@@ -326,6 +326,16 @@ def accuracy_table(run: RunFile | Sequence[Record], fmt: str = "md", reported: b
 
 
 def _model_notes(run: RunFile, rows: list[Row]) -> list[str]:
-    """What the models of the rows said about their predictions (`accuracy_notes`)."""
+    """What the models of the rows said about their predictions (`accuracy_notes`), and how
+    well the multi-modal ones rank their modes (`mode_top1`)."""
     details = run.details.get("accuracy", {})
-    return [n for r in rows for n in details.get(r.model, {}).get("notes", [])]
+    out = [n for r in rows for n in details.get(r.model, {}).get("notes", [])]
+    recs = run.select("accuracy")
+    top1 = [(r.model, pick(recs, r.model, "mode_top1")) for r in rows]
+    shown = [f"{m} {v:.2f}" for m, v in top1 if v is not None]
+    if shown:
+        out.append(
+            "mode ranking, top-1 accuracy (the share of scenes whose most probable mode is the "
+            "one of least FDE; higher is better): " + ", ".join(shown)
+        )
+    return out

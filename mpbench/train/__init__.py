@@ -9,11 +9,24 @@
   under `torchrun` (gloo): `torchrun --nproc_per_node=W -m mpbench.train MODEL ...` takes the
   arguments of `mpbench train`.
 - `checkpoint`: reading checkpoints with clear errors, `checkpoint_info` for reports.
+
+Importing the package does not import torch (the CLI's parser reads `TrainSettings`'s defaults
+for its help); the names below load their module on first use (the loss is
+`mpbench.train.loss.loss`: the package's `loss` is its module).
 """
 
-from mpbench.train.checkpoint import checkpoint_info, read_checkpoint
-from mpbench.train.loop import train
-from mpbench.train.loss import loss
-from mpbench.train.settings import TrainSettings
+import importlib
 
-__all__ = ["TrainSettings", "checkpoint_info", "loss", "read_checkpoint", "train"]
+_HOMES = {
+    "TrainSettings": "settings",
+    "checkpoint_info": "checkpoint",
+    "read_checkpoint": "checkpoint",
+    "train": "loop",
+}
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str):
+    if name not in _HOMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)

@@ -3,7 +3,9 @@
 A model is trained for a task (`mpbench.task.Task`; default: the source's own): it is created for
 it, the scenes are loaded for it (`LoadOptions.task`) and must have its `horizon` future steps
 (a one-line error otherwise), and the checkpoint records it. The epoch kept and the learning
-rate's plateaus are decided on the val split only; the test split is never loaded.
+rate's plateaus are decided on the val split only; the test split is never loaded. Training stops
+`patience` epochs after the best one (`TrainSettings.patience`), or at the epoch cap; the
+checkpoint says which ("stopped").
 
 One process, or W under `torchrun` (RANK / WORLD_SIZE in the environment): then each process
 joins a gloo group, builds the same model from the same seed, takes its shard (batch / W scenes)
@@ -55,6 +57,8 @@ from mpbench.train.loss import loss
 from mpbench.train.settings import TrainSettings
 
 VAL_BATCH = 256
+#: The loss terms averaged over each epoch's training scenes, in the history.
+TERMS = ("loss", "nll", "ce", "ade", "fde")
 #: The split that selects the epoch and drives the plateau schedule (recorded as "selected_on").
 SELECT_SPLIT = "val"
 
@@ -137,7 +141,7 @@ def evaluate(module, split: EncodedSplit, modes: int, task: Task) -> dict:
     """Validation metrics in the agent frame (displacements do not depend on it): K=1 (ADE,
     FDE, MR of the most probable mode) and K=min(task.k_multi, modes) if modes > 1, by the
     task's miss threshold and best-mode rule."""
-    from mpbench.metrics import MetricSettings, score
+    from mpbench.metrics import MetricSettings, mode_top1, score
 
     was = module.training
     module.eval()
@@ -157,6 +161,8 @@ def evaluate(module, split: EncodedSplit, modes: int, task: Task) -> dict:
         s = score(t, p, y, k, rules).summary()
         s.pop("DAC", None)
         out[f"k{k}"] = s
+    if modes > 1:
+        out["mode_top1"] = mode_top1(t, p, y)
     key = f"k{k_multi}" if modes > 1 else "k1"
     name = "minFDE" if modes > 1 else "FDE"
     out["select"] = f"{name}@{key[1:]}"
@@ -279,7 +285,7 @@ def _train(name, data, map_spec, out, s, imports, load_options, progress, group,
         t0 = time.perf_counter()
         order = epoch_order(len(tr), s.seed, epoch)
         batches = global_batches(order, s.batch, group.world * s.micro_batches)
-        sums = np.zeros(5)  # scenes, loss, nll, ade, fde (scene-weighted sums)
+        sums = np.zeros(len(TERMS) + 1)  # scenes, then TERMS (scene-weighted sums)
         bar = tqdm(
             batches,
             desc=f"{name} {epoch}/{s.epochs}",
@@ -307,9 +313,7 @@ def _train(name, data, map_spec, out, s, imports, load_options, progress, group,
                             "lower --lr"
                         )
                     (total * (len(idx) * group.world / len(gb))).backward()
-                sums += len(idx) * np.array(
-                    [1.0, parts["loss"], parts["nll"], parts["ade"], parts["fde"]]
-                )
+                sums += len(idx) * np.array([1.0, *(parts[t] for t in TERMS)])
             opt.step()
             bar.set_postfix(loss=f"{parts['loss']:.3f}")
         bar.close()
@@ -322,9 +326,7 @@ def _train(name, data, map_spec, out, s, imports, load_options, progress, group,
         row = {
             "epoch": epoch,
             "lr": opt.param_groups[0]["lr"],
-            "train": dict(
-                zip(("loss", "nll", "ade", "fde"), np.divide(terms, n).tolist(), strict=True)
-            ),
+            "train": dict(zip(TERMS, np.divide(terms, n).tolist(), strict=True)),
             "val": val,
             "train_seconds": train_s,
             "val_seconds": time.perf_counter() - t1,
@@ -342,6 +344,13 @@ def _train(name, data, map_spec, out, s, imports, load_options, progress, group,
                 f"{name} epoch {epoch}/{s.epochs}: loss {row['train']['loss']:.3f}, val "
                 f"{val['select']} {val['value']:.3f}{mark}, {train_s:.1f} s"
             )
+        if s.patience is not None and epoch - best["epoch"] >= s.patience:
+            meta["stopped"] = f"early: no better val {val['select']} in {s.patience} epochs"
+            break
+    else:
+        meta["stopped"] = f"at the epoch cap ({s.epochs})"
+    if lead:
+        say(f"{name}: stopped {meta['stopped']}; kept epoch {best['epoch']}")
     module.load_state_dict(best_state)
     info = {"model": name, "config": model.config, **meta, **best, "history": history}
     if lead:  # the best weights again, now with the whole history

@@ -17,6 +17,12 @@ picks the mode it scores; ADE is that mode's mean Euclidean distance over the st
 final distance (the paper's Eq. 7 writes a squared norm; the text and the metrics use the
 distance). Only the winning mode gets ADE / FDE gradients; every mode gets NLL gradients.
 Each term is the mean over the batch.
+
+Ours, not the paper's: delta * CE, the cross-entropy of softmax(logits) against that same
+winning mode. The NLL alone (unit variance) pushes the probability towards the mode of least
+*summed squared* error, and with errors of metres its gradient is all but one-hot on it, so the
+most probable mode need not be the one of least FDE that K = 1 metrics and brier-minFDE score;
+the CE term trains the ranking on the metric's own rule (as MultiPath++ and LaneGCN do).
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ def loss(
     """trajs (B, K, T, 2), logits (B, K), target (B, T, 2), all in one frame, metres.
 
     Returns (total, parts): total the scalar to minimise; parts the batch means of "loss",
-    "nll", "ade" and "fde" as floats (detached).
+    "nll", "ce", "ade" and "fde" as floats (detached).
     """
     s = settings or TrainSettings()
     if trajs.ndim != 4 or trajs.shape[-1] != 2 or logits.shape != trajs.shape[:2]:
@@ -59,10 +65,14 @@ def loss(
     rows = torch.arange(trajs.shape[0])
     ade = dist[rows, best].mean(-1)
     fde = dist[rows, best, -1]
+    ce = -log_pi[rows, best]
     total = s.alpha * nll.mean() + s.beta * ade.mean() + s.gamma * fde.mean()
+    if s.delta:
+        total = total + s.delta * ce.mean()
     parts = {
         "loss": float(total.detach()),
         "nll": float(nll.detach().mean()),
+        "ce": float(ce.detach().mean()),
         "ade": float(ade.detach().mean()),
         "fde": float(fde.detach().mean()),
     }

@@ -11,10 +11,15 @@ from mpbench.errors import MpbenchError
 class TrainSettings:
     """The paper's recipe (Implementation Details) unless noted.
 
-    Loss weights: alpha * NLL + beta * ADE + gamma * FDE (alpha 0.75, beta 1, gamma 0.5).
+    Loss weights: alpha * NLL + beta * ADE + gamma * FDE (alpha 0.75, beta 1, gamma 0.5), plus
+    ours: delta * the cross-entropy of the mode probabilities against the mode of least FDE
+    (`mpbench.train.loss`; 0 gives the paper's loss).
     Optimiser: Adam, lr 1e-3, default betas, batch 64 (the *global* batch: under torchrun each
     of W processes takes batch / W scenes of it). The paper decays the rate by 0.5 on plateaus;
     patience (epochs without improvement of the validation metric) is not given there: 3 here.
+    Training stops early after `patience` epochs without a better validation metric (None:
+    never), and at `epochs` at the latest: the cap is a bound, not the recipe (the paper does
+    not say how long it trains).
 
     Augmentations, each drawn per scene and per epoch (`mpbench.train.augment`):
     p_rotate: the scene is rotated by k * 90 degrees, k uniform in {1, 2, 3} (inputs, goal
@@ -30,13 +35,15 @@ class TrainSettings:
     micro_batches = W does exactly the arithmetic of W processes (bit for bit, W a power of 2).
     """
 
-    epochs: int = 30
+    epochs: int = 100
+    patience: int | None = 8
     batch: int = 64
     lr: float = 1e-3
     weight_decay: float = 0.0
     alpha: float = 0.75
     beta: float = 1.0
     gamma: float = 0.5
+    delta: float = 1.0
     plateau_factor: float = 0.5
     plateau_patience: int = 3
     augment: bool = True
@@ -61,12 +68,20 @@ class TrainSettings:
         for name in ("p_rotate", "p_drop", "drop_rate", "p_noise"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise MpbenchError(f"training setting {name} must be in [0, 1]")
-        for name in ("weight_decay", "alpha", "beta", "gamma", "noise_m", "plateau_patience"):
+        for name in (
+            "weight_decay",
+            "alpha",
+            "beta",
+            "gamma",
+            "delta",
+            "noise_m",
+            "plateau_patience",
+        ):
             if getattr(self, name) < 0:
                 raise MpbenchError(f"training setting {name} must not be negative")
         if not 0.0 < self.plateau_factor < 1.0:
             raise MpbenchError("training setting plateau_factor must be in (0, 1)")
-        for name in ("max_scenes", "max_val_scenes", "num_threads", "micro_batches"):
+        for name in ("max_scenes", "max_val_scenes", "num_threads", "micro_batches", "patience"):
             value = getattr(self, name)
             if value is not None and value < 1:
                 raise MpbenchError(f"training setting {name} must be at least 1, got {value}")
