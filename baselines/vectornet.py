@@ -290,14 +290,16 @@ class VectorNet(TorchModel):
 
         return Layout(points=(Points(0, xy=(0, 2)),))
 
-    def example_inputs(self, n_agents: int, n_map: int | None = None) -> tuple[Tensor, ...]:
-        """One made-up scene of `n_agents` agents and `n_map` map polylines (default
+    def example_inputs(self, n_agents: int, n_polylines: int | None = None) -> tuple[Tensor, ...]:
+        """One made-up scene of `n_agents` agents and `n_polylines` map polylines (default
         `example_map_polylines`): straight lanes `EXAMPLE_LANE_GAP_M` apart, 8 side by side,
-        each a row of 5 polylines of V = t_obs vectors 1 m long."""
+        each a row of 5 polylines of V = t_obs vectors 1 m long (rows repeat past 40)."""
         v = self.task.t_obs
         xy, valid = example_tracks(n_agents, self.task)
         agents, _ = agent_vectors(xy, valid)
-        n_map = self.config["example_map_polylines"] if n_map is None else n_map
+        n_map = self.config["example_map_polylines"] if n_polylines is None else n_polylines
+        if n_map < 0:
+            raise ValueError(f"n_polylines must be at least 0, got {n_map}")
         lanes = np.zeros((n_map, v, len(VECTOR_FEATURES)), np.float32)
         i = np.arange(n_map)
         y = EXAMPLE_LANE_GAP_M * (i % 8 - 4.0)
@@ -309,6 +311,12 @@ class VectorNet(TorchModel):
         lanes[..., LANE] = 1.0
         lanes[..., 8] = steps[:-1] / (v - 1)
         return as_tensors(*assemble(agents, valid.any(axis=-1), [lanes]))
+
+    def map_polylines_in(self, inputs: tuple[Tensor, ...]) -> int:
+        """Map polylines in encoded inputs (`encode(...).inputs` or `example_inputs`), summed
+        over the batch: the polylines with a lane or boundary vector."""
+        kinds = inputs[0][..., LANE : BOUNDARY + 1]
+        return int(kinds.any(dim=-1).any(dim=-1).sum())
 
 
 @register_model(family="baseline", input_kind="Map + Traj.", modes=6, needs_map=True)

@@ -1,11 +1,12 @@
-"""`mpbench run`: the suites accuracy, complexity and latency into one run folder.
+"""`mpbench run`: the suites accuracy, complexity, latency and latency-data into one run folder.
 
 The dispatcher above the suites: it opens the run (`mpbench.run_context`), which every suite
 shares, and calls each suite asked for. Every suite writes records into the same `run.json`
 after each model and skips models it has already recorded, so a killed `run --all` resumes where
-it stopped. The cost suites do not read the evaluated scenes (they profile one scene of N
-agents), but share the run's header and task, its training scenes (for models that learn a
-bank) and its maps (for `predict` on synthetic scenes).
+it stopped. The complexity and latency suites do not read the evaluated scenes (they profile
+one scene of N agents; latency-data times the evaluated scenes themselves), but share the
+run's header and task, its training scenes (for models that learn a bank) and its maps (for
+`predict` on synthetic scenes).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 from mpbench.accuracy_suite import BATCH, accuracy_suite
 from mpbench.run_context import DEFAULT_DATA, DEFAULT_OUT, DEFAULT_SPLIT, open_run, resolve_models
 
-SUITES = ("accuracy", "complexity", "latency")
+SUITES = ("accuracy", "complexity", "latency", "latency-data")
 
 
 def run_suites(
@@ -45,6 +46,7 @@ def run_suites(
     `mpbench.task.Task` or spec (None: `load_options.task`, else the source's own). train: the
     source models are fitted on (None: the train split of `data`)."""
     from mpbench.profile.complexity_suite import complexity_suite
+    from mpbench.profile.latency_data import latency_data_suite
     from mpbench.profile.latency_suite import latency_suite
     from mpbench.profile.settings import CostSettings
     from mpbench.registry import import_models
@@ -62,6 +64,8 @@ def run_suites(
         complexity_suite(ctx, names, cost)
     if "latency" in suites:
         latency_suite(ctx, names, cost)
+    if "latency-data" in suites:
+        latency_data_suite(ctx, names, cost)
     return ctx.run
 
 

@@ -1,4 +1,4 @@
-"""`mpbench run` with all three suites, end to end on a small synthetic source and two models
+"""`mpbench run` with every suite, end to end on a small synthetic source and two models
 (one numpy, one torch), quick timings: records of every kind, resumable, and every output file."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 from mpbench.cli import main
 from mpbench.data.bulk import LoadOptions
 from mpbench.profile.settings import CostSettings
-from mpbench.suites import run_suites
+from mpbench.suites import SUITES, run_suites
 
 DATA = "synthetic:scenes=60,seed=5"
 MODELS = ["constant_velocity", "lstm_mhsa"]
@@ -26,7 +26,7 @@ def run(tmp_path_factory):
 
 def test_records_of_every_suite(run):
     kinds = {(r.model, r.kind) for r in run.records}
-    assert kinds == {(m, k) for m in MODELS for k in ("accuracy", "complexity", "latency")}
+    assert kinds == {(m, k) for m in MODELS for k in SUITES}
     assert not run.errors
     macs = {
         r.n_agents: r.value for r in run.records if r.metric == "macs" and r.counter == "fvcore"
@@ -51,7 +51,8 @@ def test_outputs_and_resume(run, capsys):
     write_outputs(run)
     folder = run.path.parent
     for name in ("accuracy.md", "efficiency.md", "efficiency.tex", "latency.md", "latency.tex",
-                 "latency.png", "pareto.png", "paper-check.md"):  # fmt: skip
+                 "latency.png", "pareto.png", "paper-check.md", "latency_data.md",
+                 "latency_data.tex", "latency_data.png"):  # fmt: skip
         assert (folder / name).stat().st_size > 0, name
     eff = (folder / "efficiency.md").read_text()
     assert "| lstm_mhsa" in eff and "*reported*" in eff and "Command: `" in eff
@@ -61,7 +62,8 @@ def test_outputs_and_resume(run, capsys):
         load_options=LoadOptions(cache_dir=folder / "cache", progress=False),
     )  # fmt: skip
     assert len(again.records) == before  # everything was recorded: nothing measured twice
-    assert "latency already in" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "latency already in" in err and "latency-data already in" in err
 
 
 def test_quick_and_full_runs_never_share_a_folder(run):

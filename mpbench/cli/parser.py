@@ -152,7 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser(
         "run",
-        help="the suites accuracy, complexity and latency; write DIR/run.json, tables and plots",
+        help="the suites accuracy, complexity, latency and latency-data; write DIR/run.json, "
+        "tables and plots",
         description="accuracy: fits the models that learn by fitting (the baselines) on the train "
         "split of SOURCE, or on --train (torch models use their checkpoints, whose epochs "
         "were selected on val) and scores them on --split (default test) at K=1 and K=6, "
@@ -160,10 +161,12 @@ def build_parser() -> argparse.ArgumentParser:
         "MACs/FLOPs of one scene of N agents from fvcore, torch's FlopCounterMode, thop "
         "and an analytic count, with coverage. latency: CPU time per scene against N for "
         "torch eager, ONNX Runtime and predict, with fits and the machine's compute "
-        "floor. Writes DIR/run.json after each model (a re-run into DIR skips what is "
-        "there), then accuracy, efficiency and latency tables (.md, .tex), latency.png, "
-        "pareto.png and paper-check.md, and prints the Markdown tables. Exit status 1 if "
-        "a model failed (see run.json errors).",
+        "floor. latency-data: predict and the module timed scene by scene over a seeded "
+        "sample of the evaluated split, with percentiles over the scenes. Writes "
+        "DIR/run.json after each model (a re-run into DIR skips what is there), then "
+        "accuracy, efficiency and latency tables (.md, .tex), latency.png, pareto.png, "
+        "paper-check.md, latency_data.md / .png, and prints the Markdown tables. Exit "
+        "status 1 if a model failed (see run.json errors).",
     )
     which = run.add_mutually_exclusive_group(required=True)
     which.add_argument("--all", action="store_true", help="every registered model")
@@ -194,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         choices=SUITES,
         default=list(SUITES),
-        help="the suites to run (default: all three)",
+        help="the suites to run (default: all of them)",
     )
     run.add_argument(
         "--quick",
@@ -271,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--kind",
         default="accuracy",
         choices=TABLE_KINDS,
-        help="accuracy (default), efficiency, latency or latency-terms",
+        help="accuracy (default), efficiency, latency, latency-terms or latency-data",
     )
     table.add_argument("--format", default="md", help="md, tex or csv")
     table.add_argument(

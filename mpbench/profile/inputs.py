@@ -119,3 +119,26 @@ def scenes_of(
     if len(scenes) != count:
         raise MpbenchError(f"{spec}: got {len(scenes)} scenes, not {count}")
     return scenes
+
+
+def reads_map_polylines(model) -> bool:
+    """Whether `model.example_inputs` takes `n_polylines` (map polylines in the scene): the
+    models that read a map as polylines, whose cost has that second axis."""
+    import inspect
+
+    fn = getattr(model, "example_inputs", None)
+    if fn is None:
+        return False
+    try:
+        return "n_polylines" in inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def encoded_polylines(model, inputs: tuple[Tensor, ...]) -> int | None:
+    """Map polylines in a map-reading model's own encoded inputs (its `map_polylines_in`);
+    None for a model that reads no map polylines."""
+    count = getattr(model, "map_polylines_in", None)
+    if not reads_map_polylines(model) or count is None:
+        return None
+    return int(count(inputs))

@@ -29,6 +29,20 @@ REFERENCE_COUNTER = "fvcore"
 RAW_AGENT_COUNTS: tuple[int, ...] = (1, 10, 64, 512)
 #: Seed of the synthetic scenes the latency suite predicts on.
 SCENE_SEED = 7
+#: Scenes of the evaluated split the latency-data suite times (a seeded sample where more).
+DATA_SAMPLE_SCENES = 200
+#: The same for `--quick` runs.
+QUICK_DATA_SAMPLE_SCENES = 16
+#: Seed of the latency-data suite's sample of scenes.
+DATA_SAMPLE_SEED = 18
+#: Map polylines of the map-size sweep (scenes of map-reading models).
+POLYLINE_COUNTS: tuple[int, ...] = (0, 16, 32, 64, 128, 256)
+#: The same for `--quick` runs.
+QUICK_POLYLINE_COUNTS: tuple[int, ...] = (0, 32, 128)
+#: Agent counts of the map-size grid (agents x polylines).
+MAP_AGENT_COUNTS: tuple[int, ...] = (1, 10, 64, 256)
+#: The same for `--quick` runs.
+QUICK_MAP_AGENT_COUNTS: tuple[int, ...] = (1, 10, 64)
 
 
 @dataclass(frozen=True)
@@ -59,6 +73,16 @@ class CostSettings:
     def sweep(self) -> tuple[int, ...]:
         """Every agent count measured: the sweep and the table's column."""
         return tuple(sorted(set(self.agent_counts) | {self.table_agents}))
+
+    def data_sample(self) -> int:
+        """Scenes of the evaluated split the latency-data suite times, at most."""
+        return QUICK_DATA_SAMPLE_SCENES if self.quick else DATA_SAMPLE_SCENES
+
+    def map_grid(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """(agent counts, polyline counts) of the map-size sweep."""
+        if self.quick:
+            return QUICK_MAP_AGENT_COUNTS, QUICK_POLYLINE_COUNTS
+        return MAP_AGENT_COUNTS, POLYLINE_COUNTS
 
     def raw_sweep(self) -> tuple[int, ...]:
         """The agent counts of the raw library counters (their gaps, not a curve)."""

@@ -1,7 +1,8 @@
 """Everything `mpbench run` writes beside `run.json`, each with the command and environment:
 
 accuracy.md / .tex (Table 1-like), efficiency.md / .tex / .csv (Table 2-like), latency.md / .tex
-(p50 per model and N, then the fitted terms), latency.png, pareto.png and paper-check.md. Files
+(p50 per model and N, then the fitted terms), latency.png, pareto.png, paper-check.md, and
+latency_data.md / .tex with latency_data.png (latency over the evaluated scenes). Files
 of a suite the run has no records of are not written.
 """
 
@@ -67,4 +68,19 @@ def write_outputs(run: RunFile) -> str:
         atomic_write_text(folder / "latency.tex", tex_head + tex)
         latency_plot(run, folder / "latency.png")
         shown.append(md)
+    if _has(run, "latency-data"):
+        shown.append(write_latency_data(run))
     return "\n".join(shown)
+
+
+def write_latency_data(run: RunFile) -> str:
+    """Write `latency_data.md` / `.tex` and `latency_data.png`; return the Markdown."""
+    from mpbench.report.scene_plots import latency_data_plot
+    from mpbench.report.scene_tables import latency_data_table
+
+    folder, table = run.path.parent, latency_data_table(run)
+    md = render_table(table, "md")
+    atomic_write_text(folder / "latency_data.md", md.rstrip() + "\n\n" + _footer(run))
+    atomic_write_text(folder / "latency_data.tex", _tex_head(run) + render_table(table, "tex"))
+    latency_data_plot(run, folder / "latency_data.png")
+    return md

@@ -1,5 +1,6 @@
 """`mpbench table RUN.json` and `mpbench list`: a table of a run file by kind and format, and
-the registered models. The tables themselves are built in `accuracy` and `cost_tables`."""
+the registered models. The tables themselves are built in `accuracy`, `cost_tables` and
+`scene_tables`."""
 
 from __future__ import annotations
 
@@ -7,11 +8,11 @@ from pathlib import Path
 
 from mpbench.errors import MpbenchError
 from mpbench.records import RunFile
-from mpbench.report import cost_tables
+from mpbench.report import cost_tables, scene_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
 
-TABLE_KINDS = ("accuracy", "efficiency", "latency", "latency-terms")
+TABLE_KINDS = ("accuracy", "efficiency", "latency", "latency-terms", "latency-data")
 
 
 def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool = False) -> str:
@@ -27,6 +28,7 @@ def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool =
         "efficiency": lambda: cost_tables.efficiency_table(run, reported),
         "latency": lambda: cost_tables.latency_table(run),
         "latency-terms": lambda: cost_tables.latency_terms_table(run),
+        "latency-data": lambda: scene_tables.latency_data_table(run),
     }
     return render_table(build[kind](), fmt)
 

@@ -131,5 +131,5 @@ def test_vectornet_example_inputs_have_map_polylines(task):
     assert pmask.all() and vmask.shape == poly.shape[:3]
     assert abs(int(vmask[0, 3:].sum()) - EXAMPLE_MAP_VECTORS) <= v / 2
     assert (poly[0, 3:, :, LANE] == 1).all()
-    assert model.example_inputs(3, n_map=0)[0].shape == (1, 3, v, 9)
+    assert model.example_inputs(3, n_polylines=0)[0].shape == (1, 3, v, 9)
     assert fresh("vectornet", task, example_map_polylines=5).example_inputs(1)[0].shape[1] == 6

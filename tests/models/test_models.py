@@ -105,7 +105,8 @@ def test_output_shapes_from_1_to_512_agents(name, task, maps):
             continue  # predicted below
         scene = task_scene(task, n, seed=n, with_gaps=False)
         batch = model.encode([scene], maps_for(name, maps))
-        like = model.example_inputs(n, n_map=0) if name == "vectornet" else inputs  # no map here
+        no_map = name == "vectornet"  # no map here
+        like = model.example_inputs(n, n_polylines=0) if no_map else inputs
         assert [tuple(x.shape) for x in batch.inputs] == [tuple(x.shape) for x in like]
         assert [x.dtype for x in batch.inputs] == [x.dtype for x in inputs]
     scenes = [task_scene(task, 1, seed=1, scene_id="one"), task_scene(task, 512, seed=2)]
