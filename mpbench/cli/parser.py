@@ -274,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--kind",
         default="accuracy",
         choices=TABLE_KINDS,
-        help="accuracy (default), efficiency, latency, latency-terms or latency-data",
+        help="accuracy (default), efficiency, latency, latency-terms, latency-data or map-size",
     )
     table.add_argument("--format", default="md", help="md, tex or csv")
     table.add_argument(

@@ -24,6 +24,7 @@ from dataclasses import asdict
 from mpbench.contract import TorchPredictor
 from mpbench.errors import MpbenchError
 from mpbench.log import say
+from mpbench.profile.map_sweep import map_complexity_records
 from mpbench.profile.settings import CostSettings
 from mpbench.records import Record, RunError
 from mpbench.run_context import RunContext, model_meta
@@ -97,6 +98,7 @@ def complexity_suite(ctx: RunContext, names: Sequence[str], settings: CostSettin
                 ctx.fail(RunError(name, None, f"counting failed: {type(e).__name__}: {e}", KIND))
                 continue
             records += counts
+            records += map_complexity_records(model, name, settings)
             details.update(more)
         else:
             details["macs"] = "not a torch model: its MACs are not counted"

@@ -5,7 +5,9 @@ model's example inputs are of its own task (`model.task`).
 
 The agent axes are found from the contract alone: the dims that differ between
 `example_inputs(n)` and `example_inputs(n + 1)`. For VectorNet that is the polyline axis P = N +
-its map polylines, which moves with N all the same.
+its map polylines, which moves with N all the same; a model whose `example_inputs` take
+`n_polylines` (`reads_map_polylines`) has that second axis of cost, and P moves with it too, so
+an export with P dynamic serves every map size.
 """
 
 from __future__ import annotations
@@ -48,11 +50,15 @@ def batched(inputs: tuple[Tensor, ...], batch: int) -> tuple[Tensor, ...]:
     return tuple(t.repeat(batch, *([1] * (t.ndim - 1))) for t in inputs)
 
 
-def agent_axes(model, n_agents: int = SETTINGS.probe_agents) -> tuple[tuple[int, ...], ...]:
+def agent_axes(
+    model, n_agents: int = SETTINGS.probe_agents, n_polylines: int | None = None
+) -> tuple[tuple[int, ...], ...]:
     """Per input of `model.example_inputs`, the axes whose size changes with the agent count
-    (compared at `n_agents` and `n_agents + 1`). MpbenchError if no input changes at all."""
+    (compared at `n_agents` and `n_agents + 1`, with `n_polylines` map polylines for a map
+    reader where given). MpbenchError if no input changes at all."""
     name = getattr(model, "name", type(model).__name__)
-    a, b = model.example_inputs(n_agents), model.example_inputs(n_agents + 1)
+    more = {} if n_polylines is None else {"n_polylines": n_polylines}
+    a, b = model.example_inputs(n_agents, **more), model.example_inputs(n_agents + 1, **more)
     if len(a) != len(b) or any(x.ndim != y.ndim for x, y in zip(a, b, strict=True)):
         raise MpbenchError(f"model {name}: example_inputs change rank with the agent count")
     axes = tuple(

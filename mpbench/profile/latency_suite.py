@@ -32,6 +32,7 @@ from mpbench.contract import TorchPredictor
 from mpbench.env import usable_cores
 from mpbench.errors import MpbenchError
 from mpbench.log import say
+from mpbench.profile.map_sweep import map_latency_records
 from mpbench.profile.settings import (
     PARITY_AGENTS,
     PARITY_TOLERANCE,
@@ -273,6 +274,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             try:
                 m = _Model(ctx, name, Path(workdir))
                 records = _time_model(m, sweep, scenes, settings, timing, peak)
+                records += map_latency_records(m.model, name, settings)
             except Exception as e:
                 msg = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
                 ctx.fail(RunError(name, None, msg, KIND))

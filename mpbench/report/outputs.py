@@ -2,7 +2,8 @@
 
 accuracy.md / .tex (Table 1-like), efficiency.md / .tex / .csv (Table 2-like), latency.md / .tex
 (p50 per model and N, then the fitted terms), latency.png, pareto.png, paper-check.md, and
-latency_data.md / .tex with latency_data.png (latency over the evaluated scenes). Files
+latency_data.md / .tex with latency_data.png (latency over the evaluated scenes), and map_size.md
+/ .tex with map_size.png (cost over agents x map polylines, for map-reading models). Files
 of a suite the run has no records of are not written.
 """
 
@@ -13,6 +14,7 @@ from dataclasses import asdict
 from mpbench.atomic import atomic_write_text
 from mpbench.records import RunFile
 from mpbench.report.layout import render_table
+from mpbench.report.scene_tables import map_models
 
 
 def _footer(run: RunFile) -> str:
@@ -70,6 +72,8 @@ def write_outputs(run: RunFile) -> str:
         shown.append(md)
     if _has(run, "latency-data"):
         shown.append(write_latency_data(run))
+    if map_models(run):
+        shown.append(write_map_size(run))
     return "\n".join(shown)
 
 
@@ -83,4 +87,17 @@ def write_latency_data(run: RunFile) -> str:
     atomic_write_text(folder / "latency_data.md", md.rstrip() + "\n\n" + _footer(run))
     atomic_write_text(folder / "latency_data.tex", _tex_head(run) + render_table(table, "tex"))
     latency_data_plot(run, folder / "latency_data.png")
+    return md
+
+
+def write_map_size(run: RunFile) -> str:
+    """Write `map_size.md` / `.tex` and `map_size.png`; return the Markdown."""
+    from mpbench.report.scene_plots import map_size_plot
+    from mpbench.report.scene_tables import map_size_table
+
+    folder, table = run.path.parent, map_size_table(run)
+    md = render_table(table, "md")
+    atomic_write_text(folder / "map_size.md", md.rstrip() + "\n\n" + _footer(run))
+    atomic_write_text(folder / "map_size.tex", _tex_head(run) + render_table(table, "tex"))
+    map_size_plot(run, folder / "map_size.png")
     return md

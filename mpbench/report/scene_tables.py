@@ -3,6 +3,10 @@
 **Latency over data** (`latency_data_table`, records of kind "latency-data"): per model and
 runtime, p50 / p90 / p99 / max over the sampled scenes of each scene's p50, and the slowest
 scene with its agents and map polylines.
+
+**Map size** (`map_size_table`, the grid records of `mpbench.profile.map_sweep`): per
+map-reading model, fvcore MACs (M) and each runtime's p50 (ms, 1 thread), a row per agent
+count and a column per map polyline count.
 """
 
 from __future__ import annotations
@@ -12,6 +16,9 @@ from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import MISSING, fmt, models_of, pick, run_errors
 from mpbench.report.measured import measured_text
+
+MAP_MACS, MAP_P50 = "map_macs", "map_latency_p50_ms"  #: `mpbench.profile.map_sweep`'s metrics
+MAP_COUNTER = "fvcore"  #: the counter the map-size table and plot show
 
 DATA_KIND = "latency-data"
 #: The summary columns of the latency-data table: (record metric, header).
@@ -66,3 +73,55 @@ def latency_data_table(run: RunFile) -> Table:
     headers = ["Model", "Runtime", "Scenes", *(h for _, h in DATA_COLUMNS), "worst scene"]
     notes = run_errors(run, (DATA_KIND,), "not measured")
     return sessions.attach(Table(caption, headers, rows, notes=notes), run, origin)
+
+
+def map_grid(run: RunFile, model: str) -> tuple[list[int], list[int]]:
+    """(agent counts, polyline counts) of `model`'s map-size records."""
+    recs = [r for r in run.records if r.model == model and r.metric in (MAP_MACS, MAP_P50)]
+    return sorted({r.n_agents for r in recs}), sorted({r.n_polylines for r in recs})
+
+
+def map_measures(run: RunFile, model: str) -> list[tuple[str, str, dict]]:
+    """(label, metric, fields) of each grid a map-reading model has: MACs, then p50 per
+    runtime."""
+    out = []
+    if any(r.model == model and r.metric == MAP_MACS for r in run.records):
+        out.append(("MACs (M)", MAP_MACS, {"counter": MAP_COUNTER}))
+    runtimes = dict.fromkeys(
+        r.runtime for r in run.records if r.model == model and r.metric == MAP_P50
+    )
+    out += [(f"p50 ms, {rt}", MAP_P50, {"runtime": rt, "threads": 1}) for rt in runtimes]
+    return out
+
+
+def map_models(run: RunFile) -> list[str]:
+    """Models with map-size records, in the order recorded."""
+    found = (r.model for r in run.records if r.metric in (MAP_MACS, MAP_P50))
+    return list(dict.fromkeys(found))
+
+
+def map_size_table(run: RunFile) -> Table:
+    """Per map-reading model and measure, a row per agent count, a column per polyline count."""
+    models = map_models(run)
+    polylines = sorted({p for m in models for p in map_grid(run, m)[1]})
+    rows, origin = [], []
+    for m in models:
+        agents = map_grid(run, m)[0]
+        for label, metric, f in map_measures(run, m):
+            scale = 1e-6 if metric == MAP_MACS else 1.0
+            for n in agents:
+                cells = [pick(run.records, m, metric, n_agents=n, n_polylines=p, **f)
+                         for p in polylines]  # fmt: skip
+                shown = [fmt(None if c is None else c * scale, ".3g") for c in cells]
+                rows.append([m, label, str(n), *shown])
+                kind = "complexity" if metric == MAP_MACS else "latency"
+                origin.append(sessions.row_sessions(run.records, m, (kind,), metric=metric))
+    caption = (
+        "Cost against map size: one scene of N agents and M map polylines (V = the task's "
+        "observed steps each), for the models that read map polylines; MACs by mpbench's "
+        "corrected fvcore count (the analytic form agrees), p50 latency on 1 thread. The "
+        "agent sweep of the latency and efficiency tables holds the example's default map "
+        "fixed. " + measured_text(run, models=models, scored="Models of the run scored on")
+    )
+    headers = ["Model", "Measure", "Agents N", *(f"M={p}" for p in polylines)]
+    return sessions.attach(Table(caption, headers, rows), run, origin)

@@ -12,7 +12,7 @@ from mpbench.report import cost_tables, scene_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
 
-TABLE_KINDS = ("accuracy", "efficiency", "latency", "latency-terms", "latency-data")
+TABLE_KINDS = ("accuracy", "efficiency", "latency", "latency-terms", "latency-data", "map-size")
 
 
 def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool = False) -> str:
@@ -29,6 +29,7 @@ def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool =
         "latency": lambda: cost_tables.latency_table(run),
         "latency-terms": lambda: cost_tables.latency_terms_table(run),
         "latency-data": lambda: scene_tables.latency_data_table(run),
+        "map-size": lambda: scene_tables.map_size_table(run),
     }
     return render_table(build[kind](), fmt)
 

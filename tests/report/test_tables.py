@@ -32,6 +32,7 @@ def test_render_by_kind_and_format(tmp_path):
         "latency",
         "latency-terms",
         "latency-data",
+        "map-size",
     }
     with pytest.raises(MpbenchError, match="--format 'html'"):
         render(tmp_path, fmt="html")

@@ -16,7 +16,8 @@ from mpbench.errors import MpbenchError
 from mpbench.profile.counting.count import MacCount, model_name
 from mpbench.profile.counting.rules import attention_macs, linear_layer_macs, lstm_layer_macs
 
-AnalyticForm = Callable[[Any, int], dict[str, int]]
+#: form(model, n_agents, n_polylines) -> {component: MACs}; n_polylines None: the example's.
+AnalyticForm = Callable[[Any, int, "int | None"], dict[str, int]]
 _FORMS: dict[str, AnalyticForm] = {}
 
 #: Agent features per observed step (x, y, dx, dy, valid) the trajectory models embed.
@@ -24,7 +25,8 @@ STEP_FEATURES = 5
 
 
 def register_analytic(model: str) -> Callable[[AnalyticForm], AnalyticForm]:
-    """Register `form(model, n_agents) -> {component: MACs}` for the registry name `model`."""
+    """Register `form(model, n_agents, n_polylines) -> {component: MACs}` for the registry name
+    `model` (n_polylines: map polylines for map readers, None the example's default)."""
 
     def add(fn: AnalyticForm) -> AnalyticForm:
         _FORMS[model] = fn
@@ -37,15 +39,16 @@ def analytic_models() -> list[str]:
     return sorted(_FORMS)
 
 
-def analytic_count(model: Any, n_agents: int) -> MacCount:
-    """The "analytic" count of a model with a registered closed form."""
+def analytic_count(model: Any, n_agents: int, n_polylines: int | None = None) -> MacCount:
+    """The "analytic" count of a model with a registered closed form, on a scene of `n_agents`
+    agents and (map readers) `n_polylines` map polylines (None: `example_inputs`' default)."""
     name = model_name(model)
     form = _FORMS.get(name)
     if form is None:
         raise MpbenchError(
             f"{name}: no analytic MAC count (those with one: {', '.join(analytic_models())})"
         )
-    parts = {k: int(v) for k, v in form(model, n_agents).items()}
+    parts = {k: int(v) for k, v in form(model, n_agents, n_polylines).items()}
     return MacCount(
         counter="analytic",
         n_agents=n_agents,
@@ -71,7 +74,7 @@ def _prefixed(prefix: str, parts: dict[str, int]) -> dict[str, int]:
     return {f"{prefix} {k}": v for k, v in parts.items()}
 
 
-def _lstm_mhsa(model: Any, n: int) -> dict[str, int]:
+def _lstm_mhsa(model: Any, n: int, n_polylines: int | None = None) -> dict[str, int]:
     c = model.config
     h, e = c["hidden"], c["embed"]
     t, horizon = model.task.t_obs, model.task.horizon
@@ -94,7 +97,7 @@ def _lstm_mhsa(model: Any, n: int) -> dict[str, int]:
     return out
 
 
-def _set_transformer(model: Any, n: int) -> dict[str, int]:
+def _set_transformer(model: Any, n: int, n_polylines: int | None = None) -> dict[str, int]:
     c = model.config
     d, m, k = c["dim"], c["inducing"], model.modes
     out = {"token embedding": linear_layer_macs(n, STEP_FEATURES * model.task.t_obs, d)}
@@ -112,15 +115,16 @@ def _set_transformer(model: Any, n: int) -> dict[str, int]:
     return out
 
 
-def vectornet_polylines(model: Any, n: int) -> int:
-    """Polylines of `example_inputs(n)`: one per agent (every made-up agent has a valid
-    point) and `example_map_polylines` lanes."""
-    return n + model.config["example_map_polylines"]
+def vectornet_polylines(model: Any, n: int, n_polylines: int | None = None) -> int:
+    """Polylines P of `example_inputs(n, n_polylines)`: one per agent (every made-up agent has a
+    valid point) and `n_polylines` lanes (None: `example_map_polylines`)."""
+    lanes = model.config["example_map_polylines"] if n_polylines is None else n_polylines
+    return n + lanes
 
 
-def _vectornet(model: Any, n: int) -> dict[str, int]:
+def _vectornet(model: Any, n: int, n_polylines: int | None = None) -> dict[str, int]:
     c = model.config
-    h, p, k = c["hidden"], vectornet_polylines(model, n), model.modes
+    h, p, k = c["hidden"], vectornet_polylines(model, n, n_polylines), model.modes
     rows = p * model.task.t_obs  # a polyline has one vector per observed step
     features = model.module.subgraph[0].lin.in_features  # 9 values per vector
     widths = [features] + [2 * h] * (c["layers"] - 1)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import functools
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from mpbench.contract import TorchPredictor
@@ -40,6 +40,7 @@ class MacCount:
     unsupported_macs: dict[str, int] = field(default_factory=dict)
     model: str = ""
     note: str = ""
+    n_polylines: int | None = None  #: map polylines of the scene, where given (map readers)
 
     @property
     def flops(self) -> int:
@@ -79,7 +80,8 @@ def paper_method_gflops(raw: MacCount) -> float:
 @dataclass(frozen=True)
 class Counter:
     """A registered counter. `count` takes `(module, inputs, n_agents, model_name)`, a prepared
-    copy (`prepared`), when `on_module`, and `(model, n_agents)` otherwise."""
+    copy (`prepared`), when `on_module`, and `(model, n_agents)` otherwise (with `n_polylines=`
+    as a keyword where a map reader's polylines are given)."""
 
     name: str
     count: Callable[..., MacCount]
@@ -115,29 +117,46 @@ def model_name(model: Any) -> str:
     return str(getattr(model, "name", "") or type(model).__name__)
 
 
-def _check(model: Any, n_agents: int) -> None:
+def _check(model: Any, n_agents: int, n_polylines: int | None = None) -> None:
+    from mpbench.profile.inputs import reads_map_polylines
+
     if not isinstance(model, TorchPredictor):
         raise MpbenchError(f"{model_name(model)}: not a torch model, so it has no MACs to count")
     if n_agents < 1:
         raise MpbenchError(f"n_agents must be at least 1, got {n_agents}")
+    if n_polylines is not None and not reads_map_polylines(model):
+        raise MpbenchError(f"{model_name(model)}: reads no map polylines, so n_polylines is moot")
+    if n_polylines is not None and n_polylines < 0:
+        raise MpbenchError(f"n_polylines must be at least 0, got {n_polylines}")
 
 
-def prepared(model: Any, n_agents: int) -> tuple[Any, tuple]:
-    """A frozen eval-mode deep copy of the model's module and its example inputs."""
-    _check(model, n_agents)
+def _polylines(n_polylines: int | None) -> dict[str, int]:
+    """The keyword that sets a map reader's polylines, where one is given."""
+    return {} if n_polylines is None else {"n_polylines": n_polylines}
+
+
+def prepared(model: Any, n_agents: int, n_polylines: int | None = None) -> tuple[Any, tuple]:
+    """A frozen eval-mode deep copy of the model's module and its example inputs (with
+    `n_polylines` map polylines where given)."""
+    _check(model, n_agents, n_polylines)
     module = copy.deepcopy(model.module).eval().requires_grad_(False)
-    return module, tuple(model.example_inputs(n_agents))
+    return module, tuple(model.example_inputs(n_agents, **_polylines(n_polylines)))
 
 
-def count_macs(model: Any, n_agents: int, counter: str = "fvcore") -> MacCount:
+def count_macs(
+    model: Any, n_agents: int, counter: str = "fvcore", n_polylines: int | None = None
+) -> MacCount:
     """MACs of one forward pass of `model` (a registry TorchPredictor) on a scene of `n_agents`
-    agents, by the registered `counter`."""
+    agents (and, for a model that reads map polylines, `n_polylines` of them; None: its
+    example's default), by the registered `counter`."""
     entry = COUNTER_TABLE.get(counter)
     if entry is None:
         names = ", ".join(counter_names())
         raise MpbenchError(f"unknown counter {counter!r}; one of {names}")
     if not entry.on_module:
-        _check(model, n_agents)
-        return entry.count(model, n_agents)
-    module, inputs = prepared(model, n_agents)
-    return entry.count(module, inputs, n_agents, model_name(model))
+        _check(model, n_agents, n_polylines)
+        c = entry.count(model, n_agents, **_polylines(n_polylines))
+    else:
+        module, inputs = prepared(model, n_agents, n_polylines)
+        c = entry.count(module, inputs, n_agents, model_name(model))
+    return c if n_polylines is None else replace(c, n_polylines=n_polylines)
