@@ -8,7 +8,8 @@ share of the model's MACs the counter saw; NaN where an op it met has no rule an
 share is unknown). The corrected counters ("fvcore", "torch", "analytic") run over the whole
 agent sweep; the raw library counters ("fvcore-raw", "torch-raw", "thop") at a few agent counts,
 enough to show their gaps. `gflops_paper_method` is what the paper's script printed: 0.5 x
-fvcore's default MACs, labelled FLOPs.
+fvcore's default MACs, labelled FLOPs. For a map-reading model (VectorNet) the agent sweep holds
+its example map fixed; `mpbench.profile.map_sweep` adds the grid over agents x map polylines.
 
 `details["complexity"][model]` keeps, per counter and agent count, the ops a counter had no rule
 for (with the MACs they stand for where mpbench has a rule) and the free elementwise ops, and at

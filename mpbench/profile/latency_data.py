@@ -96,7 +96,7 @@ def _scene_stats(model, scene: Scene, maps, binds: dict[str, Bind], timing) -> t
 
     systems: dict[str, Callable[[], object]] = {PREDICT: lambda: model.predict([scene], maps)}
     polylines = None
-    if binds:
+    if isinstance(model, TorchPredictor):
         inputs = tuple(model.encode([scene], maps).inputs)
         polylines = encoded_polylines(model, inputs)
         systems.update({name: bind(inputs) for name, bind in binds.items()})

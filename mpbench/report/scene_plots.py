@@ -24,6 +24,7 @@ from mpbench.report.scene_tables import (
 )
 
 POINT_SIZE = 6  #: marker area of one scene, points^2
+TICK_POINTS = 6  #: font size of tick labels
 
 
 def latency_data_plot(run: RunFile, path: Path) -> Path | None:
@@ -44,6 +45,7 @@ def latency_data_plot(run: RunFile, path: Path) -> Path | None:
                 x, y = zip(*pts, strict=True)
                 ax.scatter(x, y, s=POINT_SIZE, alpha=0.6, label=runtime)
         ax.set(yscale="log", title=m, xlabel="agents in the scene", ylabel="ms per scene (p50)")
+        ax.tick_params(which="both", labelsize=TICK_POINTS)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=5, loc="upper left")
     _title(fig, "Latency over the dataset's scenes", run, models, "Models of the run scored on")
@@ -62,10 +64,14 @@ def _heat_map(ax, fig, values, agents: list[int], polylines: list[int], label: s
     for (i, j), v in np.ndenumerate(grid):
         if np.isfinite(v):
             ax.text(j, i, format(v, ".3g"), ha="center", va="center", fontsize=5, color="w")
-    ax.set_xticks(range(len(polylines)), [str(p) for p in polylines], fontsize=6)
-    ax.set_yticks(range(len(agents)), [str(n) for n in agents], fontsize=6)
+    ax.set_xticks(range(len(polylines)), [str(p) for p in polylines], fontsize=TICK_POINTS)
+    ax.set_yticks(range(len(agents)), [str(n) for n in agents], fontsize=TICK_POINTS)
     ax.set(xlabel="map polylines M", ylabel="agents N", title=label)
-    fig.colorbar(image, ax=ax, fraction=0.046)
+    from matplotlib.ticker import NullFormatter
+
+    bar = fig.colorbar(image, ax=ax, fraction=0.046)
+    bar.ax.tick_params(labelsize=TICK_POINTS)
+    bar.ax.yaxis.set_minor_formatter(NullFormatter())
 
 
 def map_size_plot(run: RunFile, path: Path) -> Path | None:
