@@ -8,7 +8,8 @@ share of the model's MACs the counter saw; NaN where an op it met has no rule an
 share is unknown). The corrected counters ("fvcore", "torch", "analytic") run over the whole
 agent sweep; the raw library counters ("fvcore-raw", "torch-raw", "thop") at a few agent counts,
 enough to show their gaps. `gflops_paper_method` is what the paper's script printed: 0.5 x
-fvcore's default MACs, labelled FLOPs.
+fvcore's default MACs, labelled FLOPs. For a map-reading model (VectorNet) the agent sweep holds
+its example map fixed; `mpbench.profile.map_sweep` adds the grid over agents x map polylines.
 
 `details["complexity"][model]` keeps, per counter and agent count, the ops a counter had no rule
 for (with the MACs they stand for where mpbench has a rule) and the free elementwise ops, and at
@@ -24,6 +25,7 @@ from dataclasses import asdict
 from mpbench.contract import TorchPredictor
 from mpbench.errors import MpbenchError
 from mpbench.log import say
+from mpbench.profile.map_sweep import map_complexity_records
 from mpbench.profile.settings import CostSettings
 from mpbench.records import Record, RunError
 from mpbench.run_context import RunContext, model_meta
@@ -97,6 +99,7 @@ def complexity_suite(ctx: RunContext, names: Sequence[str], settings: CostSettin
                 ctx.fail(RunError(name, None, f"counting failed: {type(e).__name__}: {e}", KIND))
                 continue
             records += counts
+            records += map_complexity_records(model, name, settings)
             details.update(more)
         else:
             details["macs"] = "not a torch model: its MACs are not counted"
