@@ -30,6 +30,23 @@ PACKAGES = (
 )
 
 
+#: OpenMP settings applied before torch loads, unless set already. PASSIVE: idle pool threads
+#: sleep instead of spinning. Measured here (2 cores, one busy neighbour): with torch's default
+#: (spinning) pool, set_transformer eager at 2 threads took 270 ms a call at N = 1 and 390 ms at
+#: N = 10, against 1.9 and 2.4 ms with PASSIVE (1 thread: 2.7 / 2.4 ms against 1.3 / 1.4 ms).
+OPENMP_DEFAULTS = {"OMP_WAIT_POLICY": "PASSIVE"}
+
+
+def apply_openmp_defaults() -> dict[str, str]:
+    """Set OPENMP_DEFAULTS in this process's environment where not set, if torch has not been
+    imported yet (its OpenMP runtime reads them once, when it loads); returns those set."""
+    if "torch" in sys.modules:
+        return {}
+    applied = {k: v for k, v in OPENMP_DEFAULTS.items() if k not in os.environ}
+    os.environ.update(applied)
+    return applied
+
+
 def _git(*args: str) -> str | None:
     root = Path(__file__).resolve().parents[1]
     try:

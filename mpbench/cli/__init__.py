@@ -11,6 +11,11 @@ __all__ = ["build_parser", "main"]
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command: OpenMP's defaults set before anything imports torch
+    (`mpbench.env.apply_openmp_defaults`), exit status 2 on an MpbenchError (one line)."""
+    from mpbench.env import apply_openmp_defaults
+
+    apply_openmp_defaults()
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

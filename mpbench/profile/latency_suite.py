@@ -45,7 +45,10 @@ from mpbench.run_context import RunContext, model_meta
 
 KIND = "latency"
 EAGER, ORT, PREDICT = "torch-eager", "onnxruntime", "predict"
-STATS = ("p50_ms", "p90_ms", "p99_ms", "iqr_ms", "mean_ms", "min_ms", "peak_mem_mb")
+STATS = ("p50_ms", "p90_ms", "p99_ms", "iqr_ms", "mean_ms", "min_ms", "peak_mem_mb", "spread",
+         "drift")  # fmt: skip
+#: Counts and flags of a cell, recorded as floats (`latency_unstable` 0 or 1).
+COUNTS = ("reps", "attempts", "unstable")
 
 
 class _Model:
@@ -112,12 +115,19 @@ class _Model:
         return out
 
 
-def _stat_records(name: str, runtime: str, threads: int, n: int, batch: int, stats) -> list:
+def _stat_records(
+    name: str, runtime: str, threads: int, n: int, batch: int, stats, device=None
+) -> list:
+    """A cell's `latency_*` records: its STATS and COUNTS (`device`: where it ran)."""
+    from mpbench.device import device_label
+
     common = dict(k=None, split="", n=1, kind=KIND, n_agents=n, runtime=runtime, threads=threads)
     values = asdict(stats)
-    recs = [Record(name, f"latency_{s}", float(values[s]), batch=batch, **common) for s in STATS]
-    recs.append(Record(name, "latency_reps", float(values["reps"]), batch=batch, **common))
-    return recs
+    return [
+        Record(name, f"latency_{s}", float(values[s]), batch=batch, device=device_label(device),
+               **common)
+        for s in (*STATS, *COUNTS)
+    ]  # fmt: skip
 
 
 def _fit_records(name: str, per_n: dict, flops: dict[int, float]) -> list:
@@ -248,7 +258,8 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
     """Time each of `names` not yet timed in the run."""
     from mpbench.profile.floor import gemm_peak
     from mpbench.profile.inputs import scenes_of
-    from mpbench.profile.timing import FULL, QUICK, memory_method
+    from mpbench.profile.stability import mark_thread_collapse
+    from mpbench.profile.timing import FULL, QUICK, load_average, memory_method
 
     run = ctx.run
     timing = QUICK if settings.quick else FULL
@@ -264,6 +275,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
         "timing": asdict(timing),
         "cores": usable_cores(),
         "memory_method": memory_method(),
+        "loadavg_start": load_average(),
     }
     sweep = settings.sweep()
     scenes = {n: scenes_of(n, 1, SCENE_SEED, task=ctx.task)[0] for n in sweep}
@@ -273,6 +285,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             try:
                 m = _Model(ctx, name, Path(workdir))
                 records = _time_model(m, sweep, scenes, settings, timing, peak)
+                records = mark_thread_collapse(records, timing.thread_collapse_ratio)
             except Exception as e:
                 msg = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
                 ctx.fail(RunError(name, None, msg, KIND))
@@ -287,4 +300,5 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             meta = {name: model_meta(name, m.model)}
             run.add(records, meta, errors, details={KIND: details})
     machine["gemm_after"] = asdict(gemm_peak(threads=1))  # drift over the suite
+    machine["loadavg_end"] = load_average()
     run.add([], details={KIND: {"machine": machine}})

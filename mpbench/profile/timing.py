@@ -3,7 +3,18 @@
 `time_interleaved(systems, settings)` warms every system up, sizes each one's repetitions from
 its warm-up time, then measures in rounds: each round runs every system one block of calls, the
 systems in a seeded shuffled order, so A and B share the same minutes of a noisy machine. Every
-call is timed alone with `time.perf_counter_ns`.
+call is timed alone with `time.perf_counter_ns` (on a CUDA device: with CUDA events after
+a synchronisation, `mpbench.profile.device_timing`).
+
+Stability, in the style of pyperf (`mpbench.profile.stability`): each system's samples are kept
+in round order, so that its `spread` (IQR / median) and `drift` (range of the per-round medians /
+median) are known. Systems above `max_spread` or `max_drift` are measured again, all of them
+interleaved with each other, up to `remeasure` times; one still above is marked `unstable`. The
+thresholds come from this machine (2 cores, shared): steady runs (idle, or one steady busy
+neighbour, OMP_WAIT_POLICY=PASSIVE) gave spreads of 0.07-0.20 and drifts of 0.10-0.15 for
+set_transformer and lstm_mhsa at N = 1 and 10, 1 and 2 threads; runs while other people's jobs
+came and went gave 0.3-2.2 for both; torch's default spinning OpenMP pool under one busy
+neighbour 0.5-1.9 (and 2-thread calls ~150 times slower). Hence 0.25 for both.
 
 Peak memory is measured in separate calls after the timed ones, never inside them: on Linux,
 writing "5" to /proc/self/clear_refs resets VmHWM (the peak resident set), so a call's peak is
@@ -24,12 +35,16 @@ import ctypes.util
 import functools
 import gc
 import math
+import os
 import time
 import tracemalloc
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+
+from mpbench.device import is_cuda
+from mpbench.profile.stability import drift, is_unstable, spread
 
 _STATUS = "/proc/self/status"
 _CLEAR_REFS = "/proc/self/clear_refs"
@@ -48,10 +63,17 @@ class TimingSettings:
     rounds: int = 5  #: interleaved rounds; each system's reps are split into this many blocks
     memory_calls: int = 1  #: separate calls measured for peak memory (0: not measured)
     seed: int = 0  #: of the shuffled order of the systems in each round
+    max_spread: float = 0.25  #: IQR / median above which a system is re-measured (docstring)
+    max_drift: float = 0.25  #: range of per-round medians / median above which, likewise
+    remeasure: int = 2  #: further measurements of the unstable systems, at most
+    #: a multi-thread p50 this many times the 1-thread p50 or more is a collapse (`stability`)
+    thread_collapse_ratio: float = 1.5
 
     def __post_init__(self) -> None:
         if self.warmup_calls < 1 or self.rounds < 1 or self.memory_calls < 0:
             raise ValueError("TimingSettings: warmup_calls and rounds >= 1, memory_calls >= 0")
+        if self.remeasure < 0 or min(self.max_spread, self.max_drift) <= 0:
+            raise ValueError("TimingSettings: remeasure >= 0, max_spread and max_drift > 0")
         if not 1 <= self.min_reps <= self.max_reps:
             raise ValueError("TimingSettings: need 1 <= min_reps <= max_reps")
 
@@ -66,15 +88,20 @@ class TimingSettings:
 #: Stable medians for a committed run: a sweep of ~400 systems (8 models x 10 agent counts x ~5
 #: runtimes) takes about 0.5-1 s each, under 10 minutes on 2 cores.
 FULL = TimingSettings()
-#: CI-sized: a handful of calls, for tests and smoke runs.
-QUICK = TimingSettings(warmup_calls=1, min_reps=4, max_reps=8, min_time_s=0.0, rounds=2)
+#: CI-sized: a handful of calls, for tests and smoke runs; unstable cells marked, not re-measured.
+QUICK = TimingSettings(
+    warmup_calls=1, min_reps=4, max_reps=8, min_time_s=0.0, rounds=2, remeasure=0
+)
 
 
 @dataclass(frozen=True)
 class LatencyStats:
     """Latency of one system over `reps` timed calls, milliseconds (numpy's linear-interpolated
     percentiles), and the peak resident memory one call adds, MiB (`mem_method` says how it was
-    measured: "vmhwm", "tracemalloc" or "none")."""
+    measured: "vmhwm", "tracemalloc", "cuda" (`torch.cuda.max_memory_allocated`) or "none").
+    `spread` and `drift` are those of the samples kept (`mpbench.profile.stability`),
+    `attempts` how many measurements were made, `unstable` whether the last one was still above
+    a threshold."""
 
     reps: int
     p50_ms: float
@@ -85,11 +112,20 @@ class LatencyStats:
     min_ms: float
     peak_mem_mb: float
     mem_method: str
+    spread: float = math.nan  #: IQR / median
+    drift: float = math.nan  #: (largest - smallest per-round median) / median
+    attempts: int = 1
+    unstable: bool = False
 
     @classmethod
     def of(
-        cls, samples_ms: np.ndarray, peak_mem_mb: float = math.nan, mem_method: str = "none"
+        cls,
+        samples_ms: np.ndarray,
+        peak_mem_mb: float = math.nan,
+        mem_method: str = "none",
+        rounds: int = 1,
     ) -> LatencyStats:
+        """Stats of (S,) samples in the order measured, `rounds` equal consecutive blocks."""
         s = np.asarray(samples_ms, dtype=np.float64)
         if s.ndim != 1 or not len(s):
             raise ValueError("LatencyStats.of needs a non-empty 1-d array of samples")
@@ -104,7 +140,13 @@ class LatencyStats:
             min_ms=float(s.min()),
             peak_mem_mb=float(peak_mem_mb),
             mem_method=mem_method,
+            spread=spread(s),
+            drift=drift(s, rounds),
         )
+
+    def above(self, settings: TimingSettings) -> bool:
+        """Whether the spread or drift is above the thresholds of `settings`."""
+        return is_unstable(self.spread, self.drift, settings.max_spread, settings.max_drift)
 
 
 def schedule(blocks: dict[str, int], rounds: int, seed: int) -> list[tuple[str, int]]:
@@ -116,52 +158,92 @@ def schedule(blocks: dict[str, int], rounds: int, seed: int) -> list[tuple[str, 
     return [(names[i], blocks[names[i]]) for perm in order for i in perm]
 
 
+_clock_ns = time.perf_counter_ns  #: the CPU clock (a module name, so tests can fake it)
+
+
 def _timed(fn: Callable[[], object]) -> int:
-    start = time.perf_counter_ns()
+    start = _clock_ns()
     fn()
-    return time.perf_counter_ns() - start
+    return _clock_ns() - start
+
+
+def _measure(
+    systems: dict[str, Callable[[], object]],
+    blocks: dict[str, int],
+    settings: TimingSettings,
+    seed: int,
+    timed: Callable[[Callable[[], object]], int],
+) -> dict[str, np.ndarray]:
+    """One interleaved measurement: per system, its samples (ms) in round order."""
+    samples: dict[str, list[int]] = {n: [] for n in systems}
+    for name, calls in schedule({n: blocks[n] for n in systems}, settings.rounds, seed):
+        fn, out = systems[name], samples[name]
+        for _ in range(calls):
+            out.append(timed(fn))
+    return {n: np.array(v, dtype=np.float64) * 1e-6 for n, v in samples.items()}
 
 
 def time_interleaved(
     systems: dict[str, Callable[[], object]],
     settings: TimingSettings = FULL,
     memory_systems: dict[str, Callable[[], object]] | None = None,
+    device=None,
 ) -> dict[str, LatencyStats]:
-    """Latency of each zero-argument call in `systems`, measured interleaved (module docstring);
-    the dict keeps the systems' order. `memory_systems` may give, per name, a stand-in whose
-    calls are measured for peak memory instead (warmed up first): an ONNX Runtime session
-    without its memory arena, say, since the arena keeps its warm-up peak and a timed session
-    then shows ~0 MiB a call."""
+    """Latency of each zero-argument call in `systems`, measured interleaved and re-measured
+    where unstable (module docstring); the dict keeps the systems' order. `memory_systems` may
+    give, per name, a stand-in whose calls are measured for peak memory instead (warmed up
+    first): an ONNX Runtime session without its memory arena, say, since the arena keeps its
+    warm-up peak and a timed session then shows ~0 MiB a call. `device`: a CUDA device times
+    with CUDA events and measures `torch.cuda.max_memory_allocated`; None or the CPU as before."""
     if not systems:
         return {}
+    timed, peak = _timed, peak_memory_mb
+    if is_cuda(device):
+        from mpbench.profile import device_timing
+
+        timed = functools.partial(device_timing.cuda_timed, device=device)
+        peak = functools.partial(device_timing.cuda_peak_memory_mb, device=device)
     warm_s = {}
     for name, fn in systems.items():
-        warm_ns = [_timed(fn) for _ in range(settings.warmup_calls)]
+        warm_ns = [timed(fn) for _ in range(settings.warmup_calls)]
         warm_s[name] = float(np.median(warm_ns)) * 1e-9
     blocks = {n: settings.reps_for(s) // settings.rounds for n, s in warm_s.items()}
-    samples: dict[str, list[int]] = {n: [] for n in systems}
-    for name, calls in schedule(blocks, settings.rounds, settings.seed):
-        fn, out = systems[name], samples[name]
-        for _ in range(calls):
-            out.append(_timed(fn))
+    samples = _measure(systems, blocks, settings, settings.seed, timed)
+    stats = {n: LatencyStats.of(v, rounds=settings.rounds) for n, v in samples.items()}
+    attempts = dict.fromkeys(systems, 1)
+    for attempt in range(1, settings.remeasure + 1):
+        redo = {n: systems[n] for n, st in stats.items() if st.above(settings)}
+        if not redo:
+            break
+        again = _measure(redo, blocks, settings, settings.seed + attempt, timed)
+        for n, v in again.items():
+            stats[n] = LatencyStats.of(v, rounds=settings.rounds)
+            attempts[n] += 1
     stand_ins = memory_systems or {}
-    return {
-        name: LatencyStats.of(
-            np.array(samples[name]) * 1e-6,
-            *_peak_of(stand_ins.get(name, fn), name in stand_ins, settings),
+    out = {}
+    for name, fn in systems.items():
+        mem, method = _peak_of(stand_ins.get(name, fn), name in stand_ins, settings, peak)
+        st = stats[name]
+        out[name] = replace(
+            st,
+            peak_mem_mb=mem,
+            mem_method=method,
+            attempts=attempts[name],
+            unstable=st.above(settings),
         )
-        for name, fn in systems.items()
-    }
+    return out
 
 
-def _peak_of(fn: Callable[[], object], cold: bool, settings: TimingSettings) -> tuple[float, str]:
-    """The largest peak over `settings.memory_calls` calls of `fn` (warmed up first if `cold`);
-    (nan, "none") for none."""
+def _peak_of(
+    fn: Callable[[], object], cold: bool, settings: TimingSettings, peak: Callable
+) -> tuple[float, str]:
+    """The largest peak over `settings.memory_calls` calls of `fn` by `peak` (warmed up first if
+    `cold`); (nan, "none") for none."""
     if not settings.memory_calls:
         return math.nan, "none"
     for _ in range(settings.warmup_calls if cold else 0):
         fn()
-    peaks = [peak_memory_mb(fn) for _ in range(settings.memory_calls)]
+    peaks = [peak(fn) for _ in range(settings.memory_calls)]
     return max(p for p, _ in peaks), peaks[0][1]
 
 
@@ -251,11 +333,16 @@ def thread_limit(n: int) -> Iterator[None]:
         torch.set_num_threads(old)
 
 
-def torch_call(module, inputs: tuple) -> Callable[[], object]:
+def torch_call(module, inputs: tuple, device=None) -> Callable[[], object]:
     """A zero-argument call of `module(*inputs)` in eval mode under `torch.inference_mode()`,
-    as `TorchModel.predict` runs it."""
+    as `TorchModel.predict` runs it. On a CUDA `device` the module and inputs are moved there
+    first (once) and the call returns without waiting for its kernels: `time_interleaved(...,
+    device=)` synchronises around it."""
     import torch
 
+    if is_cuda(device):
+        module = module.to(device)
+        inputs = tuple(x.to(device) if hasattr(x, "to") else x for x in inputs)
     module.eval()
 
     def call():
@@ -263,3 +350,11 @@ def torch_call(module, inputs: tuple) -> Callable[[], object]:
             return module(*inputs)
 
     return call
+
+
+def load_average() -> list[float] | None:
+    """The machine's 1, 5 and 15 minute load averages (`os.getloadavg`), None where unknown."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None

@@ -21,15 +21,19 @@ from mpbench.report.layout import Table
 from mpbench.report.lookup import (
     MISSING,
     fmt,
+    latency_cell,
     models_of,
     pick,
     run_errors,
     runtime_settings,
     table_agents,
+    unstable_notes,
 )
 from mpbench.report.measured import measured_text
 
 RAW = (("fvcore-raw", "fvcore"), ("torch-raw", "FlopCounterMode"), ("thop", "thop"))
+#: The runtimes of the efficiency table's p50 columns, in order.
+LATENCY_COLUMNS = ("torch-eager", "onnxruntime", "predict")
 #: The suites an efficiency row reads: its ADE, its counts, its timings.
 EFFICIENCY_KINDS = ("accuracy", "complexity", "latency")
 
@@ -89,6 +93,7 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
         ]
         specs = (".4f", ".2f", ".3f", ".4f", ".5f", ".3f", ".3f", ".3f")
         cells = [fmt(v, s) for v, s in zip(values, specs, strict=True)]
+        cells[5:8] = [latency_cell(recs, m, ".3f", runtime=r, **lat) for r in LATENCY_COLUMNS]
         counted = [_raw_cell(recs, m, c, n) for c, _ in RAW]
         input_kind = run.models.get(m, {}).get("input_kind") or MISSING
         rows.append([m, input_kind, *cells, *(c for c, _ in counted)])
@@ -124,7 +129,9 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
         reported=published,
         reported_label=f"{EFFICIENCY_CITATION}; Argoverse 1 test set, published figures, not "
         "measured by mpbench (the paper gives FLOPs, as GFLOPs = 2 x GMACs of fvcore)",
-        notes=_bank_notes(run) + run_errors(run, ("complexity", "latency"), "not measured"),
+        notes=_bank_notes(run)
+        + unstable_notes(run, (c for row in rows for c in row))
+        + run_errors(run, ("complexity", "latency"), "not measured"),
         raw=raw,
         csv_headers=csv_headers,
     )
@@ -134,16 +141,17 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
 
 def latency_table(run: RunFile) -> Table:
     """p50 ms per model (rows) and agent count (columns), a row per runtime and threads."""
-    recs = [r for r in run.records if r.kind == "latency" and r.metric == "latency_p50_ms"]
-    ns = sorted({r.n_agents for r in recs if r.batch == 1})
+    cell_metrics = ("latency_p50_ms", "latency_unstable")
+    recs = [r for r in run.records if r.kind == "latency" and r.metric in cell_metrics]
+    ns = sorted({r.n_agents for r in recs if r.batch == 1 and r.metric == "latency_p50_ms"})
     rows, origin = [], []
     for runtime, threads in runtime_settings(run):
         for m in models_of(run, "latency"):
             f = dict(runtime=runtime, threads=threads)
-            cells = [pick(recs, m, "latency_p50_ms", n_agents=n, **f) for n in ns]
-            if all(c is None for c in cells):
+            cells = [latency_cell(recs, m, ".3g", n_agents=n, **f) for n in ns]
+            if all(c == MISSING for c in cells):
                 continue
-            rows.append([m, runtime, str(threads), *(fmt(c, ".3g") for c in cells)])
+            rows.append([m, runtime, str(threads), *cells])
             origin.append(sessions.row_sessions(recs, m, ("latency",), **f))
     caption = (
         "Latency of one scene of N agents (p50, ms; p90 / p99 / IQR / peak memory in run.json), "
@@ -152,7 +160,8 @@ def latency_table(run: RunFile) -> Table:
         + _models_text(run)
     )
     headers = ["Model", "Runtime", "Threads", *(f"N={n}" for n in ns)]
-    notes = _parity_notes(run) + run_errors(run, ("latency",), "not measured")
+    notes = _parity_notes(run) + unstable_notes(run, (c for row in rows for c in row))
+    notes += run_errors(run, ("latency",), "not measured")
     return sessions.attach(Table(caption, headers, rows, notes=notes), run, origin)
 
 

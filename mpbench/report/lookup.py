@@ -52,3 +52,34 @@ def run_errors(
     """The run's failures in the suites `kinds`, as table notes."""
     errors = run.errors if run is not None else []
     return [f"{prefix}: {e}" for e in errors if e.kind in kinds]
+
+
+UNSTABLE_MARK = "~"  #: after a latency cell the suite marked unstable (`latency_unstable` 1)
+
+
+def latency_cell(records: list[Record], model: str, spec: str, **fields) -> str:
+    """A p50 cell: `latency_p50_ms` formatted by `spec`, with UNSTABLE_MARK where the same
+    fields' `latency_unstable` record is 1."""
+    text = fmt(pick(records, model, "latency_p50_ms", **fields), spec)
+    unstable = pick(records, model, "latency_unstable", **fields)
+    return text + UNSTABLE_MARK if text != MISSING and unstable else text
+
+
+def unstable_notes(run: RunFile, cells) -> list[str]:
+    """The footnote explaining UNSTABLE_MARK, if one of `cells` (strings) carries it."""
+    if not any(str(c).endswith(UNSTABLE_MARK) for c in cells):
+        return []
+    timing = run.details.get("latency", {}).get("machine", {}).get("timing", {})
+    from mpbench.profile.timing import FULL
+
+    spread = timing.get("max_spread", FULL.max_spread)
+    drift = timing.get("max_drift", FULL.max_drift)
+    ratio = timing.get("thread_collapse_ratio", FULL.thread_collapse_ratio)
+    tries = 1 + timing.get("remeasure", FULL.remeasure)
+    return [
+        f"{UNSTABLE_MARK}: unstable, not to be quoted: the spread (IQR / median) of its calls "
+        f"stayed above {spread:g} or the drift between rounds (range of round medians / median) "
+        f"above {drift:g} over {tries} measurement(s), or with more threads it took {ratio:g} "
+        "times its 1-thread p50 or more (threads waiting for cores held by another process); "
+        "run.json has latency_spread, latency_drift, latency_thread_ratio and the load average"
+    ]

@@ -85,3 +85,21 @@ def test_records_cover_the_sweep_and_the_fits(run):
     assert all(r.batch == 64 and r.n_agents == 4 for r in tput)
     gemm = run.details["latency"]["machine"]
     assert gemm["gemm"]["best_gflops"] > 0 and gemm["gemm_after"]["best_gflops"] > 0
+
+
+def test_every_cell_records_its_stability_and_the_run_its_load(run):
+    cells = [r for r in run.records if r.metric == "latency_p50_ms" and r.batch == 1]
+    for metric in ("latency_spread", "latency_drift", "latency_unstable", "latency_attempts"):
+        got = [r for r in run.records if r.metric == metric and r.batch == 1]
+        assert len(got) == len(cells), metric
+    assert {r.value for r in run.records if r.metric == "latency_unstable"} <= {0.0, 1.0}
+    assert all(r.value == 1.0 for r in run.records if r.metric == "latency_attempts")  # quick
+    assert all(r.device is None for r in cells)  # the CPU: left out of the file
+    ratios = [r for r in run.records if r.metric == "latency_thread_ratio"]
+    if usable_cores() > 1:
+        assert ratios and all(r.threads == usable_cores() and r.value > 0 for r in ratios)
+    machine = run.details["latency"]["machine"]
+    for key in ("loadavg_start", "loadavg_end"):
+        assert machine[key] is None or len(machine[key]) == 3
+    assert machine["timing"]["max_spread"] > 0
+    assert "torch_parallel" in run.header.threads

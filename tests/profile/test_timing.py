@@ -4,6 +4,7 @@ assertion on how fast anything runs: these machines are shared and noisy."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from mpbench.profile.timing import (
     QUICK,
     LatencyStats,
     TimingSettings,
+    load_average,
     peak_memory_mb,
     schedule,
     thread_limit,
@@ -70,7 +72,14 @@ def test_schedule_runs_every_system_once_per_round_in_seeded_order():
 
 def test_time_interleaved_follows_the_schedule():
     settings = TimingSettings(
-        warmup_calls=2, min_reps=6, max_reps=6, min_time_s=0.0, rounds=3, memory_calls=1, seed=1
+        warmup_calls=2,
+        min_reps=6,
+        max_reps=6,
+        min_time_s=0.0,
+        rounds=3,
+        memory_calls=1,
+        seed=1,
+        remeasure=0,
     )
     log: list[str] = []
     systems = {name: (lambda n=name: log.append(n)) for name in ("a", "b", "c")}
@@ -137,3 +146,116 @@ def test_torch_call_runs_in_inference_mode():
     out = call()
     assert not module.training
     assert out.shape == (1, 2) and out.is_inference()
+
+
+class FakeClock:
+    """A clock the timed systems advance: `tick(ms)` is a call that takes `ms`."""
+
+    def __init__(self):
+        self.ns = 0
+
+    def __call__(self) -> int:
+        return self.ns
+
+    def tick(self, ms: float) -> None:
+        self.ns += round(ms * 1e6)
+
+
+def stepping(clock: FakeClock, durations):
+    """A system whose successive calls take `durations` (ms), then the last one forever."""
+    it = iter(durations)
+    last = [None]
+
+    def call():
+        last[0] = next(it, last[0])
+        clock.tick(last[0])
+
+    return call
+
+
+STEADY = TimingSettings(
+    warmup_calls=1, min_reps=8, max_reps=8, min_time_s=0.0, rounds=2, memory_calls=0, remeasure=2
+)
+
+
+def test_steady_systems_are_measured_once(monkeypatch):
+    clock = FakeClock()
+    monkeypatch.setattr(timing, "_clock_ns", clock)
+    stats = time_interleaved({"a": stepping(clock, [1.0]), "b": stepping(clock, [2.0])}, STEADY)
+    for name, ms in (("a", 1.0), ("b", 2.0)):
+        s = stats[name]
+        assert (s.p50_ms, s.spread, s.drift) == (pytest.approx(ms), 0.0, 0.0)
+        assert (s.attempts, s.unstable, s.reps) == (1, False, 8)
+
+
+def test_a_drifting_system_is_remeasured_then_marked(monkeypatch):
+    """`b` doubles after its first round (drift 2/3 > 0.25): measured 1 + 2 times, all of them
+    drifting, so marked; `c` drifts in its first measurement only, so is kept unmarked."""
+    clock = FakeClock()
+    monkeypatch.setattr(timing, "_clock_ns", clock)
+    # warm-up 1 call, then each measurement is 2 rounds of 4 calls
+    drifting = [1.0] + ([1.0] * 4 + [2.0] * 4) * 3
+    settles = [1.0] + [1.0] * 4 + [3.0] * 4 + [1.0] * 100
+    log = []
+    systems = {
+        "a": stepping(clock, [1.0]),
+        "b": stepping(clock, drifting),
+        "c": stepping(clock, settles),
+    }
+    calls = {n: 0 for n in systems}
+
+    def counted(n):
+        def call():
+            calls[n] += 1
+            log.append(n)
+            systems[n]()
+
+        return call
+
+    stats = time_interleaved({n: counted(n) for n in systems}, STEADY)
+    assert calls == {"a": 1 + 8, "b": 1 + 3 * 8, "c": 1 + 2 * 8}
+    assert (stats["a"].attempts, stats["a"].unstable) == (1, False)
+    assert (stats["b"].attempts, stats["b"].unstable) == (3, True)
+    assert stats["b"].drift == pytest.approx(2 / 3)  # (2 - 1) / median 1.5
+    assert (stats["c"].attempts, stats["c"].unstable) == (2, False)
+    assert stats["c"].p50_ms == pytest.approx(1.0)  # the samples kept are the second ones
+    # the re-measurement interleaves the unstable systems only
+    second = log[3 + 24 : 3 + 24 + 16]
+    assert sorted(set(second)) == ["b", "c"]
+
+
+def test_a_wide_system_is_marked_by_its_spread(monkeypatch):
+    clock = FakeClock()
+    monkeypatch.setattr(timing, "_clock_ns", clock)
+    wide = [1.0] + [1.0, 3.0] * 100  # the same in both rounds: no drift, IQR / median = 1
+    settings = replace(STEADY, remeasure=1)
+    s = time_interleaved({"w": stepping(clock, wide)}, settings)["w"]
+    assert s.drift == 0.0 and s.spread == pytest.approx(1.0)
+    assert (s.attempts, s.unstable) == (2, True)
+    loose = replace(settings, max_spread=1.5)
+    s = time_interleaved({"w": stepping(clock, wide)}, loose)["w"]
+    assert (s.attempts, s.unstable) == (1, False)
+
+
+def test_stability_settings_are_checked():
+    with pytest.raises(ValueError):
+        TimingSettings(remeasure=-1)
+    with pytest.raises(ValueError):
+        TimingSettings(max_drift=0.0)
+    assert QUICK.remeasure == 0  # quick runs mark, they do not re-measure
+
+
+def test_old_call_sites_get_the_defaults():
+    s = LatencyStats(1, 1.0, 1.0, 1.0, 0.0, 1.0, 1.0, math.nan, "none")
+    assert math.isnan(s.spread) and math.isnan(s.drift) and s.attempts == 1 and not s.unstable
+
+
+def test_load_average_is_three_numbers_or_none(monkeypatch):
+    avg = load_average()
+    assert avg is None or (len(avg) == 3 and all(x >= 0 for x in avg))
+
+    def refuse():
+        raise OSError("no load average here")
+
+    monkeypatch.setattr(timing.os, "getloadavg", refuse)
+    assert load_average() is None

@@ -126,6 +126,24 @@ def test_latency_tables(tmp_path):
         )
 
 
+def test_unstable_cells_are_marked_with_a_footnote(tmp_path):
+    run = make_run(tmp_path)
+    assert not any("unstable" in n for n in latency_table(run).notes)  # none marked: no note
+    f = dict(runtime="torch-eager", threads=1, batch=1, n_agents=10)
+    run.records += [
+        _cost("net", "latency_unstable", 1.0, "latency", **f),
+        _cost("net", "latency_unstable", 0.0, "latency", **{**f, "n_agents": 100}),
+    ]
+    eager = next(r for r in latency_table(run).rows if r[:2] == ["net", "torch-eager"])
+    assert eager[3:] == ["0.51", "0.6~", "1.5"]
+    net = next(r for r in efficiency_table(run).rows if r[0] == "net")
+    assert net[7] == "0.600~" and net[8] == "0.200"  # eager marked at N=10, ORT not
+    for t in (latency_table(run), efficiency_table(run)):
+        (note,) = [n for n in t.notes if n.startswith("~: unstable")]
+        assert "above 0.25" in note and "1.5 times its 1-thread p50" in note
+    assert efficiency_table(run).raw[0][7] == repr(0.6)  # the CSV keeps the number
+
+
 def test_paper_check_and_matching_agents(tmp_path):
     assert agents_matching({1: 0.001, 10: 0.01, 100: 0.1}, 0.01) == pytest.approx(10)
     assert agents_matching({1: 0.001, 100: 0.1}, 0.01) == pytest.approx(10)

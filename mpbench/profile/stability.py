@@ -1,0 +1,77 @@
+"""Whether a timed cell can be trusted: spread and drift of its samples (in the style of pyperf),
+and the multi-thread collapse.
+
+- `spread` = IQR / median of all samples: how wide one measurement is;
+- `drift` = (largest - smallest median of one interleaved round) / median of all samples: how
+  much the machine changed while it was measured (NaN with one round).
+
+`time_interleaved` re-measures a system above either threshold (`TimingSettings.max_spread`,
+`max_drift`) and marks it unstable if it still is. A cell timed with several threads whose p50
+is `thread_collapse_ratio` times its 1-thread p50 or more is marked as well
+(`mark_thread_collapse`, run on the records of a suite, where both cells are known): more threads
+can add synchronisation, a few microseconds, never 50 %; what does is threads waiting for a core
+another process holds (the "2-thread collapse" of a loaded machine).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from mpbench.records import Record
+
+P50, UNSTABLE, THREAD_RATIO = "latency_p50_ms", "latency_unstable", "latency_thread_ratio"
+
+
+def spread(samples_ms: np.ndarray) -> float:
+    """IQR / median of (S,) samples; NaN where the median is 0."""
+    s = np.asarray(samples_ms, dtype=np.float64)
+    p25, p50, p75 = np.percentile(s, [25, 50, 75])
+    return float((p75 - p25) / p50) if p50 > 0 else math.nan
+
+
+def drift(samples_ms: np.ndarray, rounds: int) -> float:
+    """(largest - smallest per-round median) / overall median of (S,) samples in round order,
+    split into `rounds` consecutive blocks; NaN for one round or a median of 0."""
+    s = np.asarray(samples_ms, dtype=np.float64)
+    if rounds < 2 or len(s) < rounds:
+        return math.nan
+    medians = [float(np.median(b)) for b in np.array_split(s, rounds)]
+    mid = float(np.median(s))
+    return (max(medians) - min(medians)) / mid if mid > 0 else math.nan
+
+
+def is_unstable(spread_: float, drift_: float, max_spread: float, max_drift: float) -> bool:
+    """Above either threshold (a NaN is no evidence either way)."""
+    return bool(spread_ > max_spread or drift_ > max_drift)
+
+
+def thread_collapse(p50_ms: float, one_thread_p50_ms: float, ratio: float) -> bool:
+    """Whether a multi-thread p50 is `ratio` times the same system's 1-thread p50 or more."""
+    return one_thread_p50_ms > 0 and p50_ms >= ratio * one_thread_p50_ms
+
+
+def _cell(r: Record) -> tuple:
+    return (r.model, r.kind, r.runtime, r.n_agents, r.n_polylines, r.batch, r.device, r.source,
+            r.scene_id)  # fmt: skip
+
+
+def mark_thread_collapse(records: list[Record], ratio: float) -> list[Record]:
+    """`records` with, per cell timed at more than one thread that has a 1-thread twin (same
+    model, runtime, N, batch, device), a `latency_thread_ratio` record (p50 / 1-thread p50) and
+    its `latency_unstable` record set to 1 where `thread_collapse` says so."""
+    one = {_cell(r): r.value for r in records if r.metric == P50 and r.threads == 1}
+    collapsed, out = set(), []
+    for r in records:
+        if r.metric == P50 and (r.threads or 1) > 1 and _cell(r) in one:
+            base = one[_cell(r)]
+            out.append(replace(r, metric=THREAD_RATIO, value=r.value / base if base else math.nan))
+            if thread_collapse(r.value, base, ratio):
+                collapsed.add((_cell(r), r.threads))
+    marked = [
+        replace(r, value=1.0) if r.metric == UNSTABLE and (_cell(r), r.threads) in collapsed else r
+        for r in records
+    ]
+    return marked + out
