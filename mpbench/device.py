@@ -67,3 +67,14 @@ def synchronize(device) -> None:
         import torch
 
         torch.cuda.synchronize(device)
+
+
+def place(model, device, name: str, flag: str = "--device"):
+    """`model` moved to `device` where that is a CUDA device (`model.to`, as `TorchModel` has);
+    on the CPU untouched. MpbenchError naming `flag` for a model without `to` (numpy
+    baselines) on CUDA. Returns the model."""
+    if not is_cuda(device):
+        return model
+    if not callable(getattr(model, "to", None)):
+        raise MpbenchError(f"{flag} {device}: model {name} has no torch module to move there")
+    return model.to(device)

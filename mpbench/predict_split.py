@@ -106,14 +106,16 @@ def predict_split(
     imports: Sequence[str] = (),
     load_options=None,
     batch: int = BATCH,
+    device=None,
 ) -> PredictResult:
     """Predict every predictable scene of `split` of `data` with registered model `model`,
     created for `task` (None: the one in `load_options`, else the source's own; weights from
     `checkpoint` if given), and write them to `out` in the format its suffix names (.parquet:
     av2-api's challenge submission, av2 task; .npz: mpbench's, any task; .h5: argoverse-api's,
-    av1 task)."""
+    av1 task). `device`: where a torch model runs (a torch.device; None: the CPU)."""
     from mpbench.data.bulk import LoadOptions
     from mpbench.data.sources import load_source
+    from mpbench.device import place
     from mpbench.maps.provider import open_maps
     from mpbench.registry import create_model, import_models, model_info
 
@@ -126,7 +128,7 @@ def predict_split(
         raise MpbenchError(f"--checkpoint {checkpoint}: no such file")
     import_models(list(imports))
     extra = {"checkpoint": Path(checkpoint)} if checkpoint is not None else {}
-    predictor = create_model(model, task=task, **extra)
+    predictor = place(create_model(model, task=task, **extra), device, model)
 
     loaded = load_source(data, split, options)
     if not loaded.scenes:

@@ -332,3 +332,47 @@ def test_score(capsys, tmp_path):
     )
     assert code == 2
     assert_one_line_error(err, str(pred), "misses 1 of the 4 scenes", ids[0])
+
+
+CUDA_ARGV = {
+    "profile": ["profile", "set_transformer"],
+    "run": ["run", "--model", "set_transformer", "--suite", "latency"],
+    "predict": ["predict", "set_transformer", "--data", "synthetic", "--out", "p.npz"],
+    "train": ["train", "set_transformer", "--out", "m.pt", "--epochs", "1"],
+}
+
+
+@pytest.mark.parametrize("command", sorted(CUDA_ARGV))
+def test_device_cuda_without_a_gpu_exits_2_with_one_line(capsys, tmp_path, command):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a CUDA GPU")
+    argv = [*CUDA_ARGV[command], "--device", "cuda"]
+    argv = [str(tmp_path / a) if a.endswith((".npz", ".pt")) else a for a in argv]
+    if command == "run":
+        argv += ["--out", str(tmp_path / "r")]
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    assert_one_line_error(err, "--device cuda: CUDA is not available, ")
+    assert not any(tmp_path.iterdir())  # refused before any work
+
+
+@pytest.mark.parametrize("command", sorted(CUDA_ARGV))
+def test_device_malformed_is_refused_by_every_command(capsys, tmp_path, command):
+    argv = [*CUDA_ARGV[command], "--device", "gpu"]
+    argv = [str(tmp_path / a) if a.endswith((".npz", ".pt")) else a for a in argv]
+    code, _, err = run(capsys, *argv, *(["--out", str(tmp_path / "r")] if command == "run" else []))
+    assert code == 2
+    assert_one_line_error(err, "--device 'gpu': choose cpu, cuda or cuda:N")
+
+
+def test_profile_on_cuda_without_a_gpu_is_exit_status_2_and_one_line():
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a CUDA GPU")
+    argv = [sys.executable, "-m", "mpbench", "profile", "set_transformer", "--device", "cuda"]
+    out = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and out.stdout == ""
+    assert_one_line_error(out.stderr, "--device cuda: CUDA is not available")

@@ -72,10 +72,19 @@ def _metric_settings(args: argparse.Namespace):
         raise MpbenchError(f"--miss-threshold / --min-criterion: {e}") from None
 
 
+def _device(args: argparse.Namespace):
+    """The `--device` given, resolved (a one-line MpbenchError where it is absent here)."""
+    from mpbench.device import resolve_device
+
+    return resolve_device(args.device, "--device")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    from mpbench.profile.settings import CostSettings
     from mpbench.report.outputs import write_outputs
     from mpbench.suites import run_suites
 
+    device = _device(args)
     out = args.out or (QUICK_OUT if args.quick else DEFAULT_OUT)
     run = run_suites(
         None if args.all else args.model,
@@ -90,6 +99,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         load_options=_load_options(args),
         quick=args.quick,
         train=args.train,
+        cost=CostSettings.of(args.quick, device=str(device)),
     )
     print(write_outputs(run), end="")
     return 1 if run.errors else 0
@@ -99,10 +109,15 @@ def cmd_profile(args: argparse.Namespace) -> int:
     from mpbench.profile.counting.table import profile_table
     from mpbench.registry import import_models
 
+    device = _device(args)
     import_models(args.imports)
     if any(n < 1 for n in args.agents):
         raise MpbenchError(f"--agents {args.agents}: agent counts must be at least 1")
     print(profile_table(args.model, args.agents, task=_task(args)), end="")
+    if device.type != "cpu":
+        from mpbench.profile.device_profile import device_latency_text
+
+        print(device_latency_text(args.model, args.agents, device, task=_task(args)), end="")
     return 0
 
 
@@ -128,6 +143,7 @@ def cmd_score(args: argparse.Namespace) -> int:
 def cmd_predict(args: argparse.Namespace) -> int:
     from mpbench.predict_split import predict_split
 
+    device = _device(args)
     result = predict_split(
         args.model,
         args.data,
@@ -138,6 +154,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
         task=_source_task(args),
         imports=args.imports,
         load_options=_load_options(args),
+        device=device,
     )
     print(result.text(), end="")
     return 0
@@ -162,6 +179,7 @@ def cmd_table(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from mpbench.train import TrainSettings, train
 
+    device = _device(args)
     settings = TrainSettings(
         epochs=args.epochs,
         batch=args.batch,
@@ -182,6 +200,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         imports=args.imports,
         load_options=_load_options(args),
         task=_task(args),
+        device=device,
     )
     if os.environ.get("RANK", "0") == "0":  # under torchrun, process 0 speaks
         val = info["val"]

@@ -34,6 +34,16 @@ def _add_import_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_device_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--device",
+        default="cpu",
+        metavar="DEVICE",
+        help=f"cpu (default), cuda or cuda:N: where {what} (never yet run on a GPU; CUDA where "
+        "absent is an error)",
+    )
+
+
 def _add_task_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--task",
@@ -201,6 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="CI-sized timing repetitions (numbers for checking the pipeline, not for quoting)",
     )
+    _add_device_option(
+        run, "the latency suite times torch models (and ONNX Runtime, with its CUDA provider)"
+    )
     _add_eval_options(run)
     run.set_defaults(func=cmd_run)
 
@@ -217,6 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_task_option(prof)
     _add_import_option(prof)
+    _add_device_option(prof, "the module is also timed per N (not on cpu: the suites time there)")
     prof.set_defaults(func=cmd_profile)
 
     score = sub.add_parser(
@@ -256,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--checkpoint", type=Path, metavar="CKPT", help="weights (`mpbench train`) to load"
     )
     _add_import_option(pred)
+    _add_device_option(pred, "a torch model runs")
     _add_load_options(pred)
     pred.set_defaults(split="test", func=cmd_predict)
 
@@ -309,6 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run each process's share of a batch in M pieces, gradients accumulated (default 1)",
     )
     _add_import_option(tr)
+    _add_device_option(tr, "the model trains")
     _add_task_option(tr)
     tr.add_argument("--strict", action="store_true", help="stop at the first bad file")
     tr.add_argument("--no-cache", action="store_true", help="parse again; neither read nor write")

@@ -7,7 +7,8 @@ gives it the rest of the contract:
 
 - `predict(scenes, maps)`: eval mode, `torch.inference_mode()`, batches of `PREDICT_BATCH` scenes,
   the softmax of the logits as probabilities (in float64), trajectories decoded from each focal
-  agent's frame to the city frame in float64;
+  agent's frame to the city frame in float64; on `self.device` (the CPU unless `to(device)`
+  moved the module: each batch is moved there and the outputs back);
 - `example_inputs(n_agents)`: one made-up scene of n agents (B = 1), shaped like `encode`'s;
 - `state_dict()` / `load_state_dict()`, passed through to the module;
 - checkpoints: plain dicts `{"model": name, "config": config, "state_dict": ..., **extra}` written
@@ -104,6 +105,7 @@ class TorchModel:
         #: trained_on, selected_on and epoch)
         self.weights: dict = {"source": "random", "task": task.name}
         self.config = _canonical({**config, TASK_KEY: task.to_json()})
+        self.device = torch.device("cpu")  #: where `module` runs (`to`)
         seed = int(self.config.get("seed", 0))
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
@@ -135,14 +137,21 @@ class TorchModel:
             with torch.inference_mode():
                 for lo in range(0, len(scenes), PREDICT_BATCH):
                     batch = self.encode(scenes[lo : lo + PREDICT_BATCH], maps)
-                    traj, logits = self.module(*batch.inputs)
-                    p = torch.softmax(logits.to(torch.float64), dim=-1).numpy()
-                    local = traj.to(torch.float64).numpy()
+                    traj, logits = self.module(*(x.to(self.device) for x in batch.inputs))
+                    p = torch.softmax(logits.to(torch.float64), dim=-1).cpu().numpy()
+                    local = traj.to(torch.float64).cpu().numpy()
                     trajs.append(to_city(local, batch.origin, batch.heading))
                     probs.append(p)
         finally:
             self.module.train(was_training)
         return Prediction(np.concatenate(trajs), np.concatenate(probs), ids)
+
+    def to(self, device) -> TorchModel:
+        """Move the module to `device` (a torch.device or its name, resolved by
+        `mpbench.device.resolve_device`); `predict` runs there from now on. Returns self."""
+        self.device = torch.device(device)
+        self.module.to(self.device)
+        return self
 
     def state_dict(self) -> dict[str, Tensor]:
         return self.module.state_dict()

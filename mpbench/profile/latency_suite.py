@@ -29,6 +29,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from mpbench.contract import TorchPredictor
+from mpbench.device import device_label, place, resolve_device
 from mpbench.env import usable_cores
 from mpbench.errors import MpbenchError
 from mpbench.log import say
@@ -56,11 +57,12 @@ class _Model:
     its ONNX Runtime sessions. An export that fails or differs costs the ONNX rows only:
     `ort_error` says why, and eager and predict are timed all the same."""
 
-    def __init__(self, ctx: RunContext, name: str, workdir: Path):
+    def __init__(self, ctx: RunContext, name: str, workdir: Path, device=None):
         self.name, self.ctx = name, ctx
         self.model = ctx.create(name)
         ctx.fit(self.model, name, KIND)
         self.torch = isinstance(self.model, TorchPredictor)
+        self.device = device if self.torch else None  #: numpy models run on the CPU
         self.sessions: dict = {}
         self.parity = self.export = self.memory_session = self.ort_error = None
         if not self.torch:
@@ -71,12 +73,14 @@ class _Model:
         except Exception as e:
             why = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
             self.ort_error, self.sessions = f"onnxruntime not timed: {why}", {}
+        place(self.model, self.device, name)  # after the export and parity check (on the CPU)
 
     def _onnx(self, path: Path) -> None:
         from mpbench.profile.onnx import check_parity, export_onnx, ort_session
 
         self.export = export_onnx(self.model, path, dynamic_batch=True)
-        self.sessions = {t: ort_session(path, t) for t in sorted({1, usable_cores()})}
+        on = str(self.device or "cpu")
+        self.sessions = {t: ort_session(path, t, device=on) for t in sorted({1, usable_cores()})}
         self.parity = check_parity(self.model, self.sessions[1], PARITY_AGENTS)
         if not self.parity.ok(PARITY_TOLERANCE):
             worst = max(self.parity.max_abs.values())
@@ -84,12 +88,12 @@ class _Model:
                 f"it differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:g})"
             )
         # ORT's memory arena keeps its warm-up peak: memory is measured on a session without it.
-        self.memory_session = ort_session(path, 1, cpu_mem_arena=False)
+        self.memory_session = ort_session(path, 1, cpu_mem_arena=False, device=on)
 
     def eager(self, inputs) -> Callable:
         from mpbench.profile.timing import torch_call
 
-        return torch_call(self.module, inputs)
+        return torch_call(self.module, inputs, self.device)
 
     def systems(self, n_agents: int, threads: int, scene) -> tuple[dict, dict]:
         """The calls timed together at `threads` threads, and their memory stand-ins."""
@@ -119,8 +123,6 @@ def _stat_records(
     name: str, runtime: str, threads: int, n: int, batch: int, stats, device=None
 ) -> list:
     """A cell's `latency_*` records: its STATS and COUNTS (`device`: where it ran)."""
-    from mpbench.device import device_label
-
     common = dict(k=None, split="", n=1, kind=KIND, n_agents=n, runtime=runtime, threads=threads)
     values = asdict(stats)
     return [
@@ -209,13 +211,14 @@ def _throughput(m: _Model, settings, timing) -> list:
         if threads == 1:
             systems[PREDICT] = lambda: m.model.predict(scenes, m.ctx.maps)
         with thread_limit(threads):
-            stats = time_interleaved(systems, timing)
+            stats = time_interleaved(systems, timing, device=m.device)
         for runtime, st in stats.items():
             sps = THROUGHPUT_BATCH / (st.p50_ms / 1e3)
             out.append(
                 Record(
                     m.name, "throughput_sps", sps, None, "", THROUGHPUT_BATCH, KIND,
                     n_agents=n, runtime=runtime, threads=threads, batch=THROUGHPUT_BATCH,
+                    device=device_label(m.device),
                 )
             )  # fmt: skip
     return out
@@ -234,10 +237,10 @@ def _time_model(m: _Model, sweep, scenes: dict, settings, timing, peak) -> list:
             if not systems:
                 continue
             with thread_limit(threads):
-                stats = time_interleaved(systems, timing, memory)
+                stats = time_interleaved(systems, timing, memory, device=m.device)
             for runtime, st in stats.items():
                 per_n.setdefault((runtime, threads), {})[n] = st
-                records += _stat_records(m.name, runtime, threads, n, 1, st)
+                records += _stat_records(m.name, runtime, threads, n, 1, st, m.device)
     flops = _flops(m, sweep) if m.torch else {}
     records += _fit_records(m.name, per_n, flops)
     records += _floor_records(m.name, per_n, flops, peak)
@@ -269,8 +272,10 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
             say(f"{n}: latency already in {run.path}, skipped")
     if not todo:
         return
+    device = resolve_device(settings.device, "CostSettings.device")
     peak = gemm_peak(threads=1)
     machine = {
+        "device": str(device),
         "gemm": asdict(peak),
         "timing": asdict(timing),
         "cores": usable_cores(),
@@ -283,7 +288,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
         for name in todo:
             say(f"{name}: timing at {len(sweep)} agent counts")
             try:
-                m = _Model(ctx, name, Path(workdir))
+                m = _Model(ctx, name, Path(workdir), device)
                 records = _time_model(m, sweep, scenes, settings, timing, peak)
                 records = mark_thread_collapse(records, timing.thread_collapse_ratio)
             except Exception as e:

@@ -35,7 +35,8 @@ _TRACE_BATCH = 2
 
 @dataclass(frozen=True)
 class OrtSettings:
-    """ONNX Runtime session options: one model, one call at a time, on the CPU."""
+    """ONNX Runtime session options: one model, one call at a time, on the CPU unless `device`
+    is a CUDA device (`ort_providers`)."""
 
     threads: int = 1  #: intra-op threads
     allow_spinning: bool = False  #: idle pool threads spin (ORT's default) or sleep; off, so
@@ -43,6 +44,23 @@ class OrtSettings:
     cpu_mem_arena: bool = True  #: ORT's default; its arena keeps the warm-up's peak, so a
     #: session for measuring a call's memory (`time_interleaved(memory_systems=...)`) turns it off
     log_severity: int = 3  #: 3 = errors only
+    device: str = "cpu"  #: "cpu", or "cuda[:N]": CUDAExecutionProvider first, the CPU's after
+
+
+def ort_providers(device: str = "cpu") -> list:
+    """The execution providers of a session on `device`; MpbenchError (one line) for CUDA
+    where this onnxruntime has no CUDAExecutionProvider."""
+    import onnxruntime as ort
+
+    kind, _, index = str(device).partition(":")
+    if kind != "cuda":
+        return ["CPUExecutionProvider"]
+    if "CUDAExecutionProvider" not in ort.get_available_providers():
+        raise MpbenchError(
+            f"onnxruntime {ort.__version__} has no CUDAExecutionProvider (providers: "
+            f"{', '.join(ort.get_available_providers())}); install onnxruntime-gpu"
+        )
+    return [("CUDAExecutionProvider", {"device_id": int(index or 0)}), "CPUExecutionProvider"]
 
 
 @dataclass(frozen=True)
@@ -151,11 +169,11 @@ def export_onnx(
 
 
 class OrtSession:
-    """An ONNX Runtime CPU session: `intra_op_num_threads = threads`, one inter-op thread,
-    sequential execution, every graph optimisation. `session(inputs)` runs it on a tuple of
-    tensors or arrays in the module's order (`example_inputs(n)`; bool stays bool) -> its
-    outputs as numpy arrays; `bind(inputs)` gives a zero-argument call with the inputs converted
-    once, for timing."""
+    """An ONNX Runtime session (CPU unless `settings.device`): `intra_op_num_threads = threads`,
+    one inter-op thread, sequential execution, every graph optimisation. `session(inputs)` runs
+    it on a tuple of tensors or arrays in the module's order (`example_inputs(n)`; bool stays
+    bool) -> its outputs as numpy arrays; `bind(inputs)` gives a zero-argument call with the
+    inputs converted once, for timing."""
 
     def __init__(self, path: str | Path, settings: OrtSettings = OrtSettings()):
         import onnxruntime as ort
@@ -170,8 +188,9 @@ class OrtSession:
         spin = "1" if settings.allow_spinning else "0"
         opts.add_session_config_entry("session.intra_op.allow_spinning", spin)
         self.path, self.settings = Path(path), settings
+        providers = ort_providers(settings.device)
         try:
-            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+            self.session = ort.InferenceSession(str(path), opts, providers=providers)
         except Exception as e:
             raise MpbenchError(f"{path}: ONNX Runtime cannot load it ({_first_line(e)})") from None
         self.input_names = tuple(i.name for i in self.session.get_inputs())

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from mpbench.device import place
 from mpbench.errors import MpbenchError
 from mpbench.task import Task, resolve_task
 from mpbench.train import augment as aug
@@ -133,10 +134,15 @@ def _scenes(data: str, split: str, limit: int | None, load_options, group: Group
     return scenes, ev.content_hash
 
 
-def evaluate(module, split: EncodedSplit, modes: int, task: Task) -> dict:
+def _on(tensors, device) -> tuple:
+    """`tensors` moved to `device` (None: left where they are, the CPU)."""
+    return tuple(tensors) if device is None else tuple(t.to(device) for t in tensors)
+
+
+def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None) -> dict:
     """Validation metrics in the agent frame (displacements do not depend on it): K=1 (ADE,
     FDE, MR of the most probable mode) and K=min(task.k_multi, modes) if modes > 1, by the
-    task's miss threshold and best-mode rule."""
+    task's miss threshold and best-mode rule; the batches run on `device` (None: the CPU)."""
     from mpbench.metrics import MetricSettings, score
 
     was = module.training
@@ -145,9 +151,9 @@ def evaluate(module, split: EncodedSplit, modes: int, task: Task) -> dict:
     with torch.no_grad():
         for i in range(0, len(split), VAL_BATCH):
             inputs, _ = split.batch(np.arange(i, min(i + VAL_BATCH, len(split))))
-            t, logits = module(*inputs)
-            trajs.append(t.double())
-            probs.append(torch.softmax(logits.double(), dim=-1))
+            t, logits = module(*_on(inputs, device))
+            trajs.append(t.double().cpu())
+            probs.append(torch.softmax(logits.double(), dim=-1).cpu())
     module.train(was)
     t, p, y = torch.cat(trajs).numpy(), torch.cat(probs).numpy(), split.target.double().numpy()
     rules = MetricSettings(miss_threshold_m=task.miss_threshold_m, min_criterion=task.best_mode)
@@ -192,12 +198,18 @@ def train(
     load_options=None,
     progress: bool = True,
     task: Task | str | None = None,
+    device=None,
 ) -> dict:
     """Train `model_name` for `task` (a Task or its spec; None: that of `load_options`, else
     the source's own) on the train split of `data`, validate on val after every epoch, keep the
     best epoch on val (lowest minFDE at K=6, FDE for one mode) at `out`, its JSON sidecar
-    beside. Returns the sidecar's contents."""
+    beside. Returns the sidecar's contents. `device`: where the model trains (a torch.device
+    or its name, resolved by `mpbench.device.resolve_device`; None: the CPU)."""
     from mpbench.data.bulk import LoadOptions
+    from mpbench.device import is_cuda, resolve_device
+
+    device = resolve_device(str(device)) if device is not None else None
+    device = device if is_cuda(device) else None  # the CPU: tensors stay as they are
 
     s = settings or TrainSettings()
     task = resolve_task(task if task is not None else getattr(load_options, "task", None), data)
@@ -210,15 +222,18 @@ def train(
         if s.num_threads:
             torch.set_num_threads(s.num_threads)
         return _train(
-            model_name, data, map_spec, Path(out), s, imports, load_options, progress, group, task
-        )
+            model_name, data, map_spec, Path(out), s, imports, load_options, progress, group, task,
+            device,
+        )  # fmt: skip
     finally:
         torch.use_deterministic_algorithms(deterministic)
         torch.set_num_threads(threads)
         group.close()
 
 
-def _train(name, data, map_spec, out, s, imports, load_options, progress, group, task) -> dict:
+def _train(
+    name, data, map_spec, out, s, imports, load_options, progress, group, task, device
+) -> dict:
     from tqdm import tqdm
 
     import mpbench
@@ -247,13 +262,15 @@ def _train(name, data, map_spec, out, s, imports, load_options, progress, group,
         )
     layout = aug.layout_of(model, tr.inputs[0]) if s.augment else None
 
+    place(model, device, name)
     module = model.module
     module.train()
     net = module
     if group.world > 1:
         from torch.nn.parallel import DistributedDataParallel
 
-        net = DistributedDataParallel(module)
+        ids = None if device is None else [device.index]
+        net = DistributedDataParallel(module, device_ids=ids)
     opt = torch.optim.Adam(module.parameters(), lr=s.lr, weight_decay=s.weight_decay)
     plateau = torch.optim.lr_scheduler.ReduceLROnPlateau(
         opt, mode="min", factor=s.plateau_factor, patience=s.plateau_patience
@@ -268,6 +285,7 @@ def _train(name, data, map_spec, out, s, imports, load_options, progress, group,
         "train_scenes": len(tr),
         "val_scenes": len(val_scenes),
         "world_size": group.world,
+        **({"device": str(device)} if device is not None else {}),
         "encode_seconds": encode_s,
         "augment": "off" if layout is None else repr(layout),
         "settings": asdict(s),
@@ -296,6 +314,7 @@ def _train(name, data, map_spec, out, s, imports, load_options, progress, group,
                     draws = [aug.draw(tr.inputs[i], layout, s, [s.seed, epoch, int(i)])
                              for i in idx]  # fmt: skip
                     inputs, target = aug.apply(inputs, target, layout, _collate_draws(draws))
+                inputs, (target,) = _on(inputs, device), _on((target,), device)
                 # gradients are exchanged after the last piece only
                 sync = j == len(pieces) - 1 or group.world == 1
                 with contextlib.nullcontext() if sync else net.no_sync():
@@ -316,7 +335,7 @@ def _train(name, data, map_spec, out, s, imports, load_options, progress, group,
         n, *terms = group.sum(sums.tolist())
         train_s = time.perf_counter() - t0
         t1 = time.perf_counter()
-        val = evaluate(module, va, model.modes, task) if lead else None
+        val = evaluate(module, va, model.modes, task, device) if lead else None
         val = group.from_zero(val)
         plateau.step(val["value"])
         row = {

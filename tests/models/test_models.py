@@ -249,3 +249,15 @@ def test_bad_inputs_give_clear_errors(task, scenes_of):
     assert model.predict([]).trajectories.shape == (0, 1, task.horizon, 2)
     with pytest.raises(MpbenchError, match="bad option"):
         create_model("set_transformer", task=task, pretrained=False, no_such_option=1)
+
+
+@pytest.mark.parametrize("name", TORCH[:1])
+def test_to_cpu_keeps_predictions_bit_for_bit(name, val, maps):
+    task = AV1
+    model = fresh(name, task)
+    before = model.predict(val[:3], maps_for(name, maps))
+    assert model.device == torch.device("cpu")
+    assert model.to("cpu") is model and model.device == torch.device("cpu")
+    after = model.predict(val[:3], maps_for(name, maps))
+    np.testing.assert_array_equal(before.trajectories, after.trajectories)
+    np.testing.assert_array_equal(before.probabilities, after.probabilities)

@@ -147,3 +147,18 @@ def test_export_errors_are_one_line(tmp_path, forward, reason):
     assert str(e.value).startswith("model broken: ONNX export failed (")
     assert reason in str(e.value)
     assert "\n" not in str(e.value)
+
+
+def test_ort_providers_cpu_cuda_and_a_missing_cuda(monkeypatch):
+    import onnxruntime as ort
+
+    from mpbench.profile.onnx import ort_providers
+
+    assert ort_providers("cpu") == ["CPUExecutionProvider"]
+    have = ["CUDAExecutionProvider", "CPUExecutionProvider"]
+    monkeypatch.setattr(ort, "get_available_providers", lambda: have)
+    assert ort_providers("cuda:1") == [("CUDAExecutionProvider", {"device_id": 1}), have[1]]
+    monkeypatch.setattr(ort, "get_available_providers", lambda: ["CPUExecutionProvider"])
+    with pytest.raises(MpbenchError, match="has no CUDAExecutionProvider") as e:
+        ort_providers("cuda")
+    assert "\n" not in str(e.value)
