@@ -56,6 +56,9 @@ from mpbench.task import DEFAULT_TASK, Task
 
 VECTOR_FEATURES = ("xs", "ys", "xe", "ye", "agent", "focal", "lane", "boundary", "order")
 AGENT, FOCAL, LANE, BOUNDARY = 4, 5, 6, 7  #: indices of the kind one-hots
+#: Scale of a vector's displacement (end - start, metres) when given explicitly (`velocity`):
+#: a step of 0.1 s at 15 m/s is 1.5 m.
+DISPLACEMENT_SCALE = 1.0
 #: Spacing (metres) between the example scene's lanes, side by side.
 EXAMPLE_LANE_GAP_M = 3.5
 #: Lane vectors (1 m each) of the example scene's map, the same lanes at every task, cut into
@@ -188,25 +191,62 @@ class SubgraphLayer(nn.Module):
         return torch.cat([h, pooled.expand_as(h)], dim=-1)
 
 
+class ModeHead(nn.Module):
+    """Per-mode decoding: the context through a shared layer, plus one learned query per mode,
+    through a shared MLP -> each mode's H displacements and logit."""
+
+    def __init__(self, dim_in: int, hidden: int, modes: int, horizon: int):
+        super().__init__()
+        self.shared = nn.Sequential(nn.Linear(dim_in, hidden), nn.ReLU())
+        self.queries = nn.Parameter(torch.randn(modes, hidden) * 0.1)
+        self.mlp = nn.Sequential(
+            nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 2 * horizon + 1)
+        )
+
+    def forward(self, context: Tensor) -> Tensor:
+        """context (B, dim_in) -> (B, modes, 2 H + 1)."""
+        return self.mlp(self.shared(context)[:, None] + self.queries)
+
+
 class VectorNetNet(nn.Module):
     """forward(polylines (B, P, V, 9), vector_mask (B, P, V) bool, polyline_mask (B, P) bool)
     -> (trajectories (B, 6, horizon, 2), logits (B, 6)); polyline 0 is the focal agent. Any V:
-    the subgraph pools over the vectors."""
+    the subgraph pools over the vectors. With `velocity`, each vector's displacement (end -
+    start, scaled by DISPLACEMENT_SCALE) is given to the subgraph beside its points; with
+    `mode_queries`, the head decodes each mode from a learned query (`ModeHead`) instead of all
+    modes from one layer."""
 
-    def __init__(self, hidden: int, layers: int, modes: int, horizon: int):
+    def __init__(
+        self,
+        hidden: int,
+        layers: int,
+        modes: int,
+        horizon: int,
+        velocity: bool = False,
+        mode_queries: bool = False,
+    ):
         super().__init__()
-        self.modes, self.horizon = modes, horizon
+        self.modes, self.horizon, self.velocity = modes, horizon, velocity
         scale = [POS_SCALE] * 4 + [1.0] * (len(VECTOR_FEATURES) - 4)
         self.register_buffer("scale", torch.tensor(scale), persistent=False)
-        dims = [len(VECTOR_FEATURES)] + [2 * hidden] * (layers - 1)
+        dims = [len(VECTOR_FEATURES) + 2 * velocity] + [2 * hidden] * (layers - 1)
         self.subgraph = nn.ModuleList([SubgraphLayer(d, hidden) for d in dims])
         self.q, self.k, self.v = (nn.Linear(2 * hidden, hidden) for _ in range(3))
-        self.head = nn.Sequential(
-            nn.Linear(3 * hidden, hidden), nn.ReLU(), nn.Linear(hidden, modes * (2 * horizon + 1))
-        )
+        if mode_queries:
+            self.head = ModeHead(3 * hidden, hidden, modes, horizon)
+        else:
+            self.head = nn.Sequential(
+                nn.Linear(3 * hidden, hidden),
+                nn.ReLU(),
+                nn.Linear(hidden, modes * (2 * horizon + 1)),
+            )
+        self.mode_queries = mode_queries
 
     def forward(self, polylines: Tensor, vector_mask: Tensor, polyline_mask: Tensor):
         x = polylines * self.scale
+        if self.velocity:
+            d = (polylines[..., 2:4] - polylines[..., 0:2]) * DISPLACEMENT_SCALE
+            x = torch.cat([x, d], dim=-1)
         for layer in self.subgraph:
             x = layer(x, vector_mask)
         node = F.normalize(x.masked_fill(~vector_mask[..., None], 0.0).amax(dim=2), dim=-1)
@@ -215,9 +255,11 @@ class VectorNetNet(nn.Module):
             self.q(focal)[:, None], self.k(node)[:, None], self.v(node)[:, None], polyline_mask
         )[:, 0, 0]
         out = self.head(torch.cat([g, focal[:, 0]], dim=-1))
-        k, n = self.modes, self.modes * 2 * self.horizon
-        traj = out[:, :n].unflatten(-1, (k, self.horizon, 2)).cumsum(dim=2)
-        return traj, out[:, n:]
+        k, h = self.modes, self.horizon
+        if self.mode_queries:
+            return out[..., : 2 * h].unflatten(-1, (h, 2)).cumsum(dim=2), out[..., 2 * h]
+        traj = out[:, : k * 2 * h].unflatten(-1, (k, h, 2)).cumsum(dim=2)
+        return traj, out[:, k * 2 * h :]
 
 
 class VectorNet(TorchModel):
@@ -238,12 +280,16 @@ class VectorNet(TorchModel):
         boundary_cell_m: float = 1.0,
         simplify_m: float = 0.75,
         example_map_polylines: int | None = None,
+        velocity: bool = False,
+        mode_queries: bool = False,
         seed: int = 0,
     ):
         super().__init__(
             task,
             hidden=hidden,
             layers=layers,
+            velocity=velocity,
+            mode_queries=mode_queries,
             map_radius_m=map_radius_m,
             spacing_m=spacing_m,
             max_map_polylines=max_map_polylines,
@@ -267,7 +313,14 @@ class VectorNet(TorchModel):
 
     def build(self) -> nn.Module:
         c = self.config
-        return VectorNetNet(c["hidden"], c["layers"], self.modes, self.task.horizon)
+        return VectorNetNet(
+            c["hidden"],
+            c["layers"],
+            self.modes,
+            self.task.horizon,
+            c.get("velocity", False),
+            c.get("mode_queries", False),
+        )
 
     def encode(self, scenes: list[Scene], maps: MapLookup | None = None) -> Batch:
         tr = encode_tracks(scenes, self.task)

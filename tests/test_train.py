@@ -565,3 +565,21 @@ def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, ca
     monkeypatch.setattr(loop, "evaluate", real)
     capped = _train(tmp_path / "c.pt", cache, epochs=2, max_scenes=16, patience=None)
     assert len(capped["history"]) == 2 and capped["stopped"] == "at the epoch cap (2)"
+
+
+def test_model_args_shape_the_model_and_are_recorded(tmp_path, cache):
+    from mpbench.cli.commands import _model_args
+
+    assert _model_args(["velocity=true", "hidden=32", "name=abc"]) == {
+        "velocity": True, "hidden": 32, "name": "abc",
+    }  # fmt: skip
+    with pytest.raises(MpbenchError, match="--model-arg 'x': give KEY=VALUE"):
+        _model_args(["x"])
+    settings = TrainSettings(epochs=1, batch=16, max_scenes=16, max_val_scenes=8)
+    out = tmp_path / "v.pt"
+    info = train("vectornet", DATA, "auto", out, settings, model_args={"velocity": True},
+                 load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
+    assert info["config"]["velocity"] is True
+    with pytest.raises(MpbenchError, match="bad option"):
+        train("vectornet", DATA, "auto", out, settings, model_args={"nope": 1},
+              load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip

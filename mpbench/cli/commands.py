@@ -205,6 +205,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         load_options=_load_options(args),
         task=_task(args),
         device=device,
+        model_args=_model_args(args.model_arg),
     )
     if os.environ.get("RANK", "0") == "0":  # under torchrun, process 0 speaks
         val = info["val"]
@@ -215,6 +216,22 @@ def cmd_train(args: argparse.Namespace) -> int:
         )
         _record_regression(info, _load_options(args))
     return 0
+
+
+def _model_args(items: list[str]) -> dict:
+    """`--model-arg KEY=VALUE` items -> {key: value}, VALUE parsed as JSON where it is JSON."""
+    import json
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.isidentifier():
+            raise MpbenchError(f"--model-arg {item!r}: give KEY=VALUE, KEY a Python name")
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
+    return out
 
 
 def _record_regression(info: dict, load_options) -> None:

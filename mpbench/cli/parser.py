@@ -327,6 +327,14 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"weight of the mode-ranking cross-entropy (default {d.delta:g}; 0: the paper's loss)",
     )
     tr.add_argument("--seed", type=int, help=f"default {d.seed}")
+    tr.add_argument(
+        "--model-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a hyper-parameter of the model's factory (VALUE read as JSON, else a string); "
+        "repeatable; the checkpoint's config records it",
+    )
     tr.add_argument("--max-scenes", type=int, metavar="N", help="only N train scenes")
     tr.add_argument("--max-val-scenes", type=int, metavar="N", help="only N val scenes")
     tr.add_argument("--threads", type=int, metavar="N", help="torch threads per process")

@@ -104,13 +104,15 @@ class Group:
             self.dist.destroy_process_group()
 
 
-def _make(name: str, task: Task):
+def _make(name: str, task: Task, model_args: dict):
     from mpbench.registry import create_model, model_info
 
     model_info(name)  # an unknown name is an error naming close ones
     try:  # fresh weights, not the shipped ones
-        model = create_model(name, task=task, pretrained=False)
+        model = create_model(name, task=task, pretrained=False, **model_args)
     except MpbenchError:  # a model without the option is no torch model: said below
+        if model_args:
+            raise
         model = create_model(name, task=task)
     missing = [a for a in ("module", "encode", "config", "modes") if not hasattr(model, a)]
     if missing:
@@ -205,12 +207,15 @@ def train(
     progress: bool = True,
     task: Task | str | None = None,
     device=None,
+    model_args: dict | None = None,
 ) -> dict:
     """Train `model_name` for `task` (a Task or its spec; None: that of `load_options`, else
     the source's own) on the train split of `data`, validate on val after every epoch, keep the
     best epoch on val (lowest minFDE at K=6, FDE for one mode) at `out`, its JSON sidecar
     beside. Returns the sidecar's contents. `device`: where the model trains (a torch.device
-    or its name, resolved by `mpbench.device.resolve_device`; None: the CPU)."""
+    or its name, resolved by `mpbench.device.resolve_device`; None: the CPU). `model_args`:
+    keyword arguments of the model's factory (its hyper-parameters; the checkpoint's config
+    records them)."""
     from mpbench.data.bulk import LoadOptions
     from mpbench.device import is_cuda, resolve_device
 
@@ -229,7 +234,7 @@ def train(
             torch.set_num_threads(s.num_threads)
         return _train(
             model_name, data, map_spec, Path(out), s, imports, load_options, progress, group, task,
-            device,
+            device, model_args or {},
         )  # fmt: skip
     finally:
         torch.use_deterministic_algorithms(deterministic)
@@ -238,7 +243,7 @@ def train(
 
 
 def _train(
-    name, data, map_spec, out, s, imports, load_options, progress, group, task, device
+    name, data, map_spec, out, s, imports, load_options, progress, group, task, device, model_args
 ) -> dict:
     from tqdm import tqdm
 
@@ -252,7 +257,7 @@ def _train(
     import_models(list(imports))
     torch.manual_seed(s.seed)
     np.random.seed(s.seed)  # noqa: NPY002 (for models that draw from the global generator)
-    model = _make(name, task)
+    model = _make(name, task, model_args)
     train_scenes, data_hash = _scenes(data, "train", s.max_scenes, load_options, group, task)
     val_scenes, val_hash = _scenes(data, SELECT_SPLIT, s.max_val_scenes, load_options, group, task)
     maps = open_maps(map_spec)

@@ -133,3 +133,18 @@ def test_vectornet_example_inputs_have_map_polylines(task):
     assert (poly[0, 3:, :, LANE] == 1).all()
     assert model.example_inputs(3, n_polylines=0)[0].shape == (1, 3, v, 9)
     assert fresh("vectornet", task, example_map_polylines=5).example_inputs(1)[0].shape[1] == 6
+
+
+@pytest.mark.parametrize(
+    "options", [{"velocity": True}, {"mode_queries": True}, {"velocity": True, "mode_queries": True}]
+)
+def test_vectornet_variants_keep_the_contract(options):
+    from mpbench.registry import create_model
+
+    model = create_model("vectornet", pretrained=False, **options)
+    traj, logits = model.module(*model.example_inputs(7, n_polylines=5))
+    assert traj.shape == (1, 6, model.task.horizon, 2) and logits.shape == (1, 6)
+    assert all(model.config[k] == v for k, v in options.items())
+    # the displacement (dx, dy) is two more features of each vector
+    if options.get("velocity"):
+        assert model.module.subgraph[0].lin.in_features == 11
