@@ -135,9 +135,10 @@ def test_vectornet_example_inputs_have_map_polylines(task):
     assert fresh("vectornet", task, example_map_polylines=5).example_inputs(1)[0].shape[1] == 6
 
 
-@pytest.mark.parametrize(
-    "options", [{"velocity": True}, {"mode_queries": True}, {"velocity": True, "mode_queries": True}]
-)
+VARIANTS = [{"velocity": True}, {"mode_queries": True}, {"velocity": True, "mode_queries": True}]
+
+
+@pytest.mark.parametrize("options", VARIANTS)
 def test_vectornet_variants_keep_the_contract(options):
     from mpbench.registry import create_model
 
