@@ -14,7 +14,9 @@ from mpbench.suites import run_suites
 
 DATA = "synthetic:scenes=60,seed=5"
 MODELS = ["constant_velocity", "lstm_mhsa"]
-COST = CostSettings(agent_counts=(1, 4, 16, 64), table_agents=10, quick=True)
+#: torch-compile is left out (tens of seconds to compile; tests/profile/runtimes compiles one model)
+RUNTIMES = ("torch-eager", "onnxruntime", "torch-int8")
+COST = CostSettings(agent_counts=(1, 4, 16, 64), table_agents=10, quick=True, runtimes=RUNTIMES)
 
 
 @pytest.fixture(scope="module")
@@ -37,10 +39,14 @@ def test_records_of_every_suite(run):
         for r in run.records
         if r.model == "lstm_mhsa" and r.metric == "latency_p50_ms"
     }
-    assert ("torch-eager", 1) in timed and ("onnxruntime", 1) in timed and ("predict", 1) in timed
+    assert {(r, 1) for r in (*RUNTIMES, "predict")} <= timed
     cv = {r.runtime for r in run.records if r.model == "constant_velocity" and r.kind == "latency"}
     assert cv == {"predict"}
-    parity = [r.value for r in run.records if r.metric == "onnx_parity_max_abs_m"]
+    parity = [
+        r.value
+        for r in run.records
+        if r.metric == "parity_max_abs_m" and r.runtime == "onnxruntime"
+    ]
     assert len(parity) >= 3 and max(parity) < 1e-4
     assert run.details["latency"]["machine"]["gemm"]
 

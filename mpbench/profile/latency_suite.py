@@ -1,23 +1,25 @@
-"""The latency suite: CPU time of one scene of N agents per model and runtime, records of kind
+"""The latency suite: time of one scene of N agents per model and runtime, records of kind
 "latency".
 
-Runtimes (`runtime` field):
-- "torch-eager": `module(*example_inputs(N))` under `torch.inference_mode`, 1 thread and all
-  cores;
-- "onnxruntime": the same module exported with the dynamo exporter and a dynamic agent axis
-  (`mpbench.profile.onnx`), checked against torch at `PARITY_AGENTS` (none the export size;
-  `onnx_parity_max_abs` records, refused above `PARITY_TOLERANCE`), sessions of 1 thread and of
-  all cores;
-- "predict": the whole contract call `predict([scene])` on a synthetic scene of N agents, 1
-  thread: feature encoding (goal points included) for torch models, the whole model for numpy
-  ones.
+Runtimes (`runtime` field): every runtime of the registry (`mpbench.profile.runtimes`) that
+applies to the model, or those of `CostSettings.runtimes` - torch-eager, torch-compile,
+onnxruntime, onnxruntime-int8, torch-int8 - each timed on the model's module at 1 thread and all
+cores, plus "predict": the whole contract call `predict([scene])` on a synthetic scene of N
+agents, 1 thread (feature encoding and goal points for torch models, the whole model for numpy
+ones, which have no module and so no other runtime). A runtime that fails to prepare (an export
+the exporter refuses, an exact runtime that differs from eager) or does not apply (nothing to
+quantise) costs its own rows only: a RunError says why. Its preparation (export, compile,
+quantise) is timed apart: a `prepare_s` record per runtime, and its account in
+`details["latency"][model]["runtimes"][runtime]` (exactness, parity, compile times by shape).
+
 The systems of one thread setting are interleaved in one measurement (`time_interleaved`), so
 their ratios come from the same minutes of the machine. Per (runtime, threads, N): p50 / p90 /
 p99 / IQR / mean / min (ms) and the peak resident memory one call adds (MB). Per model and
 runtime: batched throughput (`throughput_sps`, scenes per second at `THROUGHPUT_BATCH` scenes of
 `TABLE_AGENTS` agents), the fit of p50 against N (c0 + c1 N + c2 N^2) and, for torch models,
 against FLOPs (overhead + FLOPs / rate), and per N the compute floor (FLOPs / this machine's
-single-thread GEMM peak, measured at the start of the suite) and the ratio of p50 to it.
+single-thread GEMM peak, measured at the start of the suite) and the ratio of p50 to it; per
+checked runtime, its largest difference from eager (`parity_max_abs_m`, `parity_logits_max_abs`).
 """
 
 from __future__ import annotations
@@ -33,8 +35,6 @@ from mpbench.env import usable_cores
 from mpbench.errors import MpbenchError
 from mpbench.log import say
 from mpbench.profile.settings import (
-    PARITY_AGENTS,
-    PARITY_TOLERANCE,
     REFERENCE_COUNTER,
     SCENE_SEED,
     THROUGHPUT_BATCH,
@@ -44,72 +44,94 @@ from mpbench.records import Record, RunError
 from mpbench.run_context import RunContext, model_meta
 
 KIND = "latency"
-EAGER, ORT, PREDICT = "torch-eager", "onnxruntime", "predict"
+PREDICT = "predict"
 STATS = ("p50_ms", "p90_ms", "p99_ms", "iqr_ms", "mean_ms", "min_ms", "peak_mem_mb")
 
 
-class _Model:
-    """One model prepared for timing: its torch module and, if it exports and matches torch,
-    its ONNX Runtime sessions. An export that fails or differs costs the ONNX rows only:
-    `ort_error` says why, and eager and predict are timed all the same."""
+def _why(e: Exception) -> str:
+    return str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
 
-    def __init__(self, ctx: RunContext, name: str, workdir: Path):
+
+class _Model:
+    """One model prepared for timing: an engine per runtime that applies to it. A runtime that
+    fails or does not apply costs its own rows only: `errors` says why, per runtime."""
+
+    def __init__(self, ctx: RunContext, name: str, workdir: Path, settings: CostSettings):
+        from mpbench.device import resolve_device
+        from mpbench.profile.runtimes import RuntimeUnavailable, check_runtimes, prepare_runtime
+
         self.name, self.ctx = name, ctx
         self.model = ctx.create(name)
         ctx.fit(self.model, name, KIND)
         self.torch = isinstance(self.model, TorchPredictor)
-        self.sessions: dict = {}
-        self.parity = self.export = self.memory_session = self.ort_error = None
-        if not self.torch:
-            return
-        self.module = self.model.module.eval()
-        try:
-            self._onnx(workdir / f"{name}.onnx")
-        except Exception as e:
-            why = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
-            self.ort_error, self.sessions = f"onnxruntime not timed: {why}", {}
-
-    def _onnx(self, path: Path) -> None:
-        from mpbench.profile.onnx import check_parity, export_onnx, ort_session
-
-        self.export = export_onnx(self.model, path, dynamic_batch=True)
-        self.sessions = {t: ort_session(path, t) for t in sorted({1, usable_cores()})}
-        self.parity = check_parity(self.model, self.sessions[1], PARITY_AGENTS)
-        if not self.parity.ok(PARITY_TOLERANCE):
-            worst = max(self.parity.max_abs.values())
-            raise MpbenchError(
-                f"it differs from torch by {worst:.2e} (tolerance {PARITY_TOLERANCE:g})"
-            )
-        # ORT's memory arena keeps its warm-up peak: memory is measured on a session without it.
-        self.memory_session = ort_session(path, 1, cpu_mem_arena=False)
-
-    def eager(self, inputs) -> Callable:
-        from mpbench.profile.timing import torch_call
-
-        return torch_call(self.module, inputs)
+        self.engines: dict = {}
+        self.errors: dict[str, str] = {}  #: runtime -> why it was not timed
+        self.unavailable: dict[str, str] = {}  #: of those, runtimes that do not apply
+        device = resolve_device(settings.device)
+        for runtime in check_runtimes(settings.runtimes) if self.torch else ():
+            say(f"{name}: preparing {runtime}")
+            try:
+                self.engines[runtime] = prepare_runtime(
+                    runtime, self.model, workdir / name, device, _threads()
+                )
+            except Exception as e:
+                why = _why(e).removeprefix(f"{runtime}: ")
+                self.errors[runtime] = f"{runtime} not timed: {why}"
+                if isinstance(e, RuntimeUnavailable):
+                    self.unavailable[runtime] = why
 
     def systems(self, n_agents: int, threads: int, scene) -> tuple[dict, dict]:
         """The calls timed together at `threads` threads, and their memory stand-ins."""
         calls: dict[str, Callable] = {}
         memory: dict[str, Callable] = {}
-        if self.torch:
-            inputs = self.model.example_inputs(n_agents)
-            calls[EAGER] = self.eager(inputs)
-            if self.sessions:
-                calls[ORT] = self.sessions[threads].bind(inputs)
-                memory[ORT] = self.memory_session.bind(inputs)
+        inputs = self.model.example_inputs(n_agents) if self.torch else ()
+        for runtime, engine in self.engines.items():
+            calls[runtime] = engine.bind(inputs, threads)
+            stand_in = engine.memory(inputs)
+            if stand_in is not None:
+                memory[runtime] = stand_in
         if threads == 1:
             maps = self.ctx.maps
             calls[PREDICT] = lambda: self.model.predict([scene], maps)
         return calls, memory
 
+    def prepare_records(self) -> list:
+        common = dict(k=None, split="", n=1, kind=KIND)
+        return [
+            Record(self.name, "prepare_s", e.prepare_s, runtime=r, **common)
+            for r, e in self.engines.items()
+        ]
+
     def parity_records(self) -> list:
+        """Per runtime checked against eager, its largest differences at each agent count."""
         out = []
-        for p in self.parity.points if self.parity is not None else ():
-            common = dict(k=None, split="", n=1, kind=KIND, n_agents=p.n_agents, runtime=ORT)
-            out.append(Record(self.name, "onnx_parity_max_abs_m", p.traj_max_abs_m, **common))
-            out.append(Record(self.name, "onnx_parity_logits_max_abs", p.logits_max_abs, **common))
+        for runtime, engine in self.engines.items():
+            checked = engine.details.get("parity") or engine.details.get("vs_eager") or {}
+            for p in checked.get("points", ()):
+                common = dict(k=None, split="", n=1, kind=KIND, n_agents=p["n_agents"])
+                for metric, key in (
+                    ("parity_max_abs_m", "traj_max_abs_m"),
+                    ("parity_logits_max_abs", "logits_max_abs"),
+                ):
+                    out.append(Record(self.name, metric, p[key], runtime=runtime, **common))
         return out
+
+    def details(self) -> dict:
+        """Per runtime: its exactness and preparation, or why it was not timed."""
+        from mpbench.profile.runtimes import get_runtime
+
+        out = {}
+        for runtime, engine in self.engines.items():
+            out[runtime] = {"exact": engine.exact, "prepare_s": engine.prepare_s, **engine.details}
+        for runtime, why in self.errors.items():
+            key = "unavailable" if runtime in self.unavailable else "error"
+            out[runtime] = {"exact": get_runtime(runtime).exact, key: why}
+        return {"runtimes": out}
+
+
+def _threads() -> tuple[int, ...]:
+    """The thread counts every system is timed at: 1 and every usable core."""
+    return tuple(sorted({1, usable_cores()}))
 
 
 def _stat_records(name: str, runtime: str, threads: int, n: int, batch: int, stats) -> list:
@@ -182,7 +204,7 @@ def _flops(m: _Model, sweep: Sequence[int]) -> dict[int, float]:
 
 def _throughput(m: _Model, settings, timing) -> list:
     """Scenes per second at THROUGHPUT_BATCH scenes of TABLE_AGENTS agents: the module on
-    eager and ONNX Runtime (the scene repeated), `predict` on that many synthetic scenes."""
+    each runtime (the scene repeated), `predict` on that many synthetic scenes."""
     from mpbench.profile.inputs import batched, scenes_of
     from mpbench.profile.timing import thread_limit, time_interleaved
 
@@ -190,12 +212,8 @@ def _throughput(m: _Model, settings, timing) -> list:
     n = settings.table_agents
     scenes = scenes_of(n, THROUGHPUT_BATCH, SCENE_SEED, task=m.ctx.task)
     inputs = batched(m.model.example_inputs(n), THROUGHPUT_BATCH) if m.torch else ()
-    for threads in sorted({1, usable_cores()}):
-        systems = {}
-        if m.torch:
-            systems = {EAGER: m.eager(inputs)}
-        if m.sessions:
-            systems[ORT] = m.sessions[threads].bind(inputs)
+    for threads in _threads():
+        systems = {r: e.bind(inputs, threads) for r, e in m.engines.items()}
         if threads == 1:
             systems[PREDICT] = lambda: m.model.predict(scenes, m.ctx.maps)
         with thread_limit(threads):
@@ -213,13 +231,13 @@ def _throughput(m: _Model, settings, timing) -> list:
 
 def _time_model(m: _Model, sweep, scenes: dict, settings, timing, peak) -> list:
     """Every record of one prepared model: the sweep per runtime and threads, the fits, the
-    floor ratios, throughput and ONNX parity."""
+    floor ratios, throughput, preparation times and parity."""
     from mpbench.profile.timing import thread_limit, time_interleaved
 
     per_n: dict = {}
     records = []
     for n in sweep:
-        for threads in sorted({1, usable_cores()}):
+        for threads in _threads():
             systems, memory = m.systems(n, threads, scenes[n])
             if not systems:
                 continue
@@ -232,16 +250,7 @@ def _time_model(m: _Model, sweep, scenes: dict, settings, timing, peak) -> list:
     records += _fit_records(m.name, per_n, flops)
     records += _floor_records(m.name, per_n, flops, peak)
     records += _throughput(m, settings, timing)
-    return records + m.parity_records()
-
-
-def _details(m: _Model) -> dict:
-    """What a torch model's ONNX export and parity check found."""
-    return {
-        "export": None if m.export is None else asdict(m.export),
-        "parity": None if m.parity is None else asdict(m.parity),
-        "ort_error": m.ort_error,
-    }
+    return records + m.prepare_records() + m.parity_records()
 
 
 def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings) -> None:
@@ -271,18 +280,16 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
         for name in todo:
             say(f"{name}: timing at {len(sweep)} agent counts")
             try:
-                m = _Model(ctx, name, Path(workdir))
+                m = _Model(ctx, name, Path(workdir), settings)
                 records = _time_model(m, sweep, scenes, settings, timing, peak)
             except Exception as e:
                 msg = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
                 ctx.fail(RunError(name, None, msg, KIND))
                 continue
-            details = {"machine": machine}
-            if m.torch:
-                details[name] = _details(m)
-            errors = [RunError(name, None, m.ort_error, KIND)] if m.ort_error else []
-            if m.ort_error:
-                say(f"{name}: {m.ort_error}")
+            details = {"machine": machine, name: m.details()}
+            errors = [RunError(name, None, why, KIND) for why in m.errors.values()]
+            for why in m.errors.values():
+                say(f"{name}: {why}")
             run.note_threads()
             meta = {name: model_meta(name, m.model)}
             run.add(records, meta, errors, details={KIND: details})

@@ -39,13 +39,19 @@ class CostSettings:
     table_agents: int = TABLE_AGENTS
     quick: bool = False
     device: str = "cpu"  #: torch device of the timed calls (`mpbench.device.resolve_device`)
+    #: runtimes the module is timed on (`mpbench.profile.runtimes`); None: every registered one
+    runtimes: tuple[str, ...] | None = None
 
     @classmethod
-    def of(cls, quick: bool = False, device: str = "cpu") -> CostSettings:
-        """The default settings of a full run, or of a quick one, on `device`."""
+    def of(
+        cls, quick: bool = False, device: str = "cpu", runtimes: tuple[str, ...] | None = None
+    ) -> CostSettings:
+        """The default settings of a full run, or of a quick one, on `device`, timing
+        `runtimes` (None: all)."""
+        runtimes = None if runtimes is None else tuple(runtimes)
         if quick:
-            return cls(agent_counts=QUICK_AGENT_COUNTS, quick=True, device=device)
-        return cls(device=device)
+            return cls(QUICK_AGENT_COUNTS, quick=True, device=device, runtimes=runtimes)
+        return cls(device=device, runtimes=runtimes)
 
     def identity(self) -> dict:
         """What makes two cost runs comparable (a run folder never mixes two of these)."""
@@ -54,6 +60,7 @@ class CostSettings:
             "table_agents": self.table_agents,
             "quick": self.quick,
             **({"device": self.device} if self.device != "cpu" else {}),
+            **({"runtimes": list(self.runtimes)} if self.runtimes is not None else {}),
         }
 
     def sweep(self) -> tuple[int, ...]:

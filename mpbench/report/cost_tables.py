@@ -163,15 +163,35 @@ def _models_text(run: RunFile) -> str:
     )
 
 
+#: Parity records: this suite's, and the ONNX-only name of runs before the runtime registry.
+PARITY_METRICS = {"parity_max_abs_m": None, "onnx_parity_max_abs_m": "onnxruntime"}
+
+
 def _parity_notes(run: RunFile) -> list[str]:
-    """Per torch model, the largest |ONNX Runtime - torch| over the checked agent counts."""
+    """Per torch model and checked runtime, its largest |runtime - torch eager| over the
+    checked agent counts ("matches" for exact runtimes, "differs" for the others)."""
     out = []
+    exact = _exactness(run)
     for m in models_of(run, "latency"):
-        recs = [r for r in run.records if r.model == m and r.metric == "onnx_parity_max_abs_m"]
-        if recs:
+        by_runtime: dict[str, list[Record]] = {}
+        for r in run.records:
+            if r.model == m and r.metric in PARITY_METRICS:
+                runtime = r.runtime or PARITY_METRICS[r.metric]
+                by_runtime.setdefault(runtime, []).append(r)
+        for runtime, recs in by_runtime.items():
             ns = ", ".join(str(r.n_agents) for r in recs)
             worst = max(r.value for r in recs)
-            out.append(f"{m}: ONNX Runtime matches torch within {worst:.1e} m at N = {ns}")
+            verb = "matches torch eager within" if exact.get(runtime, True) else "differs by up to"
+            out.append(f"{m}: {runtime} {verb} {worst:.1e} m at N = {ns}")
+    return out
+
+
+def _exactness(run: RunFile) -> dict[str, bool]:
+    """Runtime -> exact, as the latency suite recorded it in the run's details."""
+    out = {}
+    for d in run.details.get("latency", {}).values():
+        for runtime, found in (d.get("runtimes") or {}).items() if isinstance(d, dict) else ():
+            out[runtime] = bool(found.get("exact", True))
     return out
 
 

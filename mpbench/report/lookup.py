@@ -40,10 +40,14 @@ def models_of(run: RunFile, *kinds: str) -> list[str]:
 
 
 def runtime_settings(run: RunFile, metric: str = "latency_p50_ms") -> list[tuple[str, int]]:
-    """(runtime, threads) pairs with records of `metric`: eager, ONNX Runtime, predict."""
+    """(runtime, threads) pairs with records of `metric`: the registry's runtimes in its order,
+    then any other (a runtime no longer registered), then predict."""
+    from mpbench.profile.runtimes import list_runtimes
+
     keys = {(r.runtime, r.threads) for r in run.records if r.metric == metric and r.runtime}
-    order = {"torch-eager": 0, "onnxruntime": 1, "predict": 2}
-    return sorted(keys, key=lambda k: (order.get(k[0], 9), k[1]))
+    order = {name: i for i, name in enumerate(list_runtimes())}
+    order["predict"] = len(order) + 1
+    return sorted(keys, key=lambda k: (order.get(k[0], len(order) - 1), k[0], k[1]))
 
 
 def run_errors(

@@ -1,6 +1,8 @@
 """The latency suite on user models: a torch model the ONNX exporter cannot take is still timed on
-eager and predict, and the run says why its ONNX rows are missing; every number lands in
-records of the right runtime, threads and agent count."""
+the other runtimes and predict, and the run says why its ONNX rows are missing, per runtime; a
+model with nothing to quantise lacks torch-int8 rows only; every number lands in records of the
+right runtime, threads and agent count. torch-compile is left out (its compile costs tens of
+seconds; tests/profile/runtimes compiles one model)."""
 
 from __future__ import annotations
 
@@ -15,10 +17,13 @@ from mpbench.env import usable_cores
 from mpbench.profile.settings import CostSettings
 from mpbench.suites import run_suites
 from mpbench.task import AV1
+from tests.profile.runtimes.tiny import NoLinear, TinyModel
 from tests.registry_util import temp_model
 
 DATA = "synthetic:scenes=30,seed=9"
-COST = CostSettings(agent_counts=(1, 4, 16, 64), table_agents=4, quick=True)
+RUNTIMES = ("torch-eager", "onnxruntime", "onnxruntime-int8", "torch-int8")
+COST = CostSettings(agent_counts=(1, 4, 16, 64), table_agents=4, quick=True, runtimes=RUNTIMES)
+MODELS = ["unexportable", "tiny", "no_linear"]
 
 
 class DataDependent(nn.Module):
@@ -50,27 +55,71 @@ class Unexportable(ConstantVelocity):
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("latency")
     opts = LoadOptions(cache_dir=out / "cache", progress=False)
-    with temp_model("unexportable", Unexportable):
-        yield run_suites(
-            ["unexportable"], ("latency",), data=DATA, out=out, load_options=opts, cost=COST
-        )
+    with (
+        temp_model("unexportable", Unexportable),
+        temp_model("tiny", TinyModel, modes=2),
+        temp_model("no_linear", NoLinear),
+    ):
+        yield run_suites(MODELS, ("latency",), data=DATA, out=out, load_options=opts, cost=COST)
+
+
+def _timed(run, model) -> set:
+    return {
+        (r.runtime, r.threads)
+        for r in run.records
+        if r.model == model and r.metric == "latency_p50_ms"
+    }
 
 
 def test_unexportable_model_is_timed_without_onnx(run):
-    (error,) = run.errors
-    assert error.kind == "latency" and error.message.startswith("onnxruntime not timed:")
-    runtimes = {(r.runtime, r.threads) for r in run.records if r.metric == "latency_p50_ms"}
-    assert ("torch-eager", 1) in runtimes and ("predict", 1) in runtimes
-    assert ("torch-eager", usable_cores()) in runtimes
-    assert not any(r.runtime == "onnxruntime" for r in run.records)
-    assert run.details["latency"]["unexportable"]["ort_error"] == error.message
+    errors = {e.message.split()[0]: e for e in run.errors if e.model == "unexportable"}
+    assert set(errors) == {"onnxruntime", "onnxruntime-int8"}
+    for runtime, error in errors.items():
+        assert error.kind == "latency" and error.message.startswith(f"{runtime} not timed:")
+        assert "\n" not in error.message
+        found = run.details["latency"]["unexportable"]["runtimes"][runtime]
+        assert found["error"] == error.message
+    timed = _timed(run, "unexportable")
+    assert {("torch-eager", 1), ("torch-int8", 1), ("predict", 1)} <= timed
+    assert ("torch-eager", usable_cores()) in timed
+    assert not any(r.model == "unexportable" and r.runtime in errors for r in run.records)
+
+
+def test_rows_per_runtime(run):
+    threads = sorted({1, usable_cores()})
+    want = {(r, t) for r in RUNTIMES for t in threads} | {("predict", 1)}
+    assert _timed(run, "tiny") == want
+    prepare = {r.runtime: r.value for r in run.records if r.metric == "prepare_s"}
+    assert set(prepare) >= set(RUNTIMES) and all(v >= 0 for v in prepare.values())
+    found = run.details["latency"]["tiny"]["runtimes"]
+    assert set(found) == set(RUNTIMES)
+    assert [found[r]["exact"] for r in RUNTIMES] == [True, True, False, False]
+    assert found["onnxruntime"]["export"]["n_agents_export"] > 0
+    parity = {
+        (r.runtime, r.n_agents): r.value
+        for r in run.records
+        if r.model == "tiny" and r.metric == "parity_max_abs_m"
+    }
+    assert {r for r, _ in parity} == {"onnxruntime", "onnxruntime-int8", "torch-int8"}
+    assert max(v for (r, _), v in parity.items() if r == "onnxruntime") < 1e-4
+    assert not any(e.model == "tiny" for e in run.errors)
+
+
+def test_a_runtime_that_does_not_apply_costs_its_rows_only(run):
+    (error,) = [e for e in run.errors if e.model == "no_linear"]
+    assert error.message.startswith("torch-int8 not timed:") and "Linear" in error.message
+    assert "unavailable" in run.details["latency"]["no_linear"]["runtimes"]["torch-int8"]
+    assert {r for r, _ in _timed(run, "no_linear")} == {*RUNTIMES[:3], "predict"}
 
 
 def test_records_cover_the_sweep_and_the_fits(run):
     p50 = {
         r.n_agents: r.value
         for r in run.records
-        if r.metric == "latency_p50_ms" and r.runtime == "torch-eager" and r.threads == 1
+        if r.model == "unexportable"
+        and r.metric == "latency_p50_ms"
+        and r.runtime == "torch-eager"
+        and r.threads == 1
     }
     assert sorted(p50) == [1, 4, 16, 64] and all(v > 0 for v in p50.values())
     metrics = {r.metric for r in run.records}
@@ -78,10 +127,10 @@ def test_records_cover_the_sweep_and_the_fits(run):
         assert m in metrics
     for m in ("fit_c0_ms", "fit_c1_ms_per_agent", "fit_c2_ms_per_agent2", "fit_gflops_per_s"):
         assert m in metrics
-    floors = [r for r in run.records if r.metric == "floor_ms" and r.runtime == "torch-eager"]
+    floors = [r for r in run.records if r.metric == "floor_ms" and r.model == "unexportable"]
     assert floors and all(np.isfinite(r.value) and r.value > 0 for r in floors)
     tput = [r for r in run.records if r.metric == "throughput_sps"]
-    assert {r.runtime for r in tput} == {"torch-eager", "predict"}
+    assert {r.runtime for r in tput if r.model == "tiny"} == {*RUNTIMES, "predict"}
     assert all(r.batch == 64 and r.n_agents == 4 for r in tput)
     gemm = run.details["latency"]["machine"]
     assert gemm["gemm"]["best_gflops"] > 0 and gemm["gemm_after"]["best_gflops"] > 0
