@@ -35,6 +35,7 @@ def run_suites(
     cost=None,
     task=None,
     train: str | None = None,
+    runtimes: Sequence[str] | None = None,
 ):
     """Run `suites` (in SUITES order) for the models matching `patterns` (wildcards on names or
     `package.name`; None: every registered model, `--all`); returns the RunFile. settings:
@@ -43,21 +44,29 @@ def run_suites(
     has, noted in the run header. `quick`: CI-sized repetitions for the latency suite; `cost`:
     other `mpbench.profile.settings.CostSettings` (agent counts) than the defaults. task: a
     `mpbench.task.Task` or spec (None: `load_options.task`, else the source's own). train: the
-    source models are fitted on (None: the train split of `data`)."""
+    source models are fitted on (None: the train split of `data`). runtimes: the runtimes
+    (`mpbench.profile.runtimes`) the latency suite times and whose non-exact ones the accuracy
+    suite scores as `MODEL@RUNTIME` rows (None: `cost.runtimes`, all by default)."""
     from mpbench.profile.complexity_suite import complexity_suite
     from mpbench.profile.latency_suite import latency_suite
+    from mpbench.profile.runtimes import check_runtimes
     from mpbench.profile.settings import CostSettings
     from mpbench.registry import import_models
+    from mpbench.runtime_accuracy import runtime_accuracy_suite
 
     import_models(list(imports))
     names = resolve_models(patterns)
-    cost = cost or CostSettings.of(quick)
+    if runtimes is not None:
+        runtimes = check_runtimes(runtimes)
+    cost = cost or CostSettings.of(quick, runtimes=runtimes)
+    runtimes = cost.runtimes if runtimes is None else runtimes
     extra = {"cost": cost.identity()}
     ctx = open_run(
         data, split, map_spec, out, settings, load_options, checkpoints, extra, task, train
     )
     if "accuracy" in suites:
         accuracy_suite(ctx, names, batch)
+        runtime_accuracy_suite(ctx, names, runtimes)
     if "complexity" in suites:
         complexity_suite(ctx, names, cost)
     if "latency" in suites:

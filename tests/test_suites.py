@@ -28,7 +28,8 @@ def run(tmp_path_factory):
 
 def test_records_of_every_suite(run):
     kinds = {(r.model, r.kind) for r in run.records}
-    assert kinds == {(m, k) for m in MODELS for k in ("accuracy", "complexity", "latency")}
+    every = {(m, k) for m in MODELS for k in ("accuracy", "complexity", "latency")}
+    assert kinds == every | {("lstm_mhsa@torch-int8", "accuracy")}
     assert not run.errors
     macs = {
         r.n_agents: r.value for r in run.records if r.metric == "macs" and r.counter == "fvcore"

@@ -90,6 +90,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         load_options=_load_options(args),
         quick=args.quick,
         train=args.train,
+        runtimes=args.runtime,
     )
     print(write_outputs(run), end="")
     return 1 if run.errors else 0

@@ -201,6 +201,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="CI-sized timing repetitions (numbers for checking the pipeline, not for quoting)",
     )
+    run.add_argument(
+        "--runtime",
+        action="append",
+        metavar="NAME",
+        help="a runtime to time the models' modules on, and to score as MODEL@RUNTIME if not "
+        "exact (repeatable; default: all of torch-eager, torch-compile, onnxruntime, "
+        "onnxruntime-int8, torch-int8)",
+    )
     _add_eval_options(run)
     run.set_defaults(func=cmd_run)
 

@@ -1,8 +1,8 @@
 """The ONNX Runtime runtimes: `onnxruntime` (the module exported with a dynamic agent axis,
 `mpbench.profile.onnx`, refused unless it matches torch at `PARITY_AGENTS`) and
 `onnxruntime-int8` (that fp32 export through `onnxruntime.quantization.quantize_dynamic`, QInt8
-weights, after ONNX Runtime's `quant_pre_process`; its difference from torch eager is recorded
-as information, not a gate: it is not exact).
+weights, after ONNX Runtime's `quant_pre_process`; unavailable where no node quantises; its
+difference from torch eager is recorded as information, not a gate: it is not exact).
 """
 
 from __future__ import annotations
@@ -13,10 +13,12 @@ from pathlib import Path
 
 from mpbench.errors import MpbenchError
 from mpbench.profile.runtimes.engine import OrtEngine, parity, parity_details, require_parity
-from mpbench.profile.runtimes.registry import register_runtime
+from mpbench.profile.runtimes.registry import RuntimeUnavailable, register_runtime
 from mpbench.profile.settings import PARITY_AGENTS, PARITY_TOLERANCE
 
 ORT, ORT_INT8 = "onnxruntime", "onnxruntime-int8"
+#: Words in the op types `quantize_dynamic` writes (MatMulInteger, DynamicQuantizeLinear, ...).
+QUANTISED_OPS = ("Integer", "Quant")
 
 
 def _sessions(path: Path, threads: tuple[int, ...]) -> tuple[dict, object]:
@@ -78,7 +80,21 @@ def quantise(src: Path, dst: Path) -> dict:
         raise MpbenchError(f"{src.name}: quantize_dynamic failed ({_first_line(e)})") from None
     finally:
         root.removeFilter(quiet)
-    return {**done, "weight_type": "QInt8", "path": str(dst), "size_bytes": dst.stat().st_size}
+    return {
+        **done,
+        "weight_type": "QInt8",
+        "quantised_nodes": _quantised_nodes(dst),
+        "path": str(dst),
+        "size_bytes": dst.stat().st_size,
+    }
+
+
+def _quantised_nodes(path: Path) -> int:
+    """Nodes of the graph at `path` that are quantised ops."""
+    import onnx
+
+    graph = onnx.load(str(path), load_external_data=False).graph
+    return sum(any(w in n.op_type for w in QUANTISED_OPS) for n in graph.node)
 
 
 @register_runtime(
@@ -91,6 +107,9 @@ def onnxruntime_int8(model, workdir, device, threads) -> OrtEngine:
     export = _export(model, workdir, "-fp32")
     src = Path(export["path"])
     quant = quantise(src, src.with_name(src.stem.removesuffix("-fp32") + "-int8.onnx"))
+    if not quant["quantised_nodes"]:
+        name = getattr(model, "name", type(model).__name__)
+        raise RuntimeUnavailable(f"{ORT_INT8}: nothing in model {name}'s graph quantises")
     sessions, memory = _sessions(Path(quant["path"]), threads)
     engine = OrtEngine(ORT_INT8, False, sessions, memory, prepare_s=time.perf_counter() - start)
     result = parity(model, engine, PARITY_AGENTS)

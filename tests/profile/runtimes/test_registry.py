@@ -84,3 +84,8 @@ def test_torch_int8_needs_a_layer_to_quantise(tmp_path):
     with pytest.raises(RuntimeUnavailable, match="no Linear or LSTM"):
         prepare_runtime("torch-int8", NoLinear(), tmp_path)
     assert issubclass(RuntimeUnavailable, MpbenchError)
+
+
+def test_onnxruntime_int8_needs_a_node_to_quantise(tmp_path):
+    with pytest.raises(RuntimeUnavailable, match="nothing in model no_linear's graph quantises"):
+        prepare_runtime("onnxruntime-int8", NoLinear(), tmp_path)

@@ -1,0 +1,101 @@
+"""Accuracy rows of the runtimes that are not exact: `MODEL@RUNTIME`.
+
+An int8 runtime changes a model's predictions, so what it buys in speed (the latency suite) has
+an accuracy cost. For each torch model and each non-exact runtime that runs on the CPU and
+applies to it, the evaluated split is predicted through the runtime - the model's own `encode`
+and decoding, its module swapped for the prepared engine (`runtimes.as_module.through_engine`) -
+and scored as the accuracy suite scores a model, under the name `MODEL@RUNTIME`; its model meta
+is the base model's with `base_model`, `runtime` and `exact`. Like every model, a variant
+already in the run is skipped, so a killed run resumes; a runtime that does not apply (nothing
+to quantise) is said and skipped, one that fails is a RunError of the variant.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from mpbench.accuracy_suite import BATCH, predict_all, score_records
+from mpbench.contract import TorchPredictor
+from mpbench.errors import MpbenchError
+from mpbench.log import say
+from mpbench.records import Record, RunError
+from mpbench.run_context import RunContext, model_meta
+
+SEPARATOR = "@"
+#: The `details` key of the variants' preparation (export, quantisation, difference from eager).
+DETAILS = "runtime-accuracy"
+
+
+def variant_name(model: str, runtime: str) -> str:
+    """`MODEL@RUNTIME`: the name the accuracy rows of `model` on `runtime` are recorded under."""
+    return f"{model}{SEPARATOR}{runtime}"
+
+
+def scored_runtimes(runtimes: Sequence[str] | None = None) -> list[str]:
+    """Of `runtimes` (None: every registered one), those not exact that run on the CPU."""
+    from mpbench.profile.runtimes import check_runtimes, get_runtime
+
+    chosen = [get_runtime(r) for r in check_runtimes(runtimes)]
+    return [s.name for s in chosen if not s.exact and "cpu" in s.devices]
+
+
+def _score_variant(ctx: RunContext, name: str, model, runtime: str, workdir: Path) -> None:
+    """Prepare `runtime` for `model`, predict the split through it and record the variant."""
+    from mpbench.env import usable_cores
+    from mpbench.profile.runtimes import RuntimeUnavailable, prepare_runtime
+    from mpbench.profile.runtimes.as_module import through_engine
+
+    run, ev, vname = ctx.run, ctx.ev, variant_name(name, runtime)
+    try:
+        engine = prepare_runtime(runtime, model, workdir / name, threads=(usable_cores(),))
+    except RuntimeUnavailable as e:
+        say(f"{vname}: not scored, {e}")
+        return
+    except Exception as e:
+        why = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
+        ctx.fail(RunError(vname, None, f"cannot prepare {runtime}: {why}"))
+        return
+    meta = {**model_meta(name, model), "base_model": name, "runtime": runtime, "exact": False}
+    pred, err, predict_s = predict_all(
+        through_engine(model, engine), vname, ev.scenes, ctx.maps, BATCH, meta["modes"],
+        horizon=ctx.task.horizon,
+    )  # fmt: skip
+    if err is not None:
+        ctx.fail(err)
+        return
+    try:
+        records = score_records(vname, pred, ev, ctx.settings, ctx.scene_maps)
+    except ValueError as e:
+        ctx.fail(RunError(vname, None, f"cannot be scored: {e}"))
+        return
+    records.append(Record(vname, "predict_s", predict_s, None, ev.split, len(ev.scenes)))
+    details = {vname: {"prepare_s": engine.prepare_s, **engine.details}}
+    run.add(records, {vname: meta}, details={DETAILS: details})
+
+
+def runtime_accuracy_suite(
+    ctx: RunContext, names: Sequence[str], runtimes: Sequence[str] | None = None
+) -> None:
+    """Score `MODEL@RUNTIME` for each torch model of `names` and each non-exact runtime of
+    `runtimes` (None: all) not yet in the run."""
+    chosen = scored_runtimes(runtimes)
+    if not chosen:
+        return
+    with tempfile.TemporaryDirectory(prefix="mpbench-runtime-accuracy-") as workdir:
+        for name in names:
+            todo = [r for r in chosen if not ctx.run.done(variant_name(name, r))]
+            for r in chosen:
+                if r not in todo:
+                    say(f"{variant_name(name, r)}: already in {ctx.run.path}, skipped")
+            if not todo:
+                continue
+            try:
+                model = ctx.create(name)
+            except Exception:  # the accuracy suite recorded why
+                continue
+            if not isinstance(model, TorchPredictor):
+                continue
+            for runtime in todo:
+                _score_variant(ctx, name, model, runtime, Path(workdir))
