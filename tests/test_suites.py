@@ -57,11 +57,25 @@ def test_outputs_and_resume(run, capsys):
 
     write_outputs(run)
     folder = run.path.parent
-    for name in ("accuracy.md", "efficiency.md", "efficiency.tex", "latency.md", "latency.tex",
-                 "latency.png", "pareto.png", "paper-check.md"):  # fmt: skip
+    written = (
+        "accuracy.md",
+        "efficiency.md",
+        "efficiency.tex",
+        "efficiency-runtimes.csv",
+        "latency.md",
+        "latency.tex",
+        "latency.png",
+        "pareto.png",
+        "paper-check.md",
+    )
+    for name in written:
         assert (folder / name).stat().st_size > 0, name
     eff = (folder / "efficiency.md").read_text()
     assert "| lstm_mhsa" in eff and "*reported*" in eff and "Command: `" in eff
+    rows = [[c.strip() for c in line.split("|")[1:-1]] for line in eff.splitlines()]
+    int8 = [r for r in rows if r[:2] == ["lstm_mhsa", "torch-int8"]]
+    assert "Runtimes:" in eff and len(int8) == 1
+    assert int8[0][2] == "no" and int8[0][-2] == "FDE@1" and int8[0][-1][0] in "+-"
     before = len(json.loads(run.path.read_text())["records"])
     again = run_suites(
         MODELS, data=DATA, out=folder, cost=COST, quick=True,

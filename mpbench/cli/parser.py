@@ -279,7 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--kind",
         default="accuracy",
         choices=TABLE_KINDS,
-        help="accuracy (default), efficiency, latency or latency-terms",
+        help="accuracy (default), efficiency, runtimes, latency or latency-terms",
     )
     table.add_argument("--format", default="md", help="md, tex or csv")
     table.add_argument(

@@ -96,11 +96,16 @@ class _Model:
         return calls, memory
 
     def prepare_records(self) -> list:
+        """Per runtime, its preparation seconds and, for a compiler, the seconds of the
+        compiles that new input shapes cost after it (`recompile_s`)."""
         common = dict(k=None, split="", n=1, kind=KIND)
-        return [
-            Record(self.name, "prepare_s", e.prepare_s, runtime=r, **common)
-            for r, e in self.engines.items()
-        ]
+        out = []
+        for runtime, engine in self.engines.items():
+            out.append(Record(self.name, "prepare_s", engine.prepare_s, runtime=runtime, **common))
+            if "recompile_s" in engine.details:
+                seconds = engine.details["recompile_s"]
+                out.append(Record(self.name, "recompile_s", seconds, runtime=runtime, **common))
+        return out
 
     def parity_records(self) -> list:
         """Per runtime checked against eager, its largest differences at each agent count."""

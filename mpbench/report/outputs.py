@@ -1,6 +1,7 @@
 """Everything `mpbench run` writes beside `run.json`, each with the command and environment:
 
-accuracy.md / .tex (Table 1-like), efficiency.md / .tex / .csv (Table 2-like), latency.md / .tex
+accuracy.md / .tex (Table 1-like), efficiency.md / .tex / .csv (Table 2-like; .md and .tex with
+the runtime block after it, whose CSV is efficiency-runtimes.csv), latency.md / .tex
 (p50 per model and N, then the fitted terms), latency.png, pareto.png and paper-check.md. Files
 of a suite the run has no records of are not written.
 """
@@ -43,6 +44,7 @@ def write_outputs(run: RunFile) -> str:
     from mpbench.report.cost_tables import efficiency_table, latency_table, latency_terms_table
     from mpbench.report.paper_check import paper_check
     from mpbench.report.plots import latency_plot, pareto_plot
+    from mpbench.report.runtime_table import runtimes_table
 
     folder = run.path.parent
     footer = _footer(run)
@@ -52,10 +54,14 @@ def write_outputs(run: RunFile) -> str:
         shown.append(write_accuracy_tables(run))
     if _has(run, "complexity") or _has(run, "latency"):
         eff = efficiency_table(run)
-        md = render_table(eff, "md")
+        blocks = (eff, runtimes_table(run)) if _has(run, "latency") else (eff,)
+        md = "\n".join(render_table(t, "md") for t in blocks)
         atomic_write_text(folder / "efficiency.md", md.rstrip() + "\n\n" + footer)
-        atomic_write_text(folder / "efficiency.tex", tex_head + render_table(eff, "tex"))
+        tex = "\n".join(render_table(t, "tex") for t in blocks)
+        atomic_write_text(folder / "efficiency.tex", tex_head + tex)
         atomic_write_text(folder / "efficiency.csv", render_table(eff, "csv"))
+        if len(blocks) > 1:
+            atomic_write_text(folder / "efficiency-runtimes.csv", render_table(blocks[1], "csv"))
         shown.append(md)
         atomic_write_text(folder / "paper-check.md", paper_check(run) + "\n" + footer)
         pareto_plot(run, folder / "pareto.png")

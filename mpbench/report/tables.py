@@ -1,5 +1,6 @@
 """`mpbench table RUN.json` and `mpbench list`: a table of a run file by kind and format, and
-the registered models. The tables themselves are built in `accuracy` and `cost_tables`."""
+the registered models. The tables themselves are built in `accuracy`, `cost_tables` and
+`runtime_table`."""
 
 from __future__ import annotations
 
@@ -10,8 +11,9 @@ from mpbench.records import RunFile
 from mpbench.report import cost_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
+from mpbench.report.runtime_table import runtimes_table
 
-TABLE_KINDS = ("accuracy", "efficiency", "latency", "latency-terms")
+TABLE_KINDS = ("accuracy", "efficiency", "runtimes", "latency", "latency-terms")
 
 
 def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool = False) -> str:
@@ -25,6 +27,7 @@ def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool =
         return accuracy_table(run, fmt, reported)
     build = {
         "efficiency": lambda: cost_tables.efficiency_table(run, reported),
+        "runtimes": lambda: runtimes_table(run),
         "latency": lambda: cost_tables.latency_table(run),
         "latency-terms": lambda: cost_tables.latency_terms_table(run),
     }

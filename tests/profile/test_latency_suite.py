@@ -106,10 +106,16 @@ def test_rows_per_runtime(run):
 
 
 def test_a_runtime_that_does_not_apply_costs_its_rows_only(run):
-    (error,) = [e for e in run.errors if e.model == "no_linear"]
-    assert error.message.startswith("torch-int8 not timed:") and "Linear" in error.message
-    assert "unavailable" in run.details["latency"]["no_linear"]["runtimes"]["torch-int8"]
-    assert {r for r, _ in _timed(run, "no_linear")} == {*RUNTIMES[:3], "predict"}
+    errors = {e.message.split()[0]: e.message for e in run.errors if e.model == "no_linear"}
+    assert set(errors) == {"onnxruntime-int8", "torch-int8"}
+    assert (
+        errors["torch-int8"].startswith("torch-int8 not timed:")
+        and "Linear" in errors["torch-int8"]
+    )
+    assert "quantises" in errors["onnxruntime-int8"]
+    found = run.details["latency"]["no_linear"]["runtimes"]
+    assert all("unavailable" in found[r] for r in errors)
+    assert {r for r, _ in _timed(run, "no_linear")} == {"torch-eager", "onnxruntime", "predict"}
 
 
 def test_records_cover_the_sweep_and_the_fits(run):

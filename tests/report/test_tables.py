@@ -26,7 +26,7 @@ def test_render_by_kind_and_format(tmp_path):
     run = _run(tmp_path)
     assert render(tmp_path / "run.json") == accuracy_table(run, "md")
     assert render(tmp_path, "latency", "tex") == render_table(latency_table(run), "tex")
-    assert set(TABLE_KINDS) == {"accuracy", "efficiency", "latency", "latency-terms"}
+    assert set(TABLE_KINDS) == {"accuracy", "efficiency", "runtimes", "latency", "latency-terms"}
     with pytest.raises(MpbenchError, match="--format 'html'"):
         render(tmp_path, fmt="html")
     with pytest.raises(MpbenchError, match="--kind 'cost'"):

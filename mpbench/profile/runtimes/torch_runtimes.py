@@ -5,8 +5,9 @@ torch.compile compiles on the first call, and again where a new input shape brea
 (sizes 0 and 1 are specialised, so one agent or one scene is a second graph). Preparing compiles
 at `EXPORT_AGENTS` agents (`prepare_s`); `bind` makes the first call of every new input shape
 itself, untimed by the suites, and records its seconds in `details["first_call_s"]` (the compile
-time a new agent count costs). The kernels read the thread count at run time
-(`cpp.dynamic_threads`), so one compiled module serves every `thread_limit`.
+time a new agent count costs), their sum after preparing in `details["recompile_s"]`. The
+kernels read the thread count at run time (`cpp.dynamic_threads`), so one compiled module serves
+every `thread_limit`.
 """
 
 from __future__ import annotations
@@ -59,6 +60,8 @@ class CompiledEngine(TorchEngine):
             start = time.perf_counter()
             call()
             first[key] = time.perf_counter() - start
+            if "compile_shape" in self.details:
+                self.details["recompile_s"] = self.details.get("recompile_s", 0.0) + first[key]
         return call
 
 
@@ -75,10 +78,11 @@ def torch_compile(model, workdir, device, threads) -> CompiledEngine:
     compiled = torch.compile(module, dynamic=True, options=COMPILE_OPTIONS)
     engine = CompiledEngine(COMPILE, True, compiled, device)
     engine.details["options"] = dict(COMPILE_OPTIONS)
+    inputs = model.example_inputs(EXPORT_AGENTS)
     start = time.perf_counter()
-    engine.bind(model.example_inputs(EXPORT_AGENTS), threads[0])
+    engine.bind(inputs, threads[0])
     engine.prepare_s = time.perf_counter() - start
-    engine.details["compile_agents"] = EXPORT_AGENTS
+    engine.details.update(compile_agents=EXPORT_AGENTS, compile_shape=_shape_key(inputs))
     result = parity(model, engine, PARITY_AGENTS)
     engine.details["parity"] = parity_details(result)
     require_parity(COMPILE, result, PARITY_TOLERANCE)

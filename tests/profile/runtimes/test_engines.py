@@ -69,6 +69,8 @@ def test_engine_reports_its_preparation(engine):
     if engine.runtime == "torch-compile":
         first = details["first_call_s"]
         assert len(first) >= len(PARITY_AGENTS) and engine.prepare_s > 0
+        after = sum(v for k, v in first.items() if k != details["compile_shape"])
+        assert details["recompile_s"] == pytest.approx(after)
     if engine.runtime == "onnxruntime-int8":
         assert details["quantisation"]["weight_type"] == "QInt8"
         assert details["export"]["n_agents_export"] > 0

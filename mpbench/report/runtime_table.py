@@ -1,0 +1,102 @@
+"""The efficiency table's runtime block: per model and runtime, what it costs as deployed.
+
+Per (model, runtime) timed by the latency suite, one scene of N = the run's table agent count,
+1 thread: p50 (ms), the speed-up over torch eager (eager p50 / p50), the seconds spent preparing
+(export, compile, quantise; for torch-compile also the compiles that later input shapes cost),
+whether the runtime is exact, and for a non-exact one the accuracy it costs: `MODEL@RUNTIME`
+minus `MODEL` (the accuracy suite's rows), minFDE at K = 6 for models of six modes or more, FDE
+at K = 1 otherwise, metres (positive: worse).
+"""
+
+from __future__ import annotations
+
+from mpbench.records import RunFile
+from mpbench.report import sessions
+from mpbench.report.layout import Table
+from mpbench.report.lookup import MISSING, fmt, models_of, pick, runtime_settings, table_agents
+
+EAGER, PREDICT = "torch-eager", "predict"
+SIX = 6  #: modes from which the accuracy change is minFDE@6, not FDE@1
+#: Formats of p50, speed-up, prepare, recompiles and accuracy change.
+SPECS = (".3f", ".2f", ".1f", ".1f", "+.3f")
+
+
+def accuracy_metric(run: RunFile, model: str) -> tuple[str, int]:
+    """(metric, K) the accuracy change of `model`'s runtimes is given in."""
+    modes = int(run.models.get(model, {}).get("modes") or 1)
+    return ("minFDE", SIX) if modes >= SIX else ("FDE", 1)
+
+
+def _exact(run: RunFile, model: str, runtime: str) -> bool | None:
+    """Whether `runtime` is exact, as the latency suite recorded it (else the registry)."""
+    found = run.details.get("latency", {}).get(model, {})
+    entry = (found.get("runtimes") or {}).get(runtime) if isinstance(found, dict) else None
+    if isinstance(entry, dict) and "exact" in entry:
+        return bool(entry["exact"])
+    from mpbench.errors import MpbenchError
+    from mpbench.profile.runtimes import get_runtime
+
+    try:
+        return get_runtime(runtime).exact
+    except MpbenchError:
+        return None
+
+
+def runtimes_table(run: RunFile) -> Table:
+    """One row per model and runtime timed (module docstring)."""
+    from mpbench.runtime_accuracy import variant_name
+
+    n = table_agents(run)
+    recs = run.records
+    lat = dict(threads=1, n_agents=n, batch=1)
+    runtimes = [r for r, t in runtime_settings(run) if t == 1 and r != PREDICT]
+    headers = [
+        "Model",
+        "Runtime",
+        "Exact",
+        f"p50 (ms), N={n}",
+        "Speed-up over eager",
+        "Prepare (s)",
+        "Recompiles (s)",
+        "Accuracy metric",
+        "Accuracy change (m)",
+    ]
+    rows, raw, origin = [], [], []
+    for m in models_of(run, "latency"):
+        eager = pick(recs, m, "latency_p50_ms", runtime=EAGER, **lat)
+        metric, k = accuracy_metric(run, m)
+        base = pick(recs, m, metric, kind="accuracy", k=k)
+        for rt in runtimes:
+            p50 = pick(recs, m, "latency_p50_ms", runtime=rt, **lat)
+            if p50 is None:
+                continue
+            exact = _exact(run, m, rt)
+            variant = pick(recs, variant_name(m, rt), metric, kind="accuracy", k=k)
+            change = None if exact or variant is None or base is None else variant - base
+            speedup = None if eager is None or p50 <= 0 else eager / p50
+            values = [
+                p50,
+                speedup,
+                pick(recs, m, "prepare_s", runtime=rt),
+                pick(recs, m, "recompile_s", runtime=rt),
+                change,
+            ]
+            label = {True: "yes", False: "no", None: MISSING}[exact]
+            shown = f"{metric}@{k}" if exact is False else MISSING
+            cells = [fmt(v, s) for v, s in zip(values, SPECS, strict=True)]
+            full = ["" if v is None else repr(v) for v in values]
+            rows.append([m, rt, label, *cells[:4], shown, cells[4]])
+            raw.append([m, rt, label, *full[:4], shown, full[4]])
+            origin.append(sessions.row_sessions(recs, m, ("latency",), runtime=rt))
+    caption = (
+        f"Runtimes: the module of each model on each runtime, one scene of {n} agents, 1 "
+        "thread. Speed-up = torch eager p50 / p50. Prepare: export, compile or quantise "
+        "seconds, apart from latency; Recompiles: torch.compile's compiles of later input "
+        "shapes (other agent counts, batches). Exact runtimes match torch eager within the "
+        "parity tolerance; for the others, the accuracy change is MODEL@RUNTIME minus MODEL on "
+        "the accuracy split (minFDE@6 for six-mode models, FDE@1 otherwise; metres, positive = "
+        "worse)."
+    )
+    align = ["left"] * 3 + ["right"] * 4 + ["left", "right"]
+    table = Table(caption, headers, rows, align=align, raw=raw)
+    return sessions.attach(table, run, origin)
