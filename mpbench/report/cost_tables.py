@@ -147,9 +147,9 @@ def latency_table(run: RunFile) -> Table:
             origin.append(sessions.row_sessions(recs, m, ("latency",), **f))
     caption = (
         "Latency of one scene of N agents (p50, ms; p90 / p99 / IQR / peak memory in run.json), "
-        "torch eager under inference_mode and ONNX Runtime on the model's module, 'predict' the "
-        "whole contract call on a synthetic scene (features and goal points included). "
-        + _models_text(run)
+        "the model's module on each runtime (torch eager under inference_mode, torch.compile, "
+        "ONNX Runtime fp32 and int8, torch int8), 'predict' the whole contract call on a "
+        "synthetic scene (features and goal points included). " + _models_text(run)
     )
     headers = ["Model", "Runtime", "Threads", *(f"N={n}" for n in ns)]
     notes = _parity_notes(run) + run_errors(run, ("latency",), "not measured")

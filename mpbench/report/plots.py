@@ -56,7 +56,9 @@ def _save(fig, path: Path) -> Path:
 
 
 def latency_plot(run: RunFile, path: Path) -> Path | None:
-    """Latency against N per model (panels) and runtime (lines); None if nothing was timed."""
+    """Latency against N per model (panels) and runtime (lines: a colour per runtime, solid at
+    1 thread, dashed at more); None if nothing was timed."""
+    import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter
 
     recs = [r for r in run.records if r.kind == "latency" and r.batch in (1, None)]
@@ -68,8 +70,11 @@ def latency_plot(run: RunFile, path: Path) -> Path | None:
     fig, axes = _figure(math.ceil(len(models) / cols), cols)
     for ax in axes.flat[len(models) :]:
         ax.set_visible(False)
+    settings = runtime_settings(run)
+    runtimes = list(dict.fromkeys(r for r, _ in settings))
+    colours = plt.get_cmap("tab10")
     for ax, m in zip(axes.flat, models, strict=False):
-        for runtime, threads in runtime_settings(run):
+        for runtime, threads in settings:
             f = dict(runtime=runtime, threads=threads)
             ns = sorted(
                 {r.n_agents for r in timed if (r.model, r.runtime, r.threads) == (m, *f.values())}
@@ -83,7 +88,11 @@ def latency_plot(run: RunFile, path: Path) -> Path | None:
             if not pts:
                 continue
             x, p50, p90 = zip(*((n, a, a if b is None else b) for n, a, b in pts), strict=True)
-            (line,) = ax.plot(x, p50, marker=".", label=f"{runtime}, {threads} thr")
+            (line,) = ax.plot(
+                x, p50, marker=".", label=f"{runtime}, {threads} thr",
+                color=colours(runtimes.index(runtime) % colours.N),
+                linestyle="-" if threads == 1 else "--",
+            )  # fmt: skip
             ax.fill_between(x, p50, p90, color=line.get_color(), alpha=0.2, linewidth=0)
         ns = sorted({r.n_agents for r in timed if r.model == m})
         floor = [(n, pick(recs, m, "floor_ms", n_agents=n, threads=1)) for n in ns]
