@@ -14,7 +14,9 @@ from mpbench.suites import SUITES, run_suites
 
 DATA = "synthetic:scenes=60,seed=5"
 MODELS = ["constant_velocity", "lstm_mhsa"]
-COST = CostSettings(agent_counts=(1, 4, 16, 64), table_agents=10, quick=True)
+#: torch-compile is left out (tens of seconds to compile; tests/profile/runtimes compiles one model)
+RUNTIMES = ("torch-eager", "onnxruntime", "torch-int8")
+COST = CostSettings(agent_counts=(1, 4, 16, 64), table_agents=10, quick=True, runtimes=RUNTIMES)
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +28,8 @@ def run(tmp_path_factory):
 
 def test_records_of_every_suite(run):
     kinds = {(r.model, r.kind) for r in run.records}
-    assert kinds == {(m, k) for m in MODELS for k in (*SUITES, "breakdown")}
+    every = {(m, k) for m in MODELS for k in (*SUITES, "breakdown")}
+    assert kinds == every | {("lstm_mhsa@torch-int8", k) for k in ("accuracy", "breakdown")}
     assert not run.errors
     macs = {
         r.n_agents: r.value for r in run.records if r.metric == "macs" and r.counter == "fvcore"
@@ -37,10 +40,14 @@ def test_records_of_every_suite(run):
         for r in run.records
         if r.model == "lstm_mhsa" and r.metric == "latency_p50_ms"
     }
-    assert ("torch-eager", 1) in timed and ("onnxruntime", 1) in timed and ("predict", 1) in timed
+    assert {(r, 1) for r in (*RUNTIMES, "predict")} <= timed
     cv = {r.runtime for r in run.records if r.model == "constant_velocity" and r.kind == "latency"}
     assert cv == {"predict"}
-    parity = [r.value for r in run.records if r.metric == "onnx_parity_max_abs_m"]
+    parity = [
+        r.value
+        for r in run.records
+        if r.metric == "parity_max_abs_m" and r.runtime == "onnxruntime"
+    ]
     assert len(parity) >= 3 and max(parity) < 1e-4
     assert run.details["latency"]["machine"]["gemm"]
 
@@ -50,12 +57,28 @@ def test_outputs_and_resume(run, capsys):
 
     write_outputs(run)
     folder = run.path.parent
-    for name in ("accuracy.md", "efficiency.md", "efficiency.tex", "latency.md", "latency.tex",
-                 "latency.png", "pareto.png", "paper-check.md", "latency_data.md",
-                 "latency_data.tex", "latency_data.png"):  # fmt: skip
+    written = (
+        "accuracy.md",
+        "efficiency.md",
+        "efficiency.tex",
+        "efficiency-runtimes.csv",
+        "latency.md",
+        "latency.tex",
+        "latency.png",
+        "pareto.png",
+        "paper-check.md",
+        "latency_data.md",
+        "latency_data.tex",
+        "latency_data.png",
+    )
+    for name in written:
         assert (folder / name).stat().st_size > 0, name
     eff = (folder / "efficiency.md").read_text()
     assert "| lstm_mhsa" in eff and "*reported*" in eff and "Command: `" in eff
+    rows = [[c.strip() for c in line.split("|")[1:-1]] for line in eff.splitlines()]
+    int8 = [r for r in rows if r[:2] == ["lstm_mhsa", "torch-int8"]]
+    assert "Runtimes:" in eff and len(int8) == 1
+    assert int8[0][2] == "no" and int8[0][-2] == "FDE@1" and int8[0][-1][0] in "+-"
     before = len(json.loads(run.path.read_text())["records"])
     again = run_suites(
         MODELS, data=DATA, out=folder, cost=COST, quick=True,

@@ -99,7 +99,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         load_options=_load_options(args),
         quick=args.quick,
         train=args.train,
-        cost=CostSettings.of(args.quick, device=str(device)),
+        cost=CostSettings.of(args.quick, device=str(device), runtimes=args.runtime),
+        runtimes=args.runtime,
     )
     print(write_outputs(run), end="")
     return 1 if run.errors else 0

@@ -170,14 +170,16 @@ def build_parser() -> argparse.ArgumentParser:
         "were selected on val) and scores them on --split (default test) at K=1 and K=6, "
         "on the task (--task; default the source's own). complexity: parameters and "
         "MACs/FLOPs of one scene of N agents from fvcore, torch's FlopCounterMode, thop "
-        "and an analytic count, with coverage. latency: CPU time per scene against N for "
-        "torch eager, ONNX Runtime and predict, with fits and the machine's compute "
-        "floor. latency-data: predict and the module timed scene by scene over a seeded "
-        "sample of the evaluated split, with percentiles over the scenes. Writes "
+        "and an analytic count, with coverage. latency: time per scene against N of each "
+        "model's module on every runtime (--runtime; torch eager and compiled, ONNX "
+        "Runtime fp32 and int8, torch int8) and of predict, with fits and the machine's "
+        "compute floor; the int8 runtimes' predictions are scored as MODEL@RUNTIME "
+        "accuracy rows. latency-data: predict and the module timed scene by scene over a "
+        "seeded sample of the evaluated split, with percentiles over the scenes. Writes "
         "DIR/run.json after each model (a re-run into DIR skips what is there), then "
-        "accuracy, efficiency and latency tables (.md, .tex), latency.png, pareto.png, "
-        "paper-check.md, latency_data.md / .png, and prints the Markdown tables. Exit "
-        "status 1 if a model failed (see run.json errors).",
+        "accuracy, breakdown, efficiency and latency tables (.md, .tex), latency.png, "
+        "pareto.png, paper-check.md, latency_data.md / .png, map_size.md / .png, and prints "
+        "the Markdown tables. Exit status 1 if a model failed (see run.json errors).",
     )
     which = run.add_mutually_exclusive_group(required=True)
     which.add_argument("--all", action="store_true", help="every registered model")
@@ -217,6 +219,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_device_option(
         run, "the latency suite times torch models (and ONNX Runtime, with its CUDA provider)"
+    )
+    run.add_argument(
+        "--runtime",
+        action="append",
+        metavar="NAME",
+        help="a runtime to time the models' modules on, and to score as MODEL@RUNTIME if not "
+        "exact (repeatable; default: all of torch-eager, torch-compile, onnxruntime, "
+        "onnxruntime-int8, torch-int8)",
     )
     _add_eval_options(run)
     run.set_defaults(func=cmd_run)
@@ -290,7 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--kind",
         default="accuracy",
         choices=TABLE_KINDS,
-        help="accuracy (default), efficiency, latency, latency-terms, latency-data or map-size",
+        help="accuracy (default), breakdown, efficiency, runtimes, latency, latency-terms, "
+        "latency-data or map-size",
     )
     table.add_argument("--format", default="md", help="md, tex or csv")
     table.add_argument(

@@ -1,6 +1,6 @@
 """`mpbench table RUN.json` and `mpbench list`: a table of a run file by kind and format, and
-the registered models. The tables themselves are built in `accuracy`, `cost_tables` and
-`scene_tables`."""
+the registered models. The tables themselves are built in `accuracy`, `breakdown`, `cost_tables`,
+`scene_tables` and `runtime_table`."""
 
 from __future__ import annotations
 
@@ -11,11 +11,13 @@ from mpbench.records import RunFile
 from mpbench.report import cost_tables, scene_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
+from mpbench.report.runtime_table import runtimes_table
 
 TABLE_KINDS = (
     "accuracy",
     "breakdown",
     "efficiency",
+    "runtimes",
     "latency",
     "latency-terms",
     "latency-data",
@@ -38,6 +40,7 @@ def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool =
         return "\n".join(render_table(t, fmt) for t in breakdown_tables(run))
     build = {
         "efficiency": lambda: cost_tables.efficiency_table(run, reported),
+        "runtimes": lambda: runtimes_table(run),
         "latency": lambda: cost_tables.latency_table(run),
         "latency-terms": lambda: cost_tables.latency_terms_table(run),
         "latency-data": lambda: scene_tables.latency_data_table(run),

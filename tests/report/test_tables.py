@@ -30,6 +30,7 @@ def test_render_by_kind_and_format(tmp_path):
         "accuracy",
         "breakdown",
         "efficiency",
+        "runtimes",
         "latency",
         "latency-terms",
         "latency-data",
