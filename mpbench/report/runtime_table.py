@@ -13,7 +13,17 @@ from __future__ import annotations
 from mpbench.records import RunFile
 from mpbench.report import sessions
 from mpbench.report.layout import Table
-from mpbench.report.lookup import MISSING, fmt, models_of, pick, runtime_settings, table_agents
+from mpbench.report.lookup import (
+    MISSING,
+    UNSTABLE_MARK,
+    fmt,
+    latency_cell,
+    models_of,
+    pick,
+    runtime_settings,
+    table_agents,
+    unstable_notes,
+)
 
 EAGER, PREDICT = "torch-eager", "predict"
 SIX = 6  #: modes from which the accuracy change is minFDE@6, not FDE@1
@@ -84,6 +94,12 @@ def runtimes_table(run: RunFile) -> Table:
             label = {True: "yes", False: "no", None: MISSING}[exact]
             shown = f"{metric}@{k}" if exact is False else MISSING
             cells = [fmt(v, s) for v, s in zip(values, SPECS, strict=True)]
+            cells[0] = latency_cell(recs, m, SPECS[0], runtime=rt, **lat)
+            speed_unstable = any(
+                pick(recs, m, "latency_unstable", runtime=r, **lat) for r in (rt, EAGER)
+            )
+            if speedup is not None and speed_unstable:
+                cells[1] += UNSTABLE_MARK
             full = ["" if v is None else repr(v) for v in values]
             rows.append([m, rt, label, *cells[:4], shown, cells[4]])
             raw.append([m, rt, label, *full[:4], shown, full[4]])
@@ -98,5 +114,6 @@ def runtimes_table(run: RunFile) -> Table:
         "worse)."
     )
     align = ["left"] * 3 + ["right"] * 4 + ["left", "right"]
-    table = Table(caption, headers, rows, align=align, raw=raw)
+    notes = unstable_notes(run, [c for r in rows for c in r])
+    table = Table(caption, headers, rows, align=align, raw=raw, notes=notes)
     return sessions.attach(table, run, origin)

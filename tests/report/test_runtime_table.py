@@ -78,3 +78,15 @@ def test_latency_table_and_plot_show_every_runtime(tmp_path):
     t = latency_table(run)
     assert [r[1] for r in t.rows if r[0] == "six"] == list(P50)  # the registry's order
     assert latency_plot(run, tmp_path / "latency.png").stat().st_size > 0
+
+
+def test_unstable_cells_are_marked_with_their_speed_up(tmp_path):
+    run = make_run(tmp_path)
+    f = dict(runtime="onnxruntime", threads=1, batch=1, n_agents=10)
+    run.records.append(_rec("six", "latency_unstable", 1.0, **f))
+    t = runtimes_table(run)
+    rows = _rows(t)
+    assert rows[("six", "onnxruntime")]["p50 (ms), N=10"].endswith("~")
+    assert rows[("six", "onnxruntime")]["Speed-up over eager"].endswith("~")
+    assert not rows[("six", "torch-compile")]["p50 (ms), N=10"].endswith("~")
+    assert any(n.startswith("~: unstable") for n in t.notes)
