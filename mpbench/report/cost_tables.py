@@ -26,6 +26,7 @@ from mpbench.report.lookup import (
     pick,
     run_errors,
     runtime_settings,
+    sweep_outliers,
     table_agents,
     unstable_notes,
 )
@@ -62,6 +63,7 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
     """The Table 2-like efficiency table; the paper's rows in their own block if `reported`."""
     n = table_agents(run)
     recs = run.records
+    outliers = sweep_outliers(recs)
     headers = [
         "Model",
         "Input",
@@ -93,7 +95,9 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
         ]
         specs = (".4f", ".2f", ".3f", ".4f", ".5f", ".3f", ".3f", ".3f")
         cells = [fmt(v, s) for v, s in zip(values, specs, strict=True)]
-        cells[5:8] = [latency_cell(recs, m, ".3f", runtime=r, **lat) for r in LATENCY_COLUMNS]
+        cells[5:8] = [
+            latency_cell(recs, m, ".3f", outliers, runtime=r, **lat) for r in LATENCY_COLUMNS
+        ]
         counted = [_raw_cell(recs, m, c, n) for c, _ in RAW]
         input_kind = run.models.get(m, {}).get("input_kind") or MISSING
         rows.append([m, input_kind, *cells, *(c for c, _ in counted)])
@@ -143,12 +147,13 @@ def latency_table(run: RunFile) -> Table:
     """p50 ms per model (rows) and agent count (columns), a row per runtime and threads."""
     cell_metrics = ("latency_p50_ms", "latency_unstable")
     recs = [r for r in run.records if r.kind == "latency" and r.metric in cell_metrics]
+    outliers = sweep_outliers(recs)
     ns = sorted({r.n_agents for r in recs if r.batch == 1 and r.metric == "latency_p50_ms"})
     rows, origin = [], []
     for runtime, threads in runtime_settings(run):
         for m in models_of(run, "latency"):
             f = dict(runtime=runtime, threads=threads)
-            cells = [latency_cell(recs, m, ".3g", n_agents=n, **f) for n in ns]
+            cells = [latency_cell(recs, m, ".3g", outliers, n_agents=n, **f) for n in ns]
             if all(c == MISSING for c in cells):
                 continue
             rows.append([m, runtime, str(threads), *cells])

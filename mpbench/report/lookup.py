@@ -62,12 +62,41 @@ def run_errors(
 UNSTABLE_MARK = "~"  #: after a latency cell the suite marked unstable (`latency_unstable` 1)
 
 
-def latency_cell(records: list[Record], model: str, spec: str, **fields) -> str:
+#: A cell of the agent sweep this many times slower than the same system on a larger scene is
+#: out of line: more agents are never less work, so the machine was slow while it ran.
+OUT_OF_LINE_RATIO = 1.5
+
+
+def sweep_outliers(records: list[Record], ratio: float = OUT_OF_LINE_RATIO) -> set[tuple]:
+    """The cells of the agent sweep whose p50 exceeds `ratio` x the least p50 of the same
+    system (model, runtime, threads, batch, device) at any larger agent count, as (model,
+    runtime, threads, batch, n_agents). A slowdown that lasts a whole cell slows all its
+    interleaved systems alike, so spread and drift within the cell do not show it."""
+    series: dict[tuple, dict[int, float]] = {}
+    for r in records:
+        if r.kind == "latency" and r.metric == "latency_p50_ms" and r.n_agents is not None:
+            key = (r.model, r.runtime, r.threads, r.batch, r.device)
+            series.setdefault(key, {})[r.n_agents] = r.value
+    out = set()
+    for (model, runtime, threads, batch, _), by_n in series.items():
+        ns = sorted(by_n)
+        for i, n in enumerate(ns[:-1]):
+            if by_n[n] > ratio * min(by_n[m] for m in ns[i + 1 :]):
+                out.add((model, runtime, threads, batch, n))
+    return out
+
+
+def latency_cell(
+    records: list[Record], model: str, spec: str, outliers: set | None = None, **fields
+) -> str:
     """A p50 cell: `latency_p50_ms` formatted by `spec`, with UNSTABLE_MARK where the same
-    fields' `latency_unstable` record is 1."""
+    fields' `latency_unstable` record is 1 or the cell is in `outliers` (`sweep_outliers`)."""
     text = fmt(pick(records, model, "latency_p50_ms", **fields), spec)
     unstable = pick(records, model, "latency_unstable", **fields)
-    return text + UNSTABLE_MARK if text != MISSING and unstable else text
+    key = (model, *(fields.get(f) for f in ("runtime", "threads", "batch", "n_agents")))
+    batchless = (*key[:3], 1, key[4])  # a sweep cell asked for without its batch of one
+    off = outliers is not None and (key in outliers or batchless in outliers)
+    return text + UNSTABLE_MARK if text != MISSING and (unstable or off) else text
 
 
 def unstable_notes(run: RunFile, cells) -> list[str]:
@@ -85,6 +114,8 @@ def unstable_notes(run: RunFile, cells) -> list[str]:
         f"{UNSTABLE_MARK}: unstable, not to be quoted: the spread (IQR / median) of its calls "
         f"stayed above {spread:g} or the drift between rounds (range of round medians / median) "
         f"above {drift:g} over {tries} measurement(s), or with more threads it took {ratio:g} "
-        "times its 1-thread p50 or more (threads waiting for cores held by another process); "
-        "run.json has latency_spread, latency_drift, latency_thread_ratio and the load average"
+        "times its 1-thread p50 or more (threads waiting for cores held by another process), or "
+        f"it took {OUT_OF_LINE_RATIO:g} times as long as the same system on a larger scene of "
+        "the agent sweep (the machine slowed during that cell); run.json has latency_spread, "
+        "latency_drift, latency_thread_ratio and the load average"
     ]

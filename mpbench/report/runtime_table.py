@@ -21,6 +21,7 @@ from mpbench.report.lookup import (
     models_of,
     pick,
     runtime_settings,
+    sweep_outliers,
     table_agents,
     unstable_notes,
 )
@@ -59,6 +60,7 @@ def runtimes_table(run: RunFile) -> Table:
     n = table_agents(run)
     recs = run.records
     lat = dict(threads=1, n_agents=n, batch=1)
+    outliers = sweep_outliers(recs)
     runtimes = [r for r, t in runtime_settings(run) if t == 1 and r != PREDICT]
     headers = [
         "Model",
@@ -94,9 +96,10 @@ def runtimes_table(run: RunFile) -> Table:
             label = {True: "yes", False: "no", None: MISSING}[exact]
             shown = f"{metric}@{k}" if exact is False else MISSING
             cells = [fmt(v, s) for v, s in zip(values, SPECS, strict=True)]
-            cells[0] = latency_cell(recs, m, SPECS[0], runtime=rt, **lat)
+            cells[0] = latency_cell(recs, m, SPECS[0], outliers, runtime=rt, **lat)
             speed_unstable = any(
-                pick(recs, m, "latency_unstable", runtime=r, **lat) for r in (rt, EAGER)
+                pick(recs, m, "latency_unstable", runtime=r, **lat) or (m, r, 1, 1, n) in outliers
+                for r in (rt, EAGER)
             )
             if speedup is not None and speed_unstable:
                 cells[1] += UNSTABLE_MARK

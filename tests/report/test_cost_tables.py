@@ -179,3 +179,18 @@ def test_plots_are_pngs(tmp_path):
     empty = RunFile(tmp_path / "e.json", run.header)
     assert latency_plot(empty, tmp_path / "x.png") is None
     assert pareto_plot(empty, tmp_path / "y.png") is None
+
+
+def test_a_cell_slower_than_a_larger_scene_is_marked_out_of_line(tmp_path):
+    from mpbench.report.lookup import sweep_outliers
+
+    f = dict(runtime="torch-eager", threads=1, batch=1)
+    p50 = {1: 3.0, 2: 6.3, 4: 6.0, 8: 3.2, 10: 6.1, 16: 3.5, 32: 4.0}
+    recs = [_cost("m", "latency_p50_ms", v, "latency", n_agents=n, **f) for n, v in p50.items()]
+    assert sweep_outliers(recs) == {("m", "torch-eager", 1, 1, n) for n in (2, 4, 10)}
+    run = make_run(tmp_path)
+    run.records = [*recs, *[r for r in run.records if r.kind != "latency"]]
+    t = latency_table(run)
+    row = next(r for r in t.rows if r[0] == "m")
+    assert row[3:] == ["3", "6.3~", "6~", "3.2", "6.1~", "3.5", "4"]
+    assert any("larger scene of the agent sweep" in n for n in t.notes)
