@@ -196,6 +196,17 @@ class RunContext:
             self._train = tr.scenes
         return self._train
 
+    def todo(self, names, kind: str) -> list[str]:
+        """Those of `names` without records of suite `kind` in the run, saying which are
+        skipped (a killed run resumes where it stopped)."""
+        out = []
+        for name in names:
+            if self.run.done(name, kind):
+                say(f"{name}: {kind} already in {self.run.path}, skipped")
+            else:
+                out.append(name)
+        return out
+
     def create(self, name: str):
         """Model `name` for the run's task, with the weights of `checkpoints/<name>.pt` if
         there is one (noted in the header), else the shipped ones; the same instance for every

@@ -158,10 +158,7 @@ def latency_data_suite(
 ) -> None:
     """Time each of `names` not yet timed over the run's evaluated scenes (module docstring)."""
     run = ctx.run
-    todo = [n for n in names if not run.done(n, KIND)]
-    for n in names:
-        if n not in todo:
-            say(f"{n}: latency-data already in {run.path}, skipped")
+    todo = ctx.todo(names, KIND)
     if not todo:
         return
     timing = QUICK_SCENE_TIMING if settings.quick else SCENE_TIMING

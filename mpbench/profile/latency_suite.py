@@ -279,10 +279,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
 
     run = ctx.run
     timing = QUICK if settings.quick else FULL
-    todo = [n for n in names if not run.done(n, KIND)]
-    for n in names:
-        if n not in todo:
-            say(f"{n}: latency already in {run.path}, skipped")
+    todo = ctx.todo(names, KIND)
     if not todo:
         return
     device = resolve_device(settings.device, "CostSettings.device")

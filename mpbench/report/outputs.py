@@ -94,17 +94,23 @@ def write_outputs(run: RunFile) -> str:
     return "\n".join(shown)
 
 
+def _write_table(run: RunFile, stem: str, table, plot) -> str:
+    """Write `stem`.md / .tex of `table` and `stem`.png by `plot(run, path)`; return the
+    Markdown."""
+    folder = run.path.parent
+    md = render_table(table, "md")
+    atomic_write_text(folder / f"{stem}.md", md.rstrip() + "\n\n" + _footer(run))
+    atomic_write_text(folder / f"{stem}.tex", _tex_head(run) + render_table(table, "tex"))
+    plot(run, folder / f"{stem}.png")
+    return md
+
+
 def write_latency_data(run: RunFile) -> str:
     """Write `latency_data.md` / `.tex` and `latency_data.png`; return the Markdown."""
     from mpbench.report.scene_plots import latency_data_plot
     from mpbench.report.scene_tables import latency_data_table
 
-    folder, table = run.path.parent, latency_data_table(run)
-    md = render_table(table, "md")
-    atomic_write_text(folder / "latency_data.md", md.rstrip() + "\n\n" + _footer(run))
-    atomic_write_text(folder / "latency_data.tex", _tex_head(run) + render_table(table, "tex"))
-    latency_data_plot(run, folder / "latency_data.png")
-    return md
+    return _write_table(run, "latency_data", latency_data_table(run), latency_data_plot)
 
 
 def write_map_size(run: RunFile) -> str:
@@ -112,9 +118,4 @@ def write_map_size(run: RunFile) -> str:
     from mpbench.report.scene_plots import map_size_plot
     from mpbench.report.scene_tables import map_size_table
 
-    folder, table = run.path.parent, map_size_table(run)
-    md = render_table(table, "md")
-    atomic_write_text(folder / "map_size.md", md.rstrip() + "\n\n" + _footer(run))
-    atomic_write_text(folder / "map_size.tex", _tex_head(run) + render_table(table, "tex"))
-    map_size_plot(run, folder / "map_size.png")
-    return md
+    return _write_table(run, "map_size", map_size_table(run), map_size_plot)
