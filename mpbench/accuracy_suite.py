@@ -168,36 +168,90 @@ def _notes(model, name: str, ev: EvalSet, maps) -> dict:
     return {"accuracy": {name: {"notes": [f"{name}: {n}" for n in notes_of(ev.scenes, maps)]}}}
 
 
+def _score(ctx: RunContext, name: str, model, meta: dict, batch: int) -> list[Record] | None:
+    """Fit `model` if it learns, predict and score the evaluated split: its records, or None
+    after recording why it failed."""
+    ev = ctx.ev
+    try:
+        fit = ctx.fit(model, name)
+    except MpbenchError as e:
+        ctx.fail(RunError(name, None, str(e)))
+        return None
+    records = [fit] if fit is not None else []
+    pred, err, predict_s = predict_all(
+        model, name, ev.scenes, ctx.maps, batch, meta["modes"], horizon=ctx.task.horizon
+    )
+    if err is not None:
+        ctx.fail(err)
+        return None
+    try:
+        records += score_records(name, pred, ev, ctx.settings, ctx.scene_maps)
+    except ValueError as e:
+        ctx.fail(RunError(name, None, f"cannot be scored: {e}"))
+        return None
+    return [*records, Record(name, "predict_s", predict_s, None, ev.split, len(ev.scenes))]
+
+
+def mean_over_seeds(runs: list[list[Record]]) -> list[Record]:
+    """Records of several checkpoints of one model (the same metrics each) -> one record per
+    metric: the mean value, the sample std (ddof 1) and the number of checkpoints."""
+    from dataclasses import replace
+
+    by_key: dict[tuple, list[Record]] = {}
+    for records in runs:
+        for r in records:
+            by_key.setdefault((r.metric, r.k, r.kind, r.group, r.runtime), []).append(r)
+    out = []
+    for recs in by_key.values():
+        values = np.array([r.value for r in recs], np.float64)
+        std = float(values.std(ddof=1)) if len(values) > 1 else 0.0
+        out.append(replace(recs[0], value=float(values.mean()), std=std, n_seeds=len(values)))
+    return out
+
+
+def _seeds(ctx: RunContext, name: str, checkpoints: list, batch: int):
+    """Every checkpoint of `name` scored: (the mean records, the model meta, per-checkpoint
+    details), or None if one failed."""
+    runs, per_seed = [], []
+    for ckpt in checkpoints:
+        model = ctx.create(name, ckpt)
+        meta = model_meta(name, model)
+        records = _score(ctx, name, model, meta, batch)
+        if records is None:
+            return None
+        runs.append(records)
+        values = {f"{r.metric}@{r.k}": r.value for r in records if r.kind == "accuracy"}
+        per_seed.append({"checkpoint": str(ckpt), "metrics": values})
+    meta["checkpoints"] = [str(c) for c in checkpoints]
+    return mean_over_seeds(runs), meta, {"seeds": per_seed}
+
+
 def accuracy_suite(ctx: RunContext, names: Sequence[str], batch: int = BATCH) -> None:
-    """Score each of `names` not yet in the run: the "accuracy" records."""
+    """Score each of `names` not yet in the run: the "accuracy" records. A model with several
+    checkpoints (`RunContext.replicates`) is scored with each, and its records are their mean
+    with the std (`std`, `n_seeds`)."""
     run, ev = ctx.run, ctx.ev
     for name in names:
         if run.done(name):
             say(f"{name}: already in {run.path}, skipped")
             continue
         try:
+            checkpoints = ctx.replicates(name)
             model = ctx.create(name)
         except Exception as e:
             ctx.fail(RunError(name, None, f"cannot create it: {type(e).__name__}: {e}"))
             continue
+        if checkpoints:
+            done = _seeds(ctx, name, checkpoints, batch)
+            if done is None:
+                continue
+            records, meta, details = done
+            run.note_threads()
+            run.add(records, {name: meta}, details={"accuracy": {name: details}})
+            continue
         meta = model_meta(name, model)
-        try:
-            fit = ctx.fit(model, name)
-        except MpbenchError as e:
-            ctx.fail(RunError(name, None, str(e)))
+        records = _score(ctx, name, model, meta, batch)
+        if records is None:
             continue
-        records = [fit] if fit is not None else []
-        pred, err, predict_s = predict_all(
-            model, name, ev.scenes, ctx.maps, batch, meta["modes"], horizon=ctx.task.horizon
-        )
-        if err is not None:
-            ctx.fail(err)
-            continue
-        try:
-            records += score_records(name, pred, ev, ctx.settings, ctx.scene_maps)
-        except ValueError as e:
-            ctx.fail(RunError(name, None, f"cannot be scored: {e}"))
-            continue
-        records.append(Record(name, "predict_s", predict_s, None, ev.split, len(ev.scenes)))
         run.note_threads()
         run.add(records, {name: meta}, details=_notes(model, name, ev, ctx.maps))

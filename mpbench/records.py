@@ -63,8 +63,10 @@ COST_FIELDS = ("n_agents", "n_polylines", "counter", "runtime", "threads", "batc
 SCENE_FIELDS = ("source", "scene_id")
 #: The field of accuracy broken down by a group of scenes ("breakdown" records).
 GROUP_FIELDS = ("group",)
+#: Fields of a value that is the mean over several checkpoints (seeds) of one model.
+SEED_FIELDS = ("std", "n_seeds")
 #: Optional record fields, written only where set: the cost fields, and `session`.
-OPTIONAL_FIELDS = (*COST_FIELDS, *SCENE_FIELDS, *GROUP_FIELDS, "session")
+OPTIONAL_FIELDS = (*COST_FIELDS, *SCENE_FIELDS, *GROUP_FIELDS, *SEED_FIELDS, "session")
 #: Header fields that say what a run measured: a DIR never mixes runs that differ in one of them.
 IDENTITY = ("task", "data", "split", "content_hash", "map", "settings", "train_data")
 #: Split kinds: a source's own folders, mpbench's hash split, or generated per split (synthetic).
@@ -203,6 +205,8 @@ class Record:
     source: str | None = None  #: the data source of the scene (latency-data: one real scene)
     scene_id: str | None = None  #: the scene a latency-data record times
     group: str | None = None  #: the scenes a breakdown record is over ("class=left")
+    std: float | None = None  #: over `n_seeds` checkpoints: `value` is their mean, this the std
+    n_seeds: int | None = None  #: checkpoints (seeds) the value is the mean of (None: one)
     #: index into the run file's `sessions` of the invocation that wrote it (set by `add`)
     session: int | None = None
 

@@ -207,15 +207,32 @@ class RunContext:
                 out.append(name)
         return out
 
-    def create(self, name: str):
-        """Model `name` for the run's task, with the weights of `checkpoints/<name>.pt` if
-        there is one (noted in the header), else the shipped ones; the same instance for every
+    def replicates(self, name: str) -> list[Path]:
+        """The checkpoints of `name` in the folder `checkpoints/<name>/` (one per seed, say),
+        sorted; none if there is no such folder. The accuracy suite scores each and records
+        their mean and std as the model's row."""
+        folder = Path(self.checkpoints) / name if self.checkpoints else None
+        if folder is None or not folder.is_dir():
+            return []
+        found = sorted(folder.glob("*.pt"))
+        if not found:
+            raise MpbenchError(f"--checkpoints {self.checkpoints}: {folder} holds no *.pt")
+        return found
+
+    def create(self, name: str, checkpoint: Path | None = None):
+        """Model `name` for the run's task, with the weights of `checkpoint`, else of
+        `checkpoints/<name>.pt` or the first of `replicates(name)` if there is one (noted in the
+        header), else the shipped ones; without `checkpoint`, the same instance for every
         suite of the run."""
         from mpbench.registry import create_model
 
+        if checkpoint is not None:
+            return create_model(name, task=self.task, checkpoint=checkpoint)
         if name in self._models:
             return self._models[name]
         ckpt = Path(self.checkpoints) / f"{name}.pt" if self.checkpoints else None
+        if ckpt is not None and not ckpt.is_file() and self.replicates(name):
+            ckpt = self.replicates(name)[0]
         if ckpt is None or not ckpt.is_file():
             model = create_model(name, task=self.task)
         else:

@@ -91,6 +91,9 @@ def runtime_accuracy_suite(
                     say(f"{variant_name(name, r)}: already in {ctx.run.path}, skipped")
             if not todo:
                 continue
+            if ctx.replicates(name):  # its row is a mean over seeds: one engine would not match
+                say(f"{name}: several checkpoints, its runtimes' accuracy is not scored")
+                continue
             try:
                 model = ctx.create(name)
             except Exception:  # the accuracy suite recorded why

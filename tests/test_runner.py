@@ -237,3 +237,38 @@ def test_a_models_notes_reach_the_accuracy_table(tmp_path, opts):
         run = run_accuracy(["noting"], data=DATA, out=tmp_path, load_options=opts, map_spec="none")
     assert run.details["accuracy"]["noting"]["notes"] == ["noting: saw 4 scenes"]
     assert "- noting: saw 4 scenes" in accuracy_table(run)
+
+
+def test_several_checkpoints_of_a_model_are_one_row_of_mean_and_std(tmp_path, opts):
+    import shutil
+
+    import torch
+
+    from mpbench.models.base import shipped_checkpoint
+    from mpbench.report.accuracy import accuracy_table
+
+    src = shipped_checkpoint("set_transformer", AV1)
+    seeds = tmp_path / "ckpts" / "set_transformer"
+    seeds.mkdir(parents=True)
+    shutil.copy(src, seeds / "seed0.pt")
+    ckpt = torch.load(src, weights_only=True)
+    gen = torch.Generator().manual_seed(1)
+    for key, w in ckpt["state_dict"].items():
+        if w.is_floating_point():
+            ckpt["state_dict"][key] = w + 0.02 * torch.randn(w.shape, generator=gen)
+    torch.save(ckpt, seeds / "seed1.pt")
+    run = run_accuracy(
+        ["set_transformer"], data=DATA, out=tmp_path / "run", load_options=opts,
+        checkpoints=tmp_path / "ckpts",
+    )  # fmt: skip
+    assert {r.model for r in run.records} == {"set_transformer"}  # no runtime rows for a mean
+    per_seed = run.details["accuracy"]["set_transformer"]["seeds"]
+    assert [p["checkpoint"].rsplit("/", 1)[1] for p in per_seed] == ["seed0.pt", "seed1.pt"]
+    each = [p["metrics"]["minFDE@6"] for p in per_seed]
+    assert each[0] != each[1]
+    (rec,) = [r for r in run.select("accuracy") if r.metric == "minFDE" and r.k == 6]
+    assert rec.n_seeds == 2
+    assert rec.value == pytest.approx(np.mean(each))
+    assert rec.std == pytest.approx(np.std(each, ddof=1))
+    table = accuracy_table(run)
+    assert "set_transformer (2 seeds)" in table and f"{rec.value:.2f} ± {rec.std:.2f}" in table

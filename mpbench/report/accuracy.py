@@ -58,9 +58,15 @@ class Row:
     model: str
     input_kind: str | None
     values: dict[str, float | None]  #: Column.key -> value
-    spread: dict[str, float]  #: Column.key -> ± (reported rows only)
+    spread: dict[str, float]  #: Column.key -> ± (the std over seeds, or a paper's ±)
     reported: bool = False
     sessions: tuple[int, ...] = ()  #: the invocations that wrote the row's records
+    seeds: int | None = None  #: checkpoints the measured values are the mean of (None: one)
+
+    @property
+    def label(self) -> str:
+        """The row's name in a table: the model, with its seeds where it is a mean over them."""
+        return self.model if self.seeds is None else f"{self.model} ({self.seeds} seeds)"
 
 
 # --- rows -----------------------------------------------------------------------------------
@@ -74,11 +80,22 @@ def measured_rows(records: list[Record], models: dict[str, dict] | None = None) 
             model=n,
             input_kind=meta.get(n, {}).get("input_kind"),
             values={c.key: pick(acc, n, c.metric, k=c.k) for c in COLUMNS},
-            spread={},
+            spread=_spread(acc, n),
             sessions=sessions.row_sessions(acc, n, ("accuracy",)),
+            seeds=max((r.n_seeds for r in _seed_records(acc, n)), default=None),
         )
         for n in names
     ]
+
+
+def _seed_records(acc: list[Record], model: str) -> list[Record]:
+    return [r for r in acc if r.model == model and r.n_seeds is not None and r.group is None]
+
+
+def _spread(acc: list[Record], model: str) -> dict[str, float]:
+    """Column key -> std over seeds, for a row that is a mean over seeds."""
+    std = {(r.metric, r.k): r.std for r in _seed_records(acc, model) if r.std is not None}
+    return {c.key: std[c.metric, c.k] for c in COLUMNS if (c.metric, c.k) in std}
 
 
 def reported_rows() -> list[Row]:
@@ -193,7 +210,7 @@ def _cells(v: View, rs: list[Row], fmt: str, best_of: dict) -> list[list[str]]:
     esc = md_escape if fmt == "md" else tex_escape
     out = []
     for i, r in enumerate(rs):
-        cells = [esc(r.model), esc(r.input_kind or EMPTY["md"])]
+        cells = [esc(r.label), esc(r.input_kind or EMPTY["md"])]
         cells += [_cell(r, c, fmt, best_of) for c in COLUMNS]
         if v.provenance is not None:
             cells.append("" if r.reported else esc(v.provenance[i]))
@@ -292,6 +309,9 @@ def _csv(rows: list[Row], report: list[Row], run: RunFile | None, records: list[
         ns = {x.n for x in records if x.model == r.model and x.k is not None}
         vals = ["" if r.values[c.key] is None else repr(r.values[c.key]) for c in COLUMNS]
         note = "" if crit == OFFICIAL_CRITERION else f"K=6 best by {crit} (unofficial)"
+        if r.seeds:
+            spread = ", ".join(f"{k} ± {v!r}" for k, v in r.spread.items())
+            note = "; ".join(filter(None, [note, f"mean of {r.seeds} seeds ({spread})"]))
         n = "/".join(map(str, sorted(ns)))
         measured = ["measured", r.model, r.input_kind or "", *vals, split, n, note]
         w.writerow([*measured, *sessions.csv_cells(run, r.sessions)])
@@ -322,6 +342,11 @@ def accuracy_table(run: RunFile | Sequence[Record], fmt: str = "md", reported: b
         rows, report, caption(file, records), _criterion(file, records), run_errors(file), cells
     )
     view.notes += origin + (_model_notes(file, rows) if file is not None else [])
+    if any(r.seeds for r in rows):
+        view.notes.append(
+            "a row named 'MODEL (n seeds)' is the mean over n checkpoints of the model (one per "
+            "training seed), ± their sample standard deviation"
+        )
     return (_md if fmt == "md" else _tex)(view)
 
 
