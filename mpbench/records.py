@@ -51,7 +51,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from mpbench import __version__
-from mpbench.atomic import atomic_write_json
+from mpbench.atomic import atomic_write_text
 from mpbench.errors import MpbenchError
 
 SCHEMA_VERSION = 1
@@ -249,6 +249,25 @@ class RunError:
         return f"{self.model} failed{suite}{where}: {self.message}"
 
 
+def dumps_run(doc: dict) -> str:
+    """A run file's text: indented JSON, with each record on one line of its own (a full run
+    holds some 14,000 records: indented one field a line they would triple the file, and a
+    line per record still diffs record by record)."""
+
+    def block(value) -> str:
+        return json.dumps(value, indent=2).replace("\n", "\n  ")
+
+    parts = []
+    for key, value in doc.items():
+        if key == "records" and value:
+            lines = ",\n".join("    " + json.dumps(r, separators=(", ", ": ")) for r in value)
+            text = "[\n" + lines + "\n  ]"
+        else:
+            text = block(value)
+        parts.append(f"  {json.dumps(key)}: {text}")
+    return "{\n" + ",\n".join(parts) + "\n}\n"
+
+
 class RunFile:
     """`DIR/run.json` in memory; every change is written through atomically."""
 
@@ -379,7 +398,7 @@ class RunFile:
         self.add([], errors=[error])
 
     def save(self) -> None:
-        atomic_write_json(self.path, self.to_json())
+        atomic_write_text(self.path, dumps_run(self.to_json()))
 
     def to_json(self) -> dict:
         return {

@@ -171,3 +171,23 @@ def test_a_file_older_than_a_setting_resumes(tmp_path):
     assert run.header.settings == {"a": 1, "b": 2} and len(run.sessions) == 2
     with pytest.raises(MpbenchError, match="holds another run"):
         RunFile.open(tmp_path, header(a=1, b=3))
+
+
+def test_the_run_file_holds_one_record_a_line_and_reads_back_the_same():
+    import json
+
+    from mpbench.records import dumps_run
+
+    doc = {
+        "schema": 1,
+        "header": {"data": "synthetic", "notes": ["a", "b"]},
+        "records": [{"model": "m", "metric": "ADE", "value": 1.5}, {"model": "m", "value": None}],
+        "details": {},
+        "errors": [],
+    }
+    text = dumps_run(doc)
+    assert json.loads(text) == doc
+    lines = text.splitlines()
+    assert '    {"model": "m", "metric": "ADE", "value": 1.5},' in lines
+    assert '    {"model": "m", "value": null}' in lines
+    assert json.loads(dumps_run({**doc, "records": []})) == {**doc, "records": []}
