@@ -231,8 +231,8 @@ class RunContext:
         if name in self._models:
             return self._models[name]
         ckpt = Path(self.checkpoints) / f"{name}.pt" if self.checkpoints else None
-        if ckpt is not None and not ckpt.is_file() and self.replicates(name):
-            ckpt = self.replicates(name)[0]
+        if ckpt is not None and not ckpt.is_file():
+            ckpt = next(iter(self.replicates(name)), ckpt)
         if ckpt is None or not ckpt.is_file():
             model = create_model(name, task=self.task)
         else:
