@@ -7,11 +7,15 @@ observed (Argoverse 1 and 2 and the synthetic world always are, at their own tas
 that fall short, such as every scene of a test split (no future) or of a source recorded for a
 shorter task, are counted by reason, excluded and noted in the run header; a split with no scene
 left is a one-line error. `predict` needs no future: `need_future=False`.
+
+The kept scenes are a selection of the loaded ones: rows of the store on disk for a cached
+source (`mpbench.data.dataset.Dataset`), so an evaluated split is never a list in memory.
 """
 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,7 +50,7 @@ class EvalSet:
 
     data: str
     split: str
-    scenes: list[Scene]
+    scenes: Sequence[Scene]  #: a Dataset (rows of a store) or, for an uncached source, a list
     content_hash: str
     excluded: Counter  #: reason -> scenes
     excluded_ids: set[str]
@@ -77,15 +81,21 @@ def load_eval_set(
     res = load_source(data, split, options)
     if not res.scenes:
         raise MpbenchError(f"split {split} of {data} has no scenes")
+    from mpbench.data.dataset import Dataset
+
     keep, why, out_ids = [], Counter(), set()
-    for s in res.scenes:
+    for i, s in enumerate(res.scenes):
         reason = exclusion_reason(s, task, need_future)
         if reason is None:
-            keep.append(s)
+            keep.append(i)
         else:
             why[reason] += 1
             out_ids.add(s.scene_id)
-    ev = EvalSet(data, split, keep, res.content_hash, why, out_ids, task, res.split_kind)
+    if isinstance(res.scenes, Dataset):
+        kept = res.scenes if len(keep) == len(res.scenes) else res.scenes.select(keep)
+    else:
+        kept = [res.scenes[i] for i in keep]
+    ev = EvalSet(data, split, kept, res.content_hash, why, out_ids, task, res.split_kind)
     if not keep:
         need = f"{task.t_obs} observed" + (
             f" and {task.horizon} fully observed future steps" if need_future else " steps"
@@ -96,8 +106,9 @@ def load_eval_set(
     return ev
 
 
-def maps_of(scenes: list[Scene], maps) -> list | None:
-    """One DrivableMap or None per scene, or None for no maps at all."""
+def maps_of(scenes: Sequence[Scene], maps) -> list | None:
+    """One DrivableMap or None per scene (a chunk's: maps are looked up chunk by chunk), or
+    None for no maps at all."""
     if maps is None:
         return None
     out = [maps.lookup(s).map for s in scenes]

@@ -178,6 +178,17 @@ class Scores:
     def __len__(self) -> int:
         return len(self.ade)
 
+    @classmethod
+    def concat(cls, parts: list[Scores]) -> Scores:
+        """The scores of consecutive chunks of scenes as one (the same K and settings)."""
+        first = parts[0]
+        same = (first.k, first.n_modes, first.settings)
+        if any((p.k, p.n_modes, p.settings) != same for p in parts):
+            raise ValueError("cannot join scores of different K, modes or settings")
+        terms = ("ade", "fde", "miss", "p_ade", "p_fde", "p_miss", "brier_fde", "dac")
+        joined = {t: np.concatenate([getattr(p, t) for p in parts]) for t in terms}
+        return cls(**joined, k=first.k, n_modes=first.n_modes, settings=first.settings)
+
     def summary(self) -> dict[str, float]:
         """Means over scenes under `settings.names(k)`; DAC over scenes with a map (NaN if none
         has one)."""
@@ -351,12 +362,16 @@ def score(
     )
 
 
-def mode_top1(trajectories, probabilities, truth) -> float:
-    """Top-1 accuracy of a model's mode ranking: the share of scenes whose most probable mode
-    (the first on a tie) is the one of least FDE (the first on a tie), the mode the min-over-K
-    metrics score. trajectories (S, M, T, 2), probabilities (S, M), truth (S, T, 2). A model
-    of one mode is always right."""
+def mode_hits(trajectories, probabilities, truth) -> np.ndarray:
+    """(S,) bool: whether a scene's most probable mode (the first on a tie) is the one of least
+    FDE (the first on a tie), the mode the min-over-K metrics score. trajectories (S, M, T, 2),
+    probabilities (S, M), truth (S, T, 2). A model of one mode is always right."""
     t, p = _check_predictions(trajectories, probabilities)
     y = np.asarray(truth, np.float64)
     fde = np.linalg.norm(t[:, :, -1] - y[:, None, -1], axis=-1)
-    return float(np.mean(p.argmax(axis=1) == fde.argmin(axis=1)))
+    return p.argmax(axis=1) == fde.argmin(axis=1)
+
+
+def mode_top1(trajectories, probabilities, truth) -> float:
+    """Top-1 accuracy of a model's mode ranking: the share of scenes `mode_hits`."""
+    return float(np.mean(mode_hits(trajectories, probabilities, truth)))

@@ -16,10 +16,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from mpbench.accuracy_suite import BATCH, predict_all
 from mpbench.errors import MpbenchError
 from mpbench.evalset import exclusion_reason, load_eval_set
 from mpbench.log import say, show_ids
+from mpbench.predicting import BATCH, predict_all
 from mpbench.scene import Scene
 from mpbench.submission import DESCRIPTIONS, submission_format, write_submission
 from mpbench.task import Task, resolve_task

@@ -16,15 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from mpbench.accuracy_suite import score_records
+from mpbench.accuracy_suite import prediction_terms
 from mpbench.contract import Prediction
 from mpbench.data.files import digest_file
 from mpbench.errors import MpbenchError
-from mpbench.evalset import EvalSet, load_eval_set, maps_of
+from mpbench.evalset import EvalSet, load_eval_set
 from mpbench.log import say, show_ids
 from mpbench.prediction_files import PredictionFile, read_predictions
 from mpbench.records import RunFile
 from mpbench.run_context import DEFAULT_OUT, DEFAULT_SPLIT, run_header
+from mpbench.scoring import terms_records
 from mpbench.task import Task, resolve_task
 
 
@@ -89,8 +90,14 @@ def score_predictions(
     pf = read_predictions(path, task)
     ev = load_eval_set(data, split, load_options, task)
     pred = match_predictions(pf, ev)
-    scene_maps = maps_of(ev.scenes, open_maps(map_spec))
-    run = RunFile.open(Path(out), run_header(ev, map_spec, settings, scene_maps))
+    maps = open_maps(map_spec)
+    try:
+        terms = prediction_terms(pred, ev, settings, maps)
+    except ValueError as e:
+        raise MpbenchError(f"{path}: cannot be scored: {e}") from None
+    header = run_header(ev, map_spec, settings)
+    header.n_with_map = terms.with_map
+    run = RunFile.open(Path(out), header)
     digest = digest_file(path)
     if run.done(name):
         if run.models.get(name, {}).get("sha1") == digest:
@@ -108,9 +115,5 @@ def score_predictions(
         "format": pf.fmt,
         "sha1": digest,
     }
-    try:
-        records = score_records(name, pred, ev, settings, scene_maps)
-    except ValueError as e:
-        raise MpbenchError(f"{path}: cannot be scored: {e}") from None
-    run.add(records, {name: meta})
+    run.add(terms_records(name, terms, ev.split, settings), {name: meta})
     return run

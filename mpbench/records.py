@@ -288,6 +288,7 @@ class RunFile:
         self.models = dict(models or {})
         self.sessions = list(sessions or [])
         self.details = dict(details or {})
+        self.read_only = False  #: a torchrun rank other than 0 (`follow`): saves nothing
 
     # --- opening -------------------------------------------------------------------------
     @classmethod
@@ -355,6 +356,13 @@ class RunFile:
         run.save()
         return run
 
+    @classmethod
+    def follow(cls, out: Path) -> RunFile:
+        """The run file rank 0 opened, read by another torchrun rank, which never writes it."""
+        run = cls.load(Path(out))
+        run.read_only = True
+        return run
+
     # --- reading -------------------------------------------------------------------------
     def done(self, model: str, kind: str = "accuracy") -> bool:
         """Whether `model` has records of `kind` (a model that failed has none)."""
@@ -398,6 +406,8 @@ class RunFile:
         self.add([], errors=[error])
 
     def save(self) -> None:
+        if self.read_only:
+            return
         atomic_write_text(self.path, dumps_run(self.to_json()))
 
     def to_json(self) -> dict:

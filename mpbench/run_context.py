@@ -9,6 +9,11 @@ of that model. Torch models use their checkpoints, whose epochs were selected on
 
 **Maps.** `--map` (`mpbench.maps.provider.open_maps`) gives each scene a map or none. Models get
 the provider as it is; a model that needs a map gets None for scenes without one and must cope.
+A scene's map is looked up when its chunk is scored; the header's `n_with_map` is counted then.
+
+**Processes.** Scoring runs in `workers` processes (`--workers`), or across torchrun ranks
+(`mpbench.distributed.Group`): rank 0 loads the data first (the others read its cache), every
+rank checks that all hold the same scenes, and rank 0 alone writes the run file.
 """
 
 from __future__ import annotations
@@ -20,8 +25,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mpbench.distributed import Group
 from mpbench.errors import MpbenchError
-from mpbench.evalset import EvalSet, load_eval_set, maps_of
+from mpbench.evalset import EvalSet, load_eval_set
 from mpbench.log import say
 from mpbench.records import Record, RunError, RunFile, RunHeader
 from mpbench.scene import Scene
@@ -79,7 +85,6 @@ def run_header(
     ev: EvalSet,
     map_spec: str,
     settings,
-    scene_maps: list | None,
     extra: dict | None = None,
     train: TrainSource | None = None,
 ) -> RunHeader:
@@ -102,7 +107,6 @@ def run_header(
         settings={**asdict(settings), **extra},
         n_scenes=len(ev.scenes),
         n_excluded=sum(ev.excluded.values()),
-        n_with_map=0 if scene_maps is None else sum(m is not None for m in scene_maps),
         notes=[ev.note] if ev.note else [],
     )
 
@@ -163,10 +167,11 @@ class RunContext:
     ev: EvalSet
     settings: Any  #: mpbench.metrics.MetricSettings
     maps: Any
-    scene_maps: list | None
     load_options: Any = None
     checkpoints: Path | None = None
     train_source: TrainSource | None = None
+    workers: int = 1  #: processes that score (`mpbench.shards`)
+    group: Group = field(default_factory=Group)
     _train: list[Scene] | None = None
     _models: dict = field(default_factory=dict)  #: name -> the model every suite uses
     _fit_s: dict = field(default_factory=dict)  #: name -> (seconds its fit took, train scenes)
@@ -269,6 +274,23 @@ class RunContext:
         self._fit_s[name] = (time.perf_counter() - t0, len(train))
         return Record(name, "fit_s", self._fit_s[name][0], None, src.split, len(train), kind)
 
+    def score(self, model, name: str, modes: int | None, batch: int, workers: int | None = None):
+        """Predict and score the evaluated split (`mpbench.shards.score_split`, in `workers`
+        processes, default the run's): (terms, seconds in predict), or None after recording
+        the error - or on a torchrun rank other than 0, which gets no terms."""
+        from mpbench.shards import Job, score_split
+
+        job = Job(name, self.task, self.settings, modes, batch)
+        n = self.workers if workers is None else workers
+        terms, err, seconds = score_split(model, self.ev.scenes, self.maps, job, n, self.group)
+        if err is not None:
+            self.fail(err)
+            return None
+        if terms is None:
+            return None
+        self.run.header.n_with_map = terms.with_map
+        return terms, seconds
+
     def fail(self, error: RunError) -> None:
         say(str(error))
         self.run.add_error(error)
@@ -285,20 +307,24 @@ def open_run(
     extra_settings: dict | None = None,
     task: Task | str | None = None,
     train: str | None = None,
+    workers: int = 1,
 ) -> RunContext:
     """Load the evaluated split of `data` for `task` (None: `load_options.task`, else the
     source's own) and its maps, and open (or resume) `out/run.json`. `train`: the source
-    models are fitted on (None: the train split of `data`)."""
+    models are fitted on (None: the train split of `data`); `workers`: processes that score."""
     from mpbench.maps.provider import open_maps
 
     given = task if task is not None else getattr(load_options, "task", None)
     check_train_task(train, data, given is not None)
     task = resolve_task(given, data)
-    ev = load_eval_set(data, split, load_options, task)
+    group = Group()
+    with group.lead_first():
+        ev = load_eval_set(data, split, load_options, task)
+    group.agree((ev.content_hash, len(ev.scenes)), f"split {split} of {data} (content, scenes)")
     maps = open_maps(map_spec)
-    scene_maps = maps_of(ev.scenes, maps)
     settings = metric_settings(settings, task)
     src = TrainSource.of(train, data)
-    header = run_header(ev, map_spec, settings, scene_maps, extra_settings, src)
-    run = RunFile.open(Path(out), header)
-    return RunContext(run, ev, settings, maps, scene_maps, load_options, checkpoints, src)
+    header = run_header(ev, map_spec, settings, extra_settings, src)
+    with group.lead_first():
+        run = RunFile.open(Path(out), header) if group.lead else RunFile.follow(Path(out))
+    return RunContext(run, ev, settings, maps, load_options, checkpoints, src, workers, group)

@@ -16,12 +16,13 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from mpbench.accuracy_suite import BATCH, predict_all, score_records
 from mpbench.contract import TorchPredictor
 from mpbench.errors import MpbenchError
 from mpbench.log import say
+from mpbench.predicting import BATCH
 from mpbench.records import Record, RunError
 from mpbench.run_context import RunContext, model_meta
+from mpbench.scoring import terms_records
 
 SEPARATOR = "@"
 #: The `details` key of the variants' preparation (export, quantisation, difference from eager).
@@ -58,18 +59,12 @@ def _score_variant(ctx: RunContext, name: str, model, runtime: str, workdir: Pat
         ctx.fail(RunError(vname, None, f"cannot prepare {runtime}: {why}"))
         return
     meta = {**model_meta(name, model), "base_model": name, "runtime": runtime, "exact": False}
-    pred, err, predict_s = predict_all(
-        through_engine(model, engine), vname, ev.scenes, ctx.maps, BATCH, meta["modes"],
-        horizon=ctx.task.horizon,
-    )  # fmt: skip
-    if err is not None:
-        ctx.fail(err)
+    # an engine (an ONNX Runtime session) does not pickle: scored in this process
+    done = ctx.score(through_engine(model, engine), vname, meta["modes"], BATCH, workers=1)
+    if done is None:
         return
-    try:
-        records = score_records(vname, pred, ev, ctx.settings, ctx.scene_maps)
-    except ValueError as e:
-        ctx.fail(RunError(vname, None, f"cannot be scored: {e}"))
-        return
+    terms, predict_s = done
+    records = terms_records(vname, terms, ev.split, ctx.settings)
     records.append(Record(vname, "predict_s", predict_s, None, ev.split, len(ev.scenes)))
     details = {vname: {"prepare_s": engine.prepare_s, **engine.details}}
     run.add(records, {vname: meta}, details={DETAILS: details})

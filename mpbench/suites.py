@@ -14,7 +14,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from mpbench.accuracy_suite import BATCH, accuracy_suite
+from mpbench.accuracy_suite import accuracy_suite
+from mpbench.predicting import BATCH
 from mpbench.run_context import DEFAULT_DATA, DEFAULT_OUT, DEFAULT_SPLIT, open_run, resolve_models
 
 SUITES = ("accuracy", "complexity", "latency", "latency-data")
@@ -37,6 +38,7 @@ def run_suites(
     task=None,
     train: str | None = None,
     runtimes: Sequence[str] | None = None,
+    workers: int = 1,
 ):
     """Run `suites` (in SUITES order) for the models matching `patterns` (wildcards on names or
     `package.name`; None: every registered model, `--all`); returns the RunFile. settings:
@@ -47,7 +49,9 @@ def run_suites(
     `mpbench.task.Task` or spec (None: `load_options.task`, else the source's own). train: the
     source models are fitted on (None: the train split of `data`). runtimes: the runtimes
     (`mpbench.profile.runtimes`) the latency suite times and whose non-exact ones the accuracy
-    suite scores as `MODEL@RUNTIME` rows (None: `cost.runtimes`, all by default)."""
+    suite scores as `MODEL@RUNTIME` rows (None: `cost.runtimes`, all by default). workers:
+    processes that predict and score (`mpbench.shards`). Under torchrun every rank scores its
+    share of the scenes and rank 0 writes the run; the cost suites run on rank 0 alone."""
     from mpbench.profile.complexity_suite import complexity_suite
     from mpbench.profile.latency_data import latency_data_suite
     from mpbench.profile.latency_suite import latency_suite
@@ -64,11 +68,15 @@ def run_suites(
     runtimes = cost.runtimes if runtimes is None else runtimes
     extra = {"cost": cost.identity()}
     ctx = open_run(
-        data, split, map_spec, out, settings, load_options, checkpoints, extra, task, train
-    )
+        data, split, map_spec, out, settings, load_options, checkpoints, extra, task, train,
+        workers,
+    )  # fmt: skip
     if "accuracy" in suites:
         accuracy_suite(ctx, names, batch)
         runtime_accuracy_suite(ctx, names, runtimes)
+    ctx.group.close()
+    if not ctx.group.lead:
+        return ctx.run
     if "complexity" in suites:
         complexity_suite(ctx, names, cost)
     if "latency" in suites:

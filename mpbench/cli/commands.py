@@ -100,6 +100,8 @@ def _device(args: argparse.Namespace):
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    if args.batch < 1:
+        raise MpbenchError(f"--batch {args.batch}: must be at least 1")
     from mpbench.profile.settings import CostSettings
     from mpbench.report.outputs import write_outputs
     from mpbench.suites import run_suites
@@ -125,7 +127,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         train=args.train,
         cost=CostSettings.of(args.quick, device=str(device), runtimes=args.runtime),
         runtimes=args.runtime,
+        workers=args.workers or 1,
+        batch=args.batch,
     )
+    if run.read_only:  # a torchrun rank other than 0: rank 0 writes the tables
+        return 0
     print(write_outputs(run), end="")
     return 1 if run.errors else 0
 

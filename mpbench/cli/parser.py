@@ -21,6 +21,7 @@ from mpbench.cli.commands import (
     cmd_table,
     cmd_train,
 )
+from mpbench.predicting import BATCH
 from mpbench.report.tables import TABLE_KINDS
 from mpbench.suites import SUITES
 from mpbench.train.settings import TrainSettings
@@ -67,7 +68,12 @@ def _add_load_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--strict", action="store_true", help="stop at the first bad file")
     p.add_argument("--no-cache", action="store_true", help="parse again; neither read nor write")
     p.add_argument("--cache-dir", type=Path, help=_CACHE_DIR_HELP)
-    p.add_argument("--workers", type=int, help="parser processes (default: all cores)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="processes that parse files (default: all cores) and, for run, that predict and "
+        "score (default: 1, this process)",
+    )
 
 
 _CACHE_DIR_HELP = (
@@ -247,6 +253,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         metavar="DIR",
         help="a folder of MODEL.pt from `mpbench train`, used instead of the shipped weights",
+    )
+    run.add_argument(
+        "--batch",
+        type=int,
+        default=BATCH,
+        metavar="N",
+        help=f"scenes per predict call, the chunk a worker or rank scores (default {BATCH})",
     )
     run.add_argument(
         "--suite",
