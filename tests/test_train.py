@@ -1,12 +1,10 @@
 """`mpbench train`: the loss on hand cases, the augmentations, determinism, checkpoints, the task
-(Argoverse 1's and 2's), selection on val only, and data-parallel training under torchrun
-against one process.
+(Argoverse 1's and 2's) and selection on val only (data-parallel training: tests/train).
 
-The loop is exercised with a small stand-in model of this module (`standin_train`, registered
-for this module's tests only): the paper's input layout (`mpbench.models.features`: traj,
-agent_mask, goal points), a few thousand weights; and with every torch model of the registry,
-for one step each at both tasks, and set_transformer_goals under torchrun. Argoverse 2-sized
-training runs on scenes built in the test (`built_data`) in place of a source.
+The loop is exercised with a small stand-in model (`tests.train.standin`, registered for this
+module's tests only) and with every torch model of the registry, for one step each at both
+tasks. Argoverse 2-sized training runs on scenes built in the test (`built_data`) in place of a
+source.
 """
 
 from __future__ import annotations
@@ -16,102 +14,36 @@ import math
 import os
 import re
 import subprocess
-import sys
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from torch import nn
 
-import mpbench.registry as registry
 from mpbench.cli import main
 from mpbench.data.bulk import LoadOptions
 from mpbench.errors import MpbenchError
-from mpbench.goals import GoalSettings, goal_points_batch
-from mpbench.models.base import Batch, TorchModel, as_tensors
-from mpbench.models.features import CHANNELS, encode_tracks, track_channels
-from mpbench.registry import create_model, register_model
-from mpbench.task import AV1, AV2, DEFAULT_TASK, Task
+from mpbench.models.features import track_channels
+from mpbench.registry import create_model
+from mpbench.task import AV1, AV2, Task
 from mpbench.train import TrainSettings, checkpoint_info, read_checkpoint, train
 from mpbench.train import augment as aug
-from mpbench.train.data import check_collation, collate, global_batches, shard
+from mpbench.train.data import check_collation, collate
 from mpbench.train.loss import loss
 from tests.models.helpers import EACH_TASK, task_scene
 from tests.scenes import make_scene
+from tests.train.standin import (  # noqa: F401 (fixtures)
+    DATA,
+    OtherStandIn,
+    StandIn,
+    cache_fixture,
+    registered,
+    train_standin,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = "synthetic:scenes=80"  # 64 train, 8 val scenes
 T = AV1.horizon
-
-
-class _Net(nn.Module):
-    def __init__(self, hidden: int, modes: int, t_obs: int, horizon: int):
-        super().__init__()
-        self.modes, self.horizon = modes, horizon
-        self.enc = nn.Linear(t_obs * len(CHANNELS), hidden)
-        self.goal = nn.Linear(2, hidden)
-        self.head = nn.Linear(3 * hidden, modes * (2 * horizon + 1))
-
-    def forward(self, traj, agent_mask, goals):
-        h = torch.relu(self.enc(traj.flatten(2) * 0.1))  # (B, A, H)
-        m = agent_mask.to(h.dtype)[..., None]
-        ctx = (h * m).sum(1) / m.sum(1).clamp(min=1)
-        g = torch.relu(self.goal(goals * 0.1)).mean(1)
-        out = self.head(torch.cat([h[:, 0], ctx, g], -1))
-        k, t = self.modes, self.horizon
-        return 10 * out[:, : k * 2 * t].reshape(-1, k, t, 2), out[:, k * 2 * t :]
-
-
-class StandIn(TorchModel):
-    name = "standin_train"
-    modes = 6
-
-    def __init__(self, task: Task = DEFAULT_TASK, hidden: int = 16, seed: int = 0):
-        super().__init__(task, hidden=hidden, seed=seed)
-
-    def build(self) -> nn.Module:
-        return _Net(self.config["hidden"], self.modes, self.task.t_obs, self.task.horizon)
-
-    def encode(self, scenes, maps=None) -> Batch:
-        tr = encode_tracks(scenes, self.task)
-        goals = goal_points_batch(scenes, maps, GoalSettings().for_task(self.task))
-        target = None if tr.target is None else torch.from_numpy(tr.target)
-        return Batch(as_tensors(tr.traj, tr.agent_mask, goals), tr.origin, tr.heading, target,
-                     tr.scene_ids)  # fmt: skip
-
-
-class OtherStandIn(StandIn):
-    name = "standin_other"
-
-
-def standin_train(task: Task = DEFAULT_TASK, pretrained: bool = False, checkpoint=None, **kw):
-    """A small stand-in for the trainer's tests."""
-    return StandIn.create(task, checkpoint=checkpoint, pretrained=False, **kw)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _registered():
-    """`standin_train` in a copy of the registry, for this module's tests only."""
-    registry._load()
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(registry, "_MODELS", dict(registry._MODELS))
-        register_model("standin_train", family="user", input_kind="Map* + Traj.", modes=6)(
-            standin_train
-        )
-        yield
-
-
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("cache")
-
-
-def _train(out: Path, cache: Path, **kw):
-    settings = TrainSettings(**{"epochs": 1, "batch": 16, **kw})
-    return train("standin_train", DATA, "auto", out, settings,
-                 load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
 
 
 def _modes(*offsets, t=T):
@@ -290,19 +222,9 @@ def test_collate_pads_with_zeros_and_matches_batch_encoding():
     assert c.shape == (2, 4, 3) and c[0, 2:].eq(0).all() and c[1].eq(1).all()
 
 
-def test_shards_split_each_global_batch():
-    batches = global_batches(np.arange(35), 16, 2)
-    assert [len(b) for b in batches] == [16, 16, 3]
-    assert [[len(p) for p in shard(batches[2], r, 2)] for r in (0, 1)] == [[2], [1]]
-    one = shard(batches[0], 0, 1, micro=2)  # one process in two pieces: the two processes'
-    two = [shard(batches[0], r, 2)[0] for r in (0, 1)]
-    assert all(np.array_equal(a, b) for a, b in zip(one, two, strict=True))
-    assert len(global_batches(np.arange(33), 16, 2)) == 2  # one scene for two processes: dropped
-
-
 def test_training_is_deterministic_and_checkpoints_round_trip(tmp_path, cache):
-    a = _train(tmp_path / "a.pt", cache, max_scenes=48)
-    b = _train(tmp_path / "b.pt", cache, max_scenes=48)
+    a = train_standin(tmp_path / "a.pt", cache, max_scenes=48)
+    b = train_standin(tmp_path / "b.pt", cache, max_scenes=48)
     sa = read_checkpoint(tmp_path / "a.pt")["state_dict"]
     sb = read_checkpoint(tmp_path / "b.pt")["state_dict"]
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
@@ -431,7 +353,7 @@ def test_the_epoch_and_the_plateaus_are_chosen_on_val_and_test_is_never_loaded(
 
     monkeypatch.setattr(sources, "load_source", load)
     monkeypatch.setattr(torch.optim.lr_scheduler.ReduceLROnPlateau, "step", step)
-    info = _train(tmp_path / "m.pt", cache, epochs=3, max_scenes=32, plateau_patience=0)
+    info = train_standin(tmp_path / "m.pt", cache, epochs=3, max_scenes=32, plateau_patience=0)
     assert sorted(set(splits)) == ["train", "val"]
     vals = [r["val"]["value"] for r in info["history"]]
     assert steps == vals  # the schedule sees the val metric and nothing else
@@ -495,53 +417,6 @@ def test_cli_takes_the_task(tmp_path, cache, monkeypatch, capsys):
     assert read_checkpoint(tmp_path / "c.pt")["task"]["name"] == "av2"
 
 
-# --- data parallel ----------------------------------------------------------------------------
-def _gloo() -> bool:
-    import torch.distributed as dist
-
-    return dist.is_available() and dist.is_gloo_available()
-
-
-def test_micro_batches_give_the_gradient_of_the_whole_batch(tmp_path, cache):
-    """One forward of 16 scenes against two of 8, gradients accumulated: the same training to
-    float32 rounding (the sum runs in another order; ~1e-8 after 8 Adam steps, 1e-6 allowed).
-    The stand-in has no weight whose exact gradient is zero; the paper's models have (attention
-    key biases: softmax ignores a shift), and there Adam turns rounding noise into steps of up
-    to lr, so their weights differ by up to ~lr per step between the two ways."""
-    one = _train(tmp_path / "one.pt", cache, epochs=2, max_scenes=32)
-    two = _train(tmp_path / "two.pt", cache, epochs=2, max_scenes=32, micro_batches=2)
-    w1, w2 = (read_checkpoint(tmp_path / f)["state_dict"] for f in ("one.pt", "two.pt"))
-    assert one["epoch"] == two["epoch"]
-    for k, w in w2.items():
-        torch.testing.assert_close(w, w1[k], rtol=0, atol=1e-6)
-
-
-@pytest.mark.skipif(not _gloo(), reason="torch.distributed with the gloo backend is unavailable")
-def test_two_processes_train_as_one_on_the_same_global_batch(tmp_path, cache):
-    """torchrun, 2 processes x 8 scenes of each global batch of 16, against 1 process running
-    the same 16 scenes as its two halves (micro_batches=2), one thread each: the same
-    arithmetic, so the same weights bit for bit, with a paper model and its augmentations."""
-    name, threads = "set_transformer_goals", "1"
-    common = ["--data", DATA, "--epochs", "2", "--batch", "16", "--max-scenes", "32",
-              "--cache-dir", str(cache), "--threads", threads]  # fmt: skip
-    settings = TrainSettings(epochs=2, batch=16, max_scenes=32, micro_batches=2, num_threads=1)
-    one = train(name, DATA, "auto", tmp_path / "one.pt", settings,
-                load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": threads}
-    run = subprocess.run(
-        [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node=2",
-         "-m", "mpbench.train", name, "--out", str(tmp_path / "two.pt"), *common],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert run.returncode == 0, run.stderr[-3000:]
-    two = read_checkpoint(tmp_path / "two.pt")
-    assert two["world_size"] == 2 and two["epoch"] == one["epoch"]
-    w1 = read_checkpoint(tmp_path / "one.pt")["state_dict"]
-    assert all(torch.equal(w, w1[k]) for k, w in two["state_dict"].items())
-    assert [r["train"] for r in two["history"]] == [r["train"] for r in one["history"]]
-    assert two["val"] == one["val"]
-
-
 def test_the_default_checkpoints_script_takes_a_task_and_refuses_others():
     script = ROOT / "scripts" / "train_default_checkpoints.sh"
     run = subprocess.run(["bash", str(script)], env={**os.environ, "TASK": "av3"},
@@ -561,13 +436,13 @@ def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, ca
         return {**out, "value": next(script)}
 
     monkeypatch.setattr(loop, "evaluate", scripted)
-    info = _train(tmp_path / "m.pt", cache, epochs=7, max_scenes=16, patience=3)
+    info = train_standin(tmp_path / "m.pt", cache, epochs=7, max_scenes=16, patience=3)
     assert len(info["history"]) == 5 and info["epoch"] == 2
     assert info["stopped"] == "early: no better val minFDE@6 in 3 epochs"
     assert json.loads((tmp_path / "m.json").read_text())["stopped"] == info["stopped"]
     assert "mode_top1" in info["val"]  # the ranking of the six modes, on val
     monkeypatch.setattr(loop, "evaluate", real)
-    capped = _train(tmp_path / "c.pt", cache, epochs=2, max_scenes=16, patience=None)
+    capped = train_standin(tmp_path / "c.pt", cache, epochs=2, max_scenes=16, patience=None)
     assert len(capped["history"]) == 2 and capped["stopped"] == "at the epoch cap (2)"
 
 

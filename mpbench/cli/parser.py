@@ -398,7 +398,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=1,
         metavar="M",
-        help="run each process's share of a batch in M pieces, gradients accumulated (default 1)",
+        help="run each process's share of a batch in M pieces, gradients accumulated; the train "
+        "split is cut into processes x M blocks, so one process with M = W runs what W do "
+        "(default 1)",
     )
     _add_import_option(tr)
     _add_device_option(tr, "the model trains")

@@ -4,7 +4,8 @@
   weights 0.75 / 1 / 0.5, LR halved on plateaus, the three augmentations).
 - `loss.loss`: alpha * NLL + beta * ADE + gamma * FDE (mixture NLL, winner-takes-all ADE / FDE).
 - `augment`: dropped points, quarter turns, position noise, on encoded batches.
-- `data`: splits encoded once and cached in memory, seeded batch order, shards.
+- `data`: splits encoded once and kept in memory, the train split cut into fixed blocks (each
+  process encodes and holds only its own), each epoch's seeded batches of them.
 - `loop.train`: the loop, validation each epoch, the best checkpoint; data-parallel processes
   under `torchrun` (gloo): `torchrun --nproc_per_node=W -m mpbench.train MODEL ...` takes the
   arguments of `mpbench train`.

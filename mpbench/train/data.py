@@ -1,19 +1,31 @@
-"""Encoded splits in memory, batches in a seeded order, and their shards across processes.
+"""Encoded splits in memory, the train split's fixed blocks, and each epoch's batches of them.
 
-Each split is encoded once, scene by scene (`model.encode([scene], maps)`), and kept in memory;
-a batch is collated from its scenes' tensors by zero padding every axis on which they differ
-(agents, map elements), which is what a batch encoding does: `check_collation` verifies that on
-the first scenes and refuses a model for which it does not hold. Padding to the batch's own
-largest scene (not the split's) keeps attention over agents as cheap as in prediction.
+A split is encoded scene by scene (`model.encode([scene], maps)`), reading the scenes once in
+order (a `mpbench.data.dataset.Dataset` builds one scene at a time from its store), and the
+encodings are kept in memory; a batch is collated from its scenes' tensors by zero padding every
+axis on which they differ (agents, map elements), which is what a batch encoding does:
+`check_collation` verifies that on the first scenes and refuses a model for which it does not
+hold. Padding to the batch's own largest scene (not the split's) keeps attention over agents as
+cheap as in prediction.
 
-The order of epoch e is a permutation seeded by (seed, e). A global batch of B scenes is split
-into W contiguous shards of B / W (`numpy.array_split`), one per process, each optionally cut
-into micro-batches whose gradients are accumulated; a last batch with fewer scenes than pieces
-is dropped, so that every piece has a scene.
+`Shards` lays out the train split for W processes of m micro-batches each: every global batch
+of B scenes is P = W * m pieces (`numpy.array_split`), and the split is cut once into P
+contiguous blocks, block p as large in proportion as piece p, which it feeds in every batch.
+Process r holds blocks r * m .. r * m + m - 1, one contiguous stretch of the split (about 1 / W
+of it), encodes only those scenes and runs their pieces one after the other. The run depends on
+P alone: one process with m = W runs exactly the pieces W processes run with m = 1.
+
+The order of epoch e is a permutation of the split seeded by (seed, e), the same in every
+process; a block's order is its scenes in that order (one block: the permutation itself). An
+epoch lasts as long as every block has a scene for its piece: fewer than a batch of scenes (at
+most a piece per block) wait for the next epoch, a different draw each time. Contiguous blocks
+let a process read only its stretch of a store on disk; as every batch takes a piece of every
+block, a split stored in some order (by city, by log) still mixes in every batch.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,18 +36,26 @@ from mpbench.errors import MpbenchError
 
 @dataclass
 class EncodedSplit:
-    """inputs: per scene, the model's input tensors with batch size 1; target (N, T, 2)."""
+    """Scenes `start` .. `start` + len - 1 of a split, encoded: `inputs`, per scene, the model's
+    input tensors with batch size 1; `target` (N, T, 2) float32, metres in the agent frame.
+    Indexed by the scenes' positions in the whole split."""
 
     inputs: list[tuple[torch.Tensor, ...]]
     target: torch.Tensor
     scene_ids: tuple[str, ...]
+    start: int = 0
 
     def __len__(self) -> int:
         return len(self.inputs)
 
+    def scene(self, i: int) -> tuple[torch.Tensor, ...]:
+        """The inputs of split scene `i`."""
+        return self.inputs[i - self.start]
+
     def batch(self, idx) -> tuple[tuple[torch.Tensor, ...], torch.Tensor]:
-        idx = np.asarray(idx)
-        return collate([self.inputs[i] for i in idx]), self.target[torch.from_numpy(idx)]
+        """The split scenes `idx` collated, and their targets."""
+        local = np.asarray(idx) - self.start
+        return collate([self.inputs[i] for i in local]), self.target[torch.from_numpy(local)]
 
 
 def _tensors(batch, name: str) -> tuple[torch.Tensor, ...]:
@@ -46,11 +66,14 @@ def _tensors(batch, name: str) -> tuple[torch.Tensor, ...]:
     return inputs
 
 
-def encode_split(model, scenes, maps, name: str, progress: bool = False) -> EncodedSplit:
-    """Every scene encoded alone; MpbenchError if one has no target (no future)."""
+def encode_split(
+    model, scenes, maps, name: str, progress: bool = False, start: int = 0
+) -> EncodedSplit:
+    """`scenes` (split scenes `start` onwards, any Sequence: read once, in order) encoded one by
+    one; MpbenchError if one has no target (no future)."""
     from tqdm import tqdm
 
-    inputs, targets = [], []
+    inputs, targets, ids = [], [], []
     for s in tqdm(
         scenes, desc=f"encode {name}", unit="scene", disable=not progress or None, leave=False
     ):
@@ -59,7 +82,8 @@ def encode_split(model, scenes, maps, name: str, progress: bool = False) -> Enco
             raise MpbenchError(f"scene {s.scene_id} has no future to train on")
         inputs.append(_tensors(b, model.name))
         targets.append(b.target.to(torch.float32))
-    return EncodedSplit(inputs, torch.cat(targets), tuple(s.scene_id for s in scenes))
+        ids.append(s.scene_id)
+    return EncodedSplit(inputs, torch.cat(targets), tuple(ids), start)
 
 
 def collate(items: list[tuple[torch.Tensor, ...]]) -> tuple[torch.Tensor, ...]:
@@ -87,7 +111,7 @@ def collate(items: list[tuple[torch.Tensor, ...]]) -> tuple[torch.Tensor, ...]:
 def check_collation(model, scenes, maps, n: int = 8) -> None:
     """MpbenchError unless collating single-scene encodings equals encoding the scenes at once
     (the trainer's cache relies on it)."""
-    scenes = scenes[:n]
+    scenes = list(scenes[:n])
     if len(scenes) < 2:
         return
     together = _tensors(model.encode(scenes, maps), model.name)
@@ -104,18 +128,66 @@ def check_collation(model, scenes, maps, n: int = 8) -> None:
             )
 
 
-def epoch_order(n: int, seed: int, epoch: int) -> np.ndarray:
-    return np.random.default_rng([seed, epoch]).permutation(n)
+@dataclass(frozen=True)
+class Shards:
+    """The train split of `n` scenes laid out for `world` processes of `micro` micro-batches
+    each, for global batches of `batch` scenes (see the module's docstring); MpbenchError if
+    the batch or the split is too small to give every piece a scene."""
 
+    n: int
+    batch: int
+    world: int = 1
+    micro: int = 1
 
-def global_batches(order: np.ndarray, batch: int, pieces: int) -> list[np.ndarray]:
-    """Consecutive batches of `batch` scenes; a last one of fewer than `pieces` is dropped."""
-    out = [order[i : i + batch] for i in range(0, len(order), batch)]
-    return [b for b in out if len(b) >= pieces]
+    def __post_init__(self) -> None:
+        if self.batch < self.pieces:
+            short = f"a batch of {self.batch} scenes"
+        elif self.n < self.pieces or self._blocks.min() < 1:
+            short = f"{self.n} train scenes"
+        else:
+            return
+        raise MpbenchError(
+            f"{short} cannot feed {self.world} process(es) x {self.micro} micro-batches "
+            "(a scene for each)"
+        )
 
+    @property
+    def pieces(self) -> int:
+        return self.world * self.micro
 
-def shard(batch: np.ndarray, rank: int, world: int, micro: int = 1) -> list[np.ndarray]:
-    """Process `rank`'s pieces of a global batch: the batch cut into world * micro contiguous
-    pieces (`numpy.array_split`), `micro` consecutive ones per process. One process with
-    micro = W runs exactly the pieces W processes run with micro = 1."""
-    return np.array_split(batch, world * micro)[rank * micro : (rank + 1) * micro]
+    @property
+    def _piece_sizes(self) -> np.ndarray:
+        """(pieces,) the scenes of each piece of a full batch (`numpy.array_split`)."""
+        return np.array([len(a) for a in np.array_split(np.arange(self.batch), self.pieces)])
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(pieces + 1,) int64: block p is scenes bounds[p] .. bounds[p + 1] - 1, its size in
+        proportion to its piece's, so that the blocks last about as many batches."""
+        return np.concatenate([[0], np.cumsum(self._piece_sizes)]) * self.n // self.batch
+
+    @property
+    def _blocks(self) -> np.ndarray:
+        return np.diff(self.bounds)
+
+    def held(self, rank: int) -> slice:
+        """The scenes process `rank` holds: its blocks, one stretch of the split."""
+        b = self.bounds
+        return slice(int(b[rank * self.micro]), int(b[(rank + 1) * self.micro]))
+
+    @property
+    def steps(self) -> int:
+        """Global batches in an epoch: as long as every block has a scene for its piece."""
+        return int(np.min(-(-self._blocks // self._piece_sizes)))
+
+    def epoch(self, seed: int, epoch: int, rank: int) -> Iterator[tuple[int, list[np.ndarray]]]:
+        """Each global batch of `epoch`: (its number of scenes, process `rank`'s `micro`
+        pieces), the pieces as int64 arrays of split indices."""
+        order = np.random.default_rng([seed, epoch]).permutation(self.n)
+        block = np.searchsorted(self.bounds, order, side="right") - 1
+        mine = range(rank * self.micro, (rank + 1) * self.micro)
+        orders = {p: order[block == p] for p in mine}
+        size, blocks = self._piece_sizes, self._blocks
+        for i in range(self.steps):
+            total = int(np.clip(blocks - i * size, 0, size).sum())
+            yield total, [orders[p][i * size[p] : (i + 1) * size[p]] for p in mine]

@@ -8,19 +8,28 @@ rate's plateaus are decided on the val split only; the test split is never loade
 checkpoint says which ("stopped").
 
 One process, or W under `torchrun` (RANK / WORLD_SIZE in the environment): then each process
-joins a gloo group, builds the same model from the same seed, takes its shard (batch / W scenes)
-of every global batch and steps a DistributedDataParallel copy, which averages the gradients.
-Each process's loss is scaled by its share of the global batch (W * n_rank / n_global), so that
-the averaged gradient is the gradient of the mean loss over the global batch, as in one process.
-Process 0 validates after every epoch, tells the others the metric (the learning-rate schedule
-must agree) and alone writes files.
+joins a gloo group, builds the same model from the same seed, checks that it loaded the same
+train split as process 0 (a one-line error otherwise), and encodes only its own stretch of it
+(`mpbench.train.data.Shards`): its pieces of every global batch (batch / W scenes) come from
+there. It steps a DistributedDataParallel copy, which averages the gradients. Each process's
+loss is scaled by its share of the global batch (W * n_rank / n_global), so that the averaged
+gradient is the gradient of the mean loss over the global batch, as in one process. Process 0
+validates after every epoch, tells the others the metric (the learning-rate schedule must agree)
+and alone writes files.
+
+In memory, each process holds the encodings of its stretch of the train split (about 1 / W of
+it, `EncodedSplit`), and process 0 those of val as well; besides, every process holds the train
+and val scenes as `mpbench.evalset.load_eval_set` gives them (the encoding reads only its
+stretch, one scene at a time).
 
 W processes and one agree to float rounding: the gradient of the global batch is summed in
 another order (per shard, then across processes). Adam turns that rounding into steps of up to
 the learning rate in weights whose exact gradient is zero (an attention key's bias, a logit bias:
 softmax ignores a shift), so weights may differ by ~lr per step there. One process with
-`micro_batches = W` runs the W shards one after the other and accumulates their gradients: the
-same arithmetic as W processes, bit for bit (W a power of two, same thread count).
+`micro_batches = W` holds all W stretches and runs their pieces one after the other,
+accumulating the gradients: the same arithmetic as W processes, bit for bit (W a power of two,
+same thread count). The batches depend on W x micro_batches (the number of blocks), so changing
+micro_batches in one process draws other (equally random) batches.
 """
 
 from __future__ import annotations
@@ -46,14 +55,7 @@ from mpbench.train.checkpoint import (
     without_weights,
     write_sidecar,
 )
-from mpbench.train.data import (
-    EncodedSplit,
-    check_collation,
-    encode_split,
-    epoch_order,
-    global_batches,
-    shard,
-)
+from mpbench.train.data import EncodedSplit, Shards, check_collation, encode_split
 from mpbench.train.loss import loss
 from mpbench.train.settings import TrainSettings
 
@@ -98,6 +100,17 @@ class Group:
         box = [obj]
         self.dist.broadcast_object_list(box, src=0)
         return box[0]
+
+    def agree(self, value, what: str) -> None:
+        """MpbenchError in every process unless all hold process 0's `value` (of `what`)."""
+        if self.world == 1:
+            return
+        zero = self.from_zero(value)
+        if self.sum([float(zero != value)])[0]:
+            raise MpbenchError(
+                f"the {self.world} torchrun processes disagree on {what} (process {self.rank}: "
+                f"{value}, process 0: {zero}); give them the same data"
+            )
 
     def close(self) -> None:
         if self.started:
@@ -260,17 +273,16 @@ def _train(
     model = _make(name, task, model_args)
     train_scenes, data_hash = _scenes(data, "train", s.max_scenes, load_options, group, task)
     val_scenes, val_hash = _scenes(data, SELECT_SPLIT, s.max_val_scenes, load_options, group, task)
+    group.agree((len(train_scenes), data_hash), "the train split (scenes, content hash)")
+    shards = Shards(len(train_scenes), s.batch, group.world, s.micro_batches)
+    held = shards.held(group.rank)
     maps = open_maps(map_spec)
     t_enc = time.perf_counter()
-    check_collation(model, train_scenes, maps)
-    tr = encode_split(model, train_scenes, maps, "train", progress and lead)
+    own = train_scenes[held]  # a view: a Dataset or list slice
+    check_collation(model, own, maps)
+    tr = encode_split(model, own, maps, "train", progress and lead, held.start)
     va = encode_split(model, val_scenes, maps, "val", progress and lead) if lead else None
     encode_s = time.perf_counter() - t_enc
-    if len(tr) < group.world * s.micro_batches:
-        raise MpbenchError(
-            f"{len(tr)} train scenes cannot feed {group.world} process(es) x "
-            f"{s.micro_batches} micro-batches"
-        )
     layout = aug.layout_of(model, tr.inputs[0]) if s.augment else None
 
     place(model, device, name)
@@ -293,7 +305,7 @@ def _train(
         "data_hash": data_hash,
         "val_hash": val_hash,
         "map": map_spec,
-        "train_scenes": len(tr),
+        "train_scenes": shards.n,
         "val_scenes": len(val_scenes),
         "world_size": group.world,
         **({"device": str(device)} if device is not None else {}),
@@ -306,23 +318,21 @@ def _train(
     history, best, best_state = [], None, None
     for epoch in range(1, s.epochs + 1):
         t0 = time.perf_counter()
-        order = epoch_order(len(tr), s.seed, epoch)
-        batches = global_batches(order, s.batch, group.world * s.micro_batches)
         sums = np.zeros(len(TERMS) + 1)  # scenes, then TERMS (scene-weighted sums)
         bar = tqdm(
-            batches,
+            shards.epoch(s.seed, epoch, group.rank),
+            total=shards.steps,
             desc=f"{name} {epoch}/{s.epochs}",
             unit="batch",
             leave=False,
             disable=True if not (progress and lead) else None,
         )
-        for gb in bar:
+        for n_global, pieces in bar:
             opt.zero_grad(set_to_none=True)
-            pieces = shard(gb, group.rank, group.world, s.micro_batches)
             for j, idx in enumerate(pieces):
                 inputs, target = tr.batch(idx)
                 if layout is not None:
-                    draws = [aug.draw(tr.inputs[i], layout, s, [s.seed, epoch, int(i)])
+                    draws = [aug.draw(tr.scene(i), layout, s, [s.seed, epoch, int(i)])
                              for i in idx]  # fmt: skip
                     inputs, target = aug.apply(inputs, target, layout, _collate_draws(draws))
                 inputs, (target,) = _on(inputs, device), _on((target,), device)
@@ -336,7 +346,7 @@ def _train(
                             f"{name}: the loss is {parts['loss']} at epoch {epoch}; try a "
                             "lower --lr"
                         )
-                    (total * (len(idx) * group.world / len(gb))).backward()
+                    (total * (len(idx) * group.world / n_global)).backward()
                 sums += len(idx) * np.array([1.0, *(parts[t] for t in TERMS)])
             opt.step()
             bar.set_postfix(loss=f"{parts['loss']:.3f}")

@@ -31,8 +31,10 @@ class TrainSettings:
     max_scenes / max_val_scenes: use only the first N scenes of train / val (quick runs, tests).
     num_threads: torch intra-op threads per process (None: torch's default).
     micro_batches: each process's share of a global batch is run in this many pieces, their
-    gradients accumulated before the step: the same gradient with less memory. One process with
-    micro_batches = W does exactly the arithmetic of W processes (bit for bit, W a power of 2).
+    gradients accumulated before the step: a batch's gradient with less memory. The train split
+    is cut into W * micro_batches blocks, one per piece (`mpbench.train.data.Shards`), so one
+    process with micro_batches = W does exactly the arithmetic of W processes (bit for bit, W a
+    power of 2), and another micro_batches draws other batches.
     """
 
     epochs: int = 100
