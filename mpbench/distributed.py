@@ -65,20 +65,16 @@ class Group:
         self.dist.gather_object(obj, out, dst=0)
         return out
 
-    def every(self, obj) -> list:
-        """Every rank's `obj` in rank order, on every rank."""
-        if self.world == 1:
-            return [obj]
-        out = [None] * self.world
-        self.dist.all_gather_object(out, obj)
-        return out
-
     def agree(self, value, what: str) -> None:
-        """MpbenchError on every rank unless all ranks hold the same `value` (`what` it is)."""
-        values = self.every(value)
-        if any(v != values[0] for v in values):
-            said = "; ".join(f"rank {r}: {v}" for r, v in enumerate(values))
-            raise MpbenchError(f"torchrun ranks disagree on {what} ({said})")
+        """MpbenchError in every process unless all hold process 0's `value` (of `what`)."""
+        if self.world == 1:
+            return
+        zero = self.from_zero(value)
+        if self.sum([float(zero != value)])[0]:
+            raise MpbenchError(
+                f"the {self.world} torchrun processes disagree on {what} (process {self.rank}: "
+                f"{value}, process 0: {zero}); give them the same data"
+            )
 
     @contextmanager
     def lead_first(self) -> Iterator[None]:

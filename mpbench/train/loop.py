@@ -37,7 +37,6 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
-import os
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -46,6 +45,7 @@ import numpy as np
 import torch
 
 from mpbench.device import place
+from mpbench.distributed import Group
 from mpbench.errors import MpbenchError
 from mpbench.task import Task, resolve_task
 from mpbench.train import augment as aug
@@ -64,57 +64,6 @@ VAL_BATCH = 256
 TERMS = ("loss", "nll", "ce", "ade", "fde")
 #: The split that selects the epoch and drives the plateau schedule (recorded as "selected_on").
 SELECT_SPLIT = "val"
-
-
-class Group:
-    """This process's place among the data-parallel ones (rank 0 of 1 without torchrun)."""
-
-    def __init__(self) -> None:
-        self.world = int(os.environ.get("WORLD_SIZE", "1"))
-        self.rank = int(os.environ.get("RANK", "0"))
-        self.started = False
-        if self.world > 1:
-            import torch.distributed as dist
-
-            if not (dist.is_available() and dist.is_gloo_available()):
-                raise MpbenchError("WORLD_SIZE > 1 but torch.distributed with gloo is missing")
-            if not dist.is_initialized():
-                dist.init_process_group("gloo")
-                self.started = True
-            self.dist = dist
-
-    def barrier(self) -> None:
-        if self.world > 1:
-            self.dist.barrier()
-
-    def sum(self, values: list[float]) -> list[float]:
-        if self.world == 1:
-            return values
-        t = torch.tensor(values, dtype=torch.float64)
-        self.dist.all_reduce(t)
-        return t.tolist()
-
-    def from_zero(self, obj):
-        if self.world == 1:
-            return obj
-        box = [obj]
-        self.dist.broadcast_object_list(box, src=0)
-        return box[0]
-
-    def agree(self, value, what: str) -> None:
-        """MpbenchError in every process unless all hold process 0's `value` (of `what`)."""
-        if self.world == 1:
-            return
-        zero = self.from_zero(value)
-        if self.sum([float(zero != value)])[0]:
-            raise MpbenchError(
-                f"the {self.world} torchrun processes disagree on {what} (process {self.rank}: "
-                f"{value}, process 0: {zero}); give them the same data"
-            )
-
-    def close(self) -> None:
-        if self.started:
-            self.dist.destroy_process_group()
 
 
 def _make(name: str, task: Task, model_args: dict):
