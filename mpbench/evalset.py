@@ -81,22 +81,11 @@ def load_eval_set(
     res = load_source(data, split, options)
     if not res.scenes:
         raise MpbenchError(f"split {split} of {data} has no scenes")
-    from mpbench.data.dataset import Dataset
-
-    keep, why, out_ids = [], Counter(), set()
-    for i, s in enumerate(res.scenes):
-        reason = exclusion_reason(s, task, need_future)
-        if reason is None:
-            keep.append(i)
-        else:
-            why[reason] += 1
-            out_ids.add(s.scene_id)
-    if isinstance(res.scenes, Dataset):
-        kept = res.scenes if len(keep) == len(res.scenes) else res.scenes.select(keep)
-    else:
-        kept = [res.scenes[i] for i in keep]
+    kept, out = select_scenes(res.scenes, task, need_future)
+    why = Counter({r: len(ids) for r, ids in out.items()})
+    out_ids = {sid for ids in out.values() for sid in ids}
     ev = EvalSet(data, split, kept, res.content_hash, why, out_ids, task, res.split_kind)
-    if not keep:
+    if not kept:
         need = f"{task.t_obs} observed" + (
             f" and {task.horizon} fully observed future steps" if need_future else " steps"
         )
@@ -104,6 +93,25 @@ def load_eval_set(
             f"split {split} of {data} has no scene with {need} for the {task.name} task ({ev.note})"
         )
     return ev
+
+
+def select_scenes(
+    scenes: Sequence[Scene], task: Task, need_future: bool = True
+) -> tuple[Sequence[Scene], dict[str, list[str]]]:
+    """The scenes `task` can evaluate (`exclusion_reason`) - rows of the same store for a
+    Dataset, else a list - and the ids of the others by reason."""
+    from mpbench.data.dataset import Dataset
+
+    keep, out = [], {}
+    for i, s in enumerate(scenes):
+        reason = exclusion_reason(s, task, need_future)
+        if reason is None:
+            keep.append(i)
+        else:
+            out.setdefault(reason, []).append(s.scene_id)
+    if not isinstance(scenes, Dataset):
+        return [scenes[i] for i in keep], out
+    return (scenes if len(keep) == len(scenes) else scenes.select(keep)), out
 
 
 def maps_of(scenes: Sequence[Scene], maps) -> list | None:

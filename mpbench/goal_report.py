@@ -65,21 +65,27 @@ def goal_quality(
     Returns n scenes, with / without a map, without a true end point (not scored), stats
     ("all", "with_map", "without_map": n, mean_m, median_m, within_2m), the share of scenes per
     fallback, the share at the minimum radius, and the goal points' time per scene (maps are
-    looked up before the clock starts).
+    looked up before the clock starts). Scenes are taken CHUNK at a time, so a large split is
+    reported in bounded memory.
     """
+    from mpbench.data.dataset import chunks
+
     s = (settings or GoalSettings()).for_task(task)
-    dmaps = _maps_for(scenes, maps)
-    start = time.perf_counter()
-    results: list[GoalResult] = goal_results(scenes, dmaps, s)
-    goal_s = time.perf_counter() - start
-    has_map = np.array([m is not None for m in dmaps], bool)
-    dist, scored = np.full(len(scenes), np.nan), np.zeros(len(scenes), bool)
-    for i, (sc, r) in enumerate(zip(scenes, results, strict=True)):
-        end = true_end(sc, task)
-        if end is not None:
-            dist[i] = float(np.min(np.hypot(*(r.points - end).T)))
-            scored[i] = True
-    fallbacks = Counter(r.fallback for r in results)
+    goal_s, fallbacks = 0.0, Counter()
+    has_map, dist, at_min = [], [], []
+    for chunk in chunks(scenes, CHUNK):  # a chunk's maps and goals are dropped once counted
+        dmaps = _maps_for(chunk, maps)
+        start = time.perf_counter()
+        results: list[GoalResult] = goal_results(chunk, dmaps, s)
+        goal_s += time.perf_counter() - start
+        has_map += [m is not None for m in dmaps]
+        for sc, r in zip(chunk, results, strict=True):
+            end = true_end(sc, task)
+            dist.append(np.nan if end is None else float(np.min(np.hypot(*(r.points - end).T))))
+            at_min.append(r.radius <= s.min_radius_m)
+            fallbacks[r.fallback] += 1
+    has_map, dist = np.array(has_map, bool), np.array(dist, np.float64)
+    scored = ~np.isnan(dist)
     n = len(scenes)
     return {
         "scenes": n,
@@ -90,9 +96,7 @@ def goal_quality(
         "with_map_stats": _stats(dist[scored & has_map]),
         "without_map_stats": _stats(dist[scored & ~has_map]),
         "fallbacks": {f: fallbacks.get(f, 0) / n if n else 0.0 for f in FALLBACKS},
-        "min_radius_share": (
-            float(np.mean([r.radius <= s.min_radius_m for r in results])) if n else 0.0
-        ),
+        "min_radius_share": float(np.mean(at_min)) if n else 0.0,
         "ms_per_scene": 1e3 * goal_s / n if n else 0.0,
         "settings": asdict(s),
         "task": task.to_json(),

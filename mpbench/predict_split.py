@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mpbench.errors import MpbenchError
-from mpbench.evalset import exclusion_reason, load_eval_set
+from mpbench.evalset import load_eval_set, select_scenes
 from mpbench.log import say, show_ids
 from mpbench.predicting import BATCH, predict_all
 from mpbench.scene import Scene
@@ -29,19 +29,12 @@ from mpbench.task import Task, resolve_task
 class Selection:
     """The scenes of a split a model can predict, and those it cannot, by reason."""
 
-    scenes: list[Scene]
+    scenes: Sequence[Scene]  #: rows of the loaded Dataset, or a list
     excluded: dict[str, list[str]] = field(default_factory=dict)  #: reason -> scene ids
 
     @classmethod
-    def of(cls, scenes: list[Scene], task: Task) -> Selection:
-        out = cls([])
-        for s in scenes:
-            reason = exclusion_reason(s, task, need_future=False)
-            if reason is None:
-                out.scenes.append(s)
-            else:
-                out.excluded.setdefault(reason, []).append(s.scene_id)
-        return out
+    def of(cls, scenes: Sequence[Scene], task: Task) -> Selection:
+        return cls(*select_scenes(scenes, task, need_future=False))
 
     def note(self) -> str | None:
         """ "excluded 1 of 4 scenes: reason (1: id)", or None if every scene is kept."""
