@@ -236,13 +236,20 @@ class StoreWriter:
 
     def __init__(self, dest: Path, source: str):
         self.dest, self.source = Path(dest), source
-        self.dest.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(dir=self.dest.parent, prefix=f".tmp-{self.dest.name}-"))
         self.pending: list[Scene] = []
         self.rejected: list[DataError] = []
         self.n_scenes = 0
-        self._sink = pa.OSFile(str(self.tmp / SCENES), "wb")
-        self._writer = pa.ipc.new_file(self._sink, SCHEMA)
+        self.tmp: Path | None = None
+        self._sink = self._writer = None
+        try:  # a disk already full fails here, before any scene
+            self.dest.parent.mkdir(parents=True, exist_ok=True)
+            prefix = f".tmp-{self.dest.name}-"
+            self.tmp = Path(tempfile.mkdtemp(dir=self.dest.parent, prefix=prefix))
+            self._sink = pa.OSFile(str(self.tmp / SCENES), "wb")
+            self._writer = pa.ipc.new_file(self._sink, SCHEMA)
+        except OSError as e:
+            self.abort()
+            raise self._failed(e) from None
 
     def __enter__(self) -> StoreWriter:
         return self
@@ -303,9 +310,11 @@ class StoreWriter:
 
     def abort(self) -> None:
         for closing in (self._writer, self._sink):
-            with contextlib.suppress(OSError, pa.ArrowException):
-                closing.close()
-        shutil.rmtree(self.tmp, ignore_errors=True)
+            if closing is not None:
+                with contextlib.suppress(OSError, pa.ArrowException):
+                    closing.close()
+        if self.tmp is not None:
+            shutil.rmtree(self.tmp, ignore_errors=True)
 
 
 @dataclass

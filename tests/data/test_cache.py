@@ -3,6 +3,7 @@ it lives."""
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from mpbench.data.bulk import LoadOptions, LoadResult
 from mpbench.data.cache import SceneCache, cache_key, default_cache_dir
 from mpbench.data.manifest import MANIFESTS
 from mpbench.data.sources import load_source
+from mpbench.data.store import META, STORE_FORMAT
 from mpbench.errors import DataError
 from mpbench.scene import Scene
 from tests.data.av1_files import av1_csv, write_files, write_tar
@@ -187,6 +189,11 @@ CORRUPTIONS = {
     "garbage": lambda files: [f.write_bytes(b"garbage" * 100) for f in files],
     "truncated": lambda files: [f.write_bytes(f.read_bytes()[:100]) for f in files],
     "a part missing": lambda files: files[len(files) // 2].unlink(),
+    "of an older format": lambda files: [
+        f.write_text(json.dumps({**json.loads(f.read_text()), "format": STORE_FORMAT - 1}))
+        for f in files
+        if f.name == META
+    ],
 }
 
 

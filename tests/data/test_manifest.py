@@ -175,3 +175,31 @@ def test_manifest_that_cannot_be_written_is_one_line(folder, tmp_path, monkeypat
         m.save(m.snapshot(sorted(folder.iterdir())))
     assert str(e.value).startswith(f"cache manifest {m.file}: ") and "No space left" in str(e.value)
     assert "\n" not in str(e.value)
+
+
+def test_same_stat_edit_during_the_parse_is_an_error(tmp_path, monkeypatch):
+    """A file rewritten during the parse within its time tick keeps its stat (here: a file
+    system whose times never move, as with a coarse clock); it was hashed within the racy
+    window, so it is hashed again after the parse, and the edit is caught."""
+    frozen = manifest.clock_ns()
+
+    def fixed_times(path):
+        st = os.stat(path)
+        return st.st_size, frozen, frozen, st.st_ino
+
+    monkeypatch.setattr(manifest, "stat_of", fixed_times)
+    write_files(tmp_path / "data", {f"{i}.csv": av1_csv(seed=i) for i in range(3)})
+    path = tmp_path / "data" / "1.csv"
+    real = bulk.iter_outcomes
+
+    def parse_then_edit(*args, **kwargs):
+        yield from real(*args, **kwargs)
+        before = fixed_times(path)
+        path.write_bytes(path.read_bytes().replace(b",PIT", b",MIA"))  # same size
+        assert fixed_times(path) == before
+
+    monkeypatch.setattr(bulk, "iter_outcomes", parse_then_edit)
+    with pytest.raises(DataError) as e:
+        _load(tmp_path / "data", tmp_path / "c")
+    assert e.value.path == str(path) and e.value.kind == "changed during parse"
+    assert "\n" not in str(e.value)

@@ -123,7 +123,15 @@ def test_unusable_store_is_rebuilt_with_one_line(tmp_path, scenes, spoil, why, c
     assert line.endswith(": rebuilt")
 
 
-def test_disk_full_removes_the_half_written_store(tmp_path, scenes, monkeypatch):  # noqa: F811
+def _full(*args, **kwargs):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def _fills_at_open(monkeypatch):
+    monkeypatch.setattr(store.pa, "OSFile", _full)  # the store's first file cannot be created
+
+
+def _fills_at_second_chunk(monkeypatch):
     monkeypatch.setattr(store, "CHUNK_SCENES", 2)
     calls = []
     real = store.encode
@@ -131,10 +139,19 @@ def test_disk_full_removes_the_half_written_store(tmp_path, scenes, monkeypatch)
     def fills_up(chunk):
         calls.append(len(chunk))
         if len(calls) == 2:  # the first chunk is on disk, the second finds it full
-            raise OSError(errno.ENOSPC, "No space left on device")
+            _full()
         return real(chunk)
 
     monkeypatch.setattr(store, "encode", fills_up)
+
+
+def _fills_at_store_json(monkeypatch):
+    monkeypatch.setattr(store, "atomic_write_json", _full)  # every scene written, then full
+
+
+@pytest.mark.parametrize("fill", [_fills_at_open, _fills_at_second_chunk, _fills_at_store_json])
+def test_disk_full_removes_the_half_written_store(tmp_path, scenes, monkeypatch, fill):  # noqa: F811
+    fill(monkeypatch)
     cache = SceneCache(tmp_path / "c")
     with pytest.raises(MpbenchError) as e:
         cache.save("k", "test:x", scenes)
