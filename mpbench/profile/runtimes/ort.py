@@ -7,6 +7,7 @@ difference from torch eager is recorded as information, not a gate: it is not ex
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from pathlib import Path
@@ -68,7 +69,11 @@ def quantise(src: Path, dst: Path) -> dict:
 
     pre = src.with_name(src.stem + "-pre.onnx")
     try:
-        quant_pre_process(str(src), str(pre))
+        # Where symbolic shape inference stops short it saves the graph to the current folder
+        # (`sym_shape_infer_temp.onnx` and a `<uuid>.data`; no option moves them): run it
+        # from the runtime's own work folder, so that they land there.
+        with contextlib.chdir(src.parent):  # `pre` is beside `src`
+            quant_pre_process(src.name, pre.name)
         done = {"pre_process": True}
     except Exception as e:
         pre, done = src, {"pre_process": False, "pre_process_error": _first_line(e)}
