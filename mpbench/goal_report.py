@@ -23,6 +23,8 @@ from mpbench.goals import FALLBACKS, GoalResult, GoalSettings, _maps_for, goal_r
 from mpbench.scene import Scene
 from mpbench.task import DEFAULT_TASK, Task, resolve_task
 
+CHUNK = 1024  #: scenes whose maps and goal points are held at once
+
 MISS_M = 2.0  #: "within" threshold, metres: the Argoverse miss threshold
 _FALLBACK_NAMES = {
     "": "none (cone)",

@@ -5,13 +5,16 @@ joined by `+`, a scene takes the first that covers it. `auto` is the scene's own
 synthetic world's, or an Argoverse 2 scenario's `log_map_archive_*.json`; Argoverse 1 scenes carry
 none. A map serves a scene when it is of the scene's city and its raster covers the focal agent's
 last observed position; otherwise the scene has no map, and the lookup says why.
+
+Memory stays bounded on datasets where every scene has a map of its own (Argoverse 2): their
+map archives load when a chunk of scenes is scored, behind an LRU of `AV2_MAP_CACHE` maps.
 """
 
 from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
-from functools import cache
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +28,8 @@ from mpbench.scene import Scene
 
 SCHEMES = ("osm", "av1", "av2")
 UNKNOWN_CITY = city_code("unknown")
+#: Argoverse 2 map archives kept parsed at once (a scenario's is 0.1-0.5 MB parsed: raster, lines).
+AV2_MAP_CACHE = 64
 
 
 @dataclass(frozen=True)
@@ -97,7 +102,7 @@ class FirstOf:
         return MapLookup(None, "; ".join(reasons))
 
 
-@cache
+@lru_cache(maxsize=AV2_MAP_CACHE)
 def _av2_map(path: str, city: str) -> DrivableMap:
     from mpbench.maps.av2 import load_av2_map
 

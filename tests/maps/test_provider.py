@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+import gc
+import weakref
+
 import numpy as np
 import pytest
 
 from mpbench.errors import DataError, MpbenchError
 from mpbench.maps.coverage import coverage_rows, measure_coverage
-from mpbench.maps.provider import FirstOf, MapSet, open_maps
+from mpbench.maps.provider import AV2_MAP_CACHE, FirstOf, MapSet, _av2_map, open_maps
 from mpbench.maps.raster import DrivableMap
+from tests.maps.test_av2_maps import square, write
 from tests.maps.test_osm import write_graph
 from tests.scenes import make_scene
 
@@ -130,3 +135,36 @@ def test_the_disk_cache_keeps_centre_lines(osm_dir, tmp_path):
     read = _cached_map(path, "t", fail, tmp_path)
     assert [c.tolist() for c in read.centerlines] == [c.tolist() for c in built.centerlines]
     np.testing.assert_array_equal(read.raster, built.raster)
+
+
+def _av2_scenes(folder, n: int) -> list:
+    """n scenes of source av2, each with a map archive of its own: a drivable square around the
+    scene's origin, distinct per scene."""
+    scenes = []
+    for i in range(n):
+        x, y = ORIGIN[0] + 100 * i, ORIGIN[1]
+        areas = {"1": {"area_boundary": square(x - 60, y - 60, x + 60, y + 60), "id": 1}}
+        path = write(folder / f"log_map_archive_{i:04d}.json", {"drivable_areas": areas})
+        s = make_scene(origin=(x, y), scene_id=f"s{i}")
+        scenes.append(dataclasses.replace(s, source="av2", map_ref=str(path)))
+    return scenes
+
+
+def test_av2_maps_stay_within_the_lru_bound(tmp_path):
+    """Looking up every scene's own map (more maps than the bound), chunk by chunk as a run
+    does, keeps at most AV2_MAP_CACHE of them alive; the least recently used go first."""
+    from mpbench.evalset import maps_of
+
+    _av2_map.cache_clear()
+    n = AV2_MAP_CACHE + 6
+    scenes = _av2_scenes(tmp_path, n)
+    provider, alive = open_maps("auto"), []
+    for i in range(0, n, 8):
+        chunk_maps = maps_of(scenes[i : i + 8], provider)
+        alive += [weakref.ref(m) for m in chunk_maps]
+    del chunk_maps
+    gc.collect()
+    assert sum(r() is not None for r in alive) == AV2_MAP_CACHE
+    assert all(r() is None for r in alive[: n - AV2_MAP_CACHE])
+    assert provider.lookup(scenes[-1]).map is alive[-1]()
+    _av2_map.cache_clear()
