@@ -34,12 +34,13 @@ else MPBENCH=mpbench; fi
 PYTHON="${PYTHON:-$(dirname "$(command -v "$MPBENCH")")/python}"
 OUT="${OUT:-mpbench/models/checkpoints/$TASK}"
 
-# Every torch model of the registry must be listed above (a new one would ship untrained).
+# Every torch model of the registry must be listed above (a new one would ship untrained), but
+# the architectures for cost only (family reference: random weights by design).
 "$PYTHON" - "${MODELS[@]}" <<'EOF'
 import sys
 
 from mpbench.errors import MpbenchError
-from mpbench.registry import create_model, list_models
+from mpbench.registry import cost_only, create_model, list_models
 
 
 def is_torch(name: str) -> bool:
@@ -49,7 +50,8 @@ def is_torch(name: str) -> bool:
         return False
 
 
-missing = sorted(n for n in list_models() if is_torch(n) and n not in sys.argv[1:])
+listed = set(sys.argv[1:])
+missing = sorted(n for n in list_models() if n not in listed and not cost_only(n) and is_torch(n))
 if missing:
     sys.exit(f"train_default_checkpoints.sh: add {', '.join(missing)} to MODELS")
 EOF

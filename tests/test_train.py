@@ -14,6 +14,7 @@ import math
 import os
 import re
 import subprocess
+import sys
 from collections import Counter
 from pathlib import Path
 
@@ -423,6 +424,18 @@ def test_the_default_checkpoints_script_takes_a_task_and_refuses_others():
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert run.returncode == 2 and "TASK must be av1 or av2, not 'av3'" in run.stderr
     assert 'OUT="${OUT:-mpbench/models/checkpoints/$TASK}"' in script.read_text()
+
+
+def test_the_default_checkpoints_script_lists_every_trainable_torch_model(tmp_path):
+    """Its check passes with today's registry (the reference architectures, random weights by
+    design, are not trained) and it hands each model to mpbench train."""
+    script = ROOT / "scripts" / "train_default_checkpoints.sh"
+    env = {**os.environ, "MPBENCH": "echo", "PYTHON": sys.executable, "OUT": str(tmp_path),
+           "PYTHONPATH": str(ROOT)}  # fmt: skip
+    run = subprocess.run(["bash", str(script), "vectornet"], env=env, capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.startswith("train vectornet --data synthetic --task av1")
 
 
 def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, cache, monkeypatch):
