@@ -16,6 +16,7 @@ import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -131,6 +132,24 @@ def _batches(items: Iterable[Item]) -> Iterator[list[Item]]:
         yield batch
 
 
+def _died(batches: list[list[Item]]) -> MpbenchError:
+    """The error of a worker process that died on one of the `batches` in flight."""
+    n = sum(len(b) for b in batches)
+    first, last = batches[0][0][0], batches[-1][-1][0]
+    return MpbenchError(
+        f"a parser process died on one of the {n} files from {first} to {last} (and the run "
+        "stopped): parse again with --workers 1 to see the error"
+    )
+
+
+def _first(queue: deque) -> list[Outcome]:
+    """The outcomes of the first batch in flight, then taken off the queue (kept there if its
+    process died, so that the error names it)."""
+    out = queue[0][0].result()
+    queue.popleft()
+    return out
+
+
 def iter_outcomes(
     items: Iterable[Item], parse: BatchParser, opts: LoadOptions, total: int | None = None
 ) -> Iterator[Outcome]:
@@ -157,16 +176,18 @@ def iter_outcomes(
                 yield from checked(_parse_batch(parse, batch))
             return
         with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
-            queue: deque[Future] = deque()  # in item order
+            queue: deque[tuple[Future, list[Item]]] = deque()  # in item order
             try:
                 for batch in _batches(items):
-                    queue.append(pool.submit(_parse_batch, parse, batch))
+                    queue.append((pool.submit(_parse_batch, parse, batch), batch))
                     while len(queue) >= workers * MAX_IN_FLIGHT_PER_WORKER:
-                        yield from checked(queue.popleft().result())
+                        yield from checked(_first(queue))
                 while queue:
-                    yield from checked(queue.popleft().result())
+                    yield from checked(_first(queue))
+            except BrokenProcessPool:
+                raise _died([b for _, b in queue]) from None
             except BaseException:
-                for fut in queue:
+                for fut, _ in queue:
                     fut.cancel()
                 raise
     finally:

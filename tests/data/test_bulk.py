@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from pathlib import Path
 
@@ -11,7 +12,7 @@ from mpbench.data import bulk
 from mpbench.data.av1 import parse_av1_batch, parse_av1_csv
 from mpbench.data.bulk import BATCH, LoadOptions, LoadResult, load_files, per_file
 from mpbench.data.sources import load_source
-from mpbench.errors import DataError
+from mpbench.errors import DataError, MpbenchError
 from mpbench.scene import Scene
 from tests.data.av1_files import av1_csv, av1_rows, render, write_files, write_tar
 from tests.scenes import assert_same_scenes
@@ -111,6 +112,30 @@ def test_single_file(mixed):
 
 
 # ---------------------------------------------------------------- parallel
+
+
+def _dies_on_the_second_batch(items):
+    """A batch parser whose process dies (as on a segfault) on a batch holding file 060."""
+    import os
+
+    if any(name.endswith("060.csv") for name, _ in items):
+        os._exit(3)
+    return parse_av1_batch(items)
+
+
+def test_a_parser_process_that_dies_is_one_line_naming_its_files(tmp_path):
+    files = {f"{i:03d}.csv": av1_csv(seed=i % 7) for i in range(2 * BATCH + 7)}
+    write_files(tmp_path, files)
+    opts = LoadOptions(cache=False, workers=2, progress=False)
+    with pytest.raises(MpbenchError) as e:
+        _load(tmp_path, parse=_dies_on_the_second_batch, opts=opts)
+    msg = str(e.value)  # the batches in flight: the one that died (files 048-095) among them
+    assert msg.startswith("a parser process died on one of the ") and "\n" not in msg
+    first, last = (
+        int(n) for n in re.search(r"files from .*/(\d+)\.csv to .*/(\d+)\.csv", msg).groups()
+    )
+    assert first <= BATCH and last >= 2 * BATCH - 1
+    assert msg.endswith("(and the run stopped): parse again with --workers 1 to see the error")
 
 
 def test_workers_2_equals_workers_1(tmp_path, monkeypatch):
