@@ -49,12 +49,7 @@ from mpbench.contract import MapLookup
 from mpbench.maps.raster import DrivableMap
 from mpbench.models.base import Batch, TorchModel, as_tensors
 from mpbench.models.blocks import attention, per_real_row
-from mpbench.models.features import (
-    EXAMPLE_LANE_GAP_M,
-    POS_SCALE,
-    encode_tracks,
-    example_tracks,
-)
+from mpbench.models.features import POS_SCALE, encode_tracks, example_lane_layout, example_tracks
 from mpbench.registry import register_model
 from mpbench.scene import AgentFrame, Scene
 from mpbench.task import DEFAULT_TASK, Task
@@ -365,8 +360,8 @@ class VectorNet(TorchModel):
 
     def example_inputs(self, n_agents: int, n_polylines: int | None = None) -> tuple[Tensor, ...]:
         """One made-up scene of `n_agents` agents and `n_polylines` map polylines (default
-        `example_map_polylines`): straight lanes `EXAMPLE_LANE_GAP_M` apart, 8 side by side,
-        each a row of 5 polylines of V = t_obs vectors 1 m long (rows repeat past 40)."""
+        `example_map_polylines`): straight lanes (`features.example_lane_layout`), each a
+        polyline of V = t_obs vectors 1 m long."""
         v = self.task.t_obs
         xy, valid = example_tracks(n_agents, self.task)
         agents, _ = agent_vectors(xy, valid)
@@ -374,9 +369,7 @@ class VectorNet(TorchModel):
         if n_map < 0:
             raise ValueError(f"n_polylines must be at least 0, got {n_map}")
         lanes = np.zeros((n_map, v, len(VECTOR_FEATURES)), np.float32)
-        i = np.arange(n_map)
-        y = EXAMPLE_LANE_GAP_M * (i % 8 - 4.0)
-        x0 = -50.0 + v * (i // 8 % 5)
+        x0, y = example_lane_layout(n_map, float(v))
         steps = np.arange(v + 1)
         lanes[..., 0] = x0[:, None] + steps[:-1]
         lanes[..., 2] = x0[:, None] + steps[1:]

@@ -41,6 +41,18 @@ INPUT_SCALE = (0.1, 0.1, 1.0, 1.0, 1.0, 1.0)
 POS_SCALE = 0.1
 #: Spacing (metres) between the lanes of the map readers' example scenes, side by side.
 EXAMPLE_LANE_GAP_M = 3.5
+EXAMPLE_LANES_SIDE_BY_SIDE = 8  #: lanes side by side in an example scene
+EXAMPLE_ROWS = 5  #: lanes end to end in each of them
+
+
+def example_lane_layout(n_lanes: int, length_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where the map readers' example lanes lie: (x0, y), each (n_lanes,) metres, the start of
+    each straight lane along +x and its lateral offset. EXAMPLE_LANES_SIDE_BY_SIDE lanes side
+    by side EXAMPLE_LANE_GAP_M apart, each a row of EXAMPLE_ROWS lanes of `length_m` end to end
+    centred on the agents; past 40 lanes the rows repeat."""
+    i = np.arange(n_lanes)
+    side, rows = EXAMPLE_LANES_SIDE_BY_SIDE, EXAMPLE_ROWS
+    return length_m * (i // side % rows - rows / 2), EXAMPLE_LANE_GAP_M * (i % side - side / 2)
 
 
 @dataclass(frozen=True)

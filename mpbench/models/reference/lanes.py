@@ -17,12 +17,10 @@ import numpy as np
 
 from baselines.vectornet import resample
 from mpbench.maps.raster import DrivableMap
-from mpbench.models.features import EXAMPLE_LANE_GAP_M
+from mpbench.models.features import example_lane_layout
 from mpbench.scene import AgentFrame
 
 LANE_FEATURES = ("x", "y", "dir_x", "dir_y")
-EXAMPLE_LANES_SIDE_BY_SIDE = 8
-EXAMPLE_ROWS = 5
 
 
 @dataclass(frozen=True)
@@ -71,15 +69,12 @@ def batch_lanes(per_scene: list[np.ndarray], points: int) -> tuple[np.ndarray, n
 
 def example_lanes(n_lanes: int, cfg: LaneSettings) -> tuple[np.ndarray, np.ndarray]:
     """(1, n_lanes, points, 4) lanelets and their mask of the made-up scene: straight lanes
-    along +x, EXAMPLE_LANES_SIDE_BY_SIDE side by side EXAMPLE_LANE_GAP_M apart, in rows of
-    EXAMPLE_ROWS lanelets (rows repeat past 40)."""
+    along +x (`features.example_lane_layout`)."""
     if n_lanes < 0:
         raise ValueError(f"n_polylines must be at least 0, got {n_lanes}")
-    i = np.arange(n_lanes)
-    length = (cfg.points - 1) * cfg.spacing_m
+    x0, y = example_lane_layout(n_lanes, (cfg.points - 1) * cfg.spacing_m)
     lanes = np.zeros((n_lanes, cfg.points, len(LANE_FEATURES)), np.float32)
-    x0 = -length * EXAMPLE_ROWS / 2 + length * (i // EXAMPLE_LANES_SIDE_BY_SIDE % EXAMPLE_ROWS)
     lanes[..., 0] = x0[:, None] + cfg.spacing_m * np.arange(cfg.points)
-    lanes[..., 1] = (EXAMPLE_LANE_GAP_M * (i % EXAMPLE_LANES_SIDE_BY_SIDE - 4.0))[:, None]
+    lanes[..., 1] = y[:, None]
     lanes[..., 2] = 1.0
     return lanes[None], lane_mask(lanes[None])
