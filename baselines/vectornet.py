@@ -213,7 +213,11 @@ class VectorNetNet(nn.Module):
     start, scaled by DISPLACEMENT_SCALE) is given to the subgraph beside its points; with
     `mode_queries`, the head decodes each mode from a learned query (`ModeHead`) instead of all
     modes from one layer; with `cv_anchor`, each mode's displacements are offsets from the focal
-    agent's constant-velocity extrapolation (its last vector, end - start, repeated)."""
+    agent's constant-velocity extrapolation (its last vector, end - start, repeated). With
+    `focal_state`, the head also reads the focal agent's last displacement itself (the node
+    features are L2-normalised, so its speed is otherwise only implied); with
+    `score_endpoints`, a mode's logit comes from the context and that mode's end point (a
+    separate MLP, as LaneGCN scores its goals), not from the regression head."""
 
     def __init__(
         self,
@@ -224,24 +228,32 @@ class VectorNetNet(nn.Module):
         velocity: bool = False,
         mode_queries: bool = False,
         cv_anchor: bool = False,
+        focal_state: bool = False,
+        score_endpoints: bool = False,
     ):
         super().__init__()
         self.modes, self.horizon, self.velocity = modes, horizon, velocity
-        self.cv_anchor = cv_anchor
+        self.cv_anchor, self.focal_state = cv_anchor, focal_state
+        context = 3 * hidden + 2 * focal_state
         scale = [POS_SCALE] * 4 + [1.0] * (len(VECTOR_FEATURES) - 4)
         self.register_buffer("scale", torch.tensor(scale), persistent=False)
         dims = [len(VECTOR_FEATURES) + 2 * velocity] + [2 * hidden] * (layers - 1)
         self.subgraph = nn.ModuleList([SubgraphLayer(d, hidden) for d in dims])
         self.q, self.k, self.v = (nn.Linear(2 * hidden, hidden) for _ in range(3))
         if mode_queries:
-            self.head = ModeHead(3 * hidden, hidden, modes, horizon)
+            self.head = ModeHead(context, hidden, modes, horizon)
         else:
             self.head = nn.Sequential(
-                nn.Linear(3 * hidden, hidden),
+                nn.Linear(context, hidden),
                 nn.ReLU(),
                 nn.Linear(hidden, modes * (2 * horizon + 1)),
             )
         self.mode_queries = mode_queries
+        self.scorer = (
+            nn.Sequential(nn.Linear(context + 2, hidden), nn.ReLU(), nn.Linear(hidden, 1))
+            if score_endpoints
+            else None
+        )
 
     def forward(self, polylines: Tensor, vector_mask: Tensor, polyline_mask: Tensor):
         b, p, v, f = polylines.shape
@@ -252,15 +264,22 @@ class VectorNetNet(nn.Module):
         g = attention(
             self.q(focal)[:, None], self.k(node)[:, None], self.v(node)[:, None], polyline_mask
         )[:, 0, 0]
-        out = self.head(torch.cat([g, focal[:, 0]], dim=-1))
+        last = polylines[:, 0, -1, 2:4] - polylines[:, 0, -1, 0:2]  # the focal's last step
+        context = torch.cat([g, focal[:, 0], *([last] if self.focal_state else [])], dim=-1)
+        out = self.head(context)
         k, h = self.modes, self.horizon
         if self.mode_queries:
             steps, logits = out[..., : 2 * h].unflatten(-1, (h, 2)), out[..., 2 * h]
         else:
             steps, logits = out[:, : k * 2 * h].unflatten(-1, (k, h, 2)), out[:, k * 2 * h :]
         if self.cv_anchor:  # the focal agent's last step (its frame's origin is that point)
-            steps = steps + (polylines[:, 0, -1, 2:4] - polylines[:, 0, -1, 0:2])[:, None, None]
-        return steps.cumsum(dim=2), logits
+            steps = steps + last[:, None, None]
+        trajs = steps.cumsum(dim=2)
+        if self.scorer is not None:  # the end points score, but take no gradient from it
+            ends = trajs[:, :, -1].detach() * POS_SCALE
+            pairs = torch.cat([context[:, None].expand(-1, k, -1), ends], dim=-1)
+            logits = self.scorer(pairs).squeeze(-1)
+        return trajs, logits
 
     def _polyline_nodes(self, lines: Tensor, vmask: Tensor) -> Tensor:
         """Polylines (N, V, 9) with their vector mask (N, V) -> nodes (N, 2 hidden): the
@@ -295,6 +314,8 @@ class VectorNet(TorchModel):
         velocity: bool = False,
         mode_queries: bool = False,
         cv_anchor: bool = False,
+        focal_state: bool = False,
+        score_endpoints: bool = False,
         seed: int = 0,
     ):
         super().__init__(
@@ -304,6 +325,8 @@ class VectorNet(TorchModel):
             velocity=velocity,
             mode_queries=mode_queries,
             cv_anchor=cv_anchor,
+            focal_state=focal_state,
+            score_endpoints=score_endpoints,
             map_radius_m=map_radius_m,
             spacing_m=spacing_m,
             max_map_polylines=max_map_polylines,
@@ -335,6 +358,8 @@ class VectorNet(TorchModel):
             c.get("velocity", False),
             c.get("mode_queries", False),
             c.get("cv_anchor", False),
+            c.get("focal_state", False),
+            c.get("score_endpoints", False),
         )
 
     def encode(self, scenes: list[Scene], maps: MapLookup | None = None) -> Batch:

@@ -57,6 +57,25 @@ VARIANTS = (
         {"velocity": True, "mode_queries": True, "cv_anchor": True},
         {"delta": 1.0, "p_rotate": 0.0},
     ),
+    Variant("focal_state", "+ the focal agent's last step read by the head", {"focal_state": True}),
+    Variant(
+        "score_endpoints",
+        "modes scored from the context and their end points",
+        {"score_endpoints": True},
+        {"delta": 1.0},
+    ),
+    Variant(
+        "all_cv_scored",
+        "all_cv + focal_state + score_endpoints",
+        {
+            "velocity": True,
+            "mode_queries": True,
+            "cv_anchor": True,
+            "focal_state": True,
+            "score_endpoints": True,
+        },
+        {"delta": 1.0, "p_rotate": 0.0},
+    ),
 )
 
 

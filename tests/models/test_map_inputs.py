@@ -135,7 +135,14 @@ def test_vectornet_example_inputs_have_map_polylines(task):
     assert fresh("vectornet", task, example_map_polylines=5).example_inputs(1)[0].shape[1] == 6
 
 
-VARIANTS = [{"velocity": True}, {"mode_queries": True}, {"velocity": True, "mode_queries": True}]
+VARIANTS = [
+    {"velocity": True},
+    {"mode_queries": True},
+    {"velocity": True, "mode_queries": True},
+    {"cv_anchor": True, "focal_state": True},
+    {"mode_queries": True, "score_endpoints": True},
+    {"score_endpoints": True, "focal_state": True},
+]
 
 
 @pytest.mark.parametrize("options", VARIANTS)
@@ -149,3 +156,19 @@ def test_vectornet_variants_keep_the_contract(options):
     # the displacement (dx, dy) is two more features of each vector
     if options.get("velocity"):
         assert model.module.subgraph[0].lin.in_features == 11
+
+
+def test_vectornet_scores_modes_from_their_end_points():
+    """With score_endpoints a mode's logit is the scorer's on (context, that mode's end point):
+    the regression head gets no gradient from the logits, the scorer does."""
+    from mpbench.registry import create_model
+
+    model = create_model("vectornet", pretrained=False, score_endpoints=True, focal_state=True)
+    net = model.module
+    inputs = model.example_inputs(4, n_polylines=3)
+    _, logits = net(*inputs)
+    logits.sum().backward()
+    head = net.head[-1].weight
+    assert head.grad is None or not head.grad.abs().any()
+    assert net.scorer[0].weight.grad.abs().sum() > 0
+    assert net.head[0].in_features == 3 * model.config["hidden"] + 2  # + the last step
