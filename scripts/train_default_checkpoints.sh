@@ -10,11 +10,19 @@
 #   TASK=av2 scripts/train_default_checkpoints.sh        # for Argoverse 2's task (50 -> 60 steps)
 #   EPOCHS=5 scripts/train_default_checkpoints.sh set_transformer vectornet
 #   PROCS=2 scripts/train_default_checkpoints.sh         # data-parallel: torchrun, 2 processes
+#   SEEDS="0 1 2" OUT=runs/seeds/av1 scripts/train_default_checkpoints.sh   # OUT/<name>/seed<S>.pt
+#   DATA=av1:../shared/data/argoverse1/av1-sample.tar.xz MAP=osm:../shared/data/osm/argoverse-navmap \
+#     SEEDS="0 1 2" OUT=runs/seeds/av1-sample scripts/train_default_checkpoints.sh
+#
+# Several SEEDS write one folder per model, which `mpbench run --checkpoints OUT` scores as one
+# row (the mean and std over the seeds). DATA other than synthetic needs an OUT outside the
+# package: weights trained on Argoverse data are never shipped (CC BY-NC-SA 4.0).
 #
 # Environment: TASK (av1 or av2, default av1), EPOCHS (default 30), THREADS (torch threads per
 # process, default: cores / PROCS), PROCS (default 1), MPBENCH (default: the mpbench of this
 # checkout's .venv, else on PATH), PYTHON (default: the python beside MPBENCH), OUT (default
-# mpbench/models/checkpoints/$TASK).
+# mpbench/models/checkpoints/$TASK), SEEDS (default 0), DATA (default synthetic), MAP (default
+# auto).
 # Results depend on the thread and process counts only through float rounding; each checkpoint
 # records its settings, world size and data hash, and its .json sidecar the per-epoch history.
 set -euo pipefail
@@ -32,7 +40,15 @@ THREADS="${THREADS:-$(( $(nproc) / PROCS > 0 ? $(nproc) / PROCS : 1 ))}"
 if [[ -n "${MPBENCH:-}" ]]; then :; elif [[ -x .venv/bin/mpbench ]]; then MPBENCH=.venv/bin/mpbench
 else MPBENCH=mpbench; fi
 PYTHON="${PYTHON:-$(dirname "$(command -v "$MPBENCH")")/python}"
-OUT="${OUT:-mpbench/models/checkpoints/$TASK}"
+SHIPPED="mpbench/models/checkpoints/$TASK"
+OUT="${OUT:-$SHIPPED}"
+DATA="${DATA:-synthetic}"
+MAP="${MAP:-auto}"
+read -r -a SEED_LIST <<< "${SEEDS:-0}"
+if [[ "$DATA" != synthetic* && "$(realpath -m "$OUT")" == "$(realpath -m mpbench/models/checkpoints)"* ]]; then
+  echo "train_default_checkpoints.sh: DATA=$DATA is not synthetic: give an OUT outside $SHIPPED" >&2
+  exit 2
+fi
 
 # Every torch model of the registry must be listed above (a new one would ship untrained), but
 # the architectures for cost only (family reference: random weights by design).
@@ -59,13 +75,17 @@ EOF
 if [[ $# -gt 0 ]]; then MODELS=("$@"); fi
 mkdir -p "$OUT"
 for m in "${MODELS[@]}"; do
-  args=("$m" --data synthetic --task "$TASK" --map auto --out "$OUT/$m.pt" --epochs "$EPOCHS"
-        --batch 64 --lr 1e-3 --seed 0 --threads "$THREADS")
-  echo "+ $m: ${args[*]}" >&2
-  if [[ "$PROCS" -gt 1 ]]; then
-    OMP_NUM_THREADS="$THREADS" "$PYTHON" -m torch.distributed.run --standalone \
-      --nproc_per_node="$PROCS" -m mpbench.train "${args[@]}"
-  else
-    "$MPBENCH" train "${args[@]}"
-  fi
+  for seed in "${SEED_LIST[@]}"; do
+    dest="$OUT/$m.pt"
+    if [[ ${#SEED_LIST[@]} -gt 1 ]]; then mkdir -p "$OUT/$m"; dest="$OUT/$m/seed$seed.pt"; fi
+    args=("$m" --data "$DATA" --task "$TASK" --map "$MAP" --out "$dest" --epochs "$EPOCHS"
+          --batch 64 --lr 1e-3 --seed "$seed" --threads "$THREADS")
+    echo "+ $m: ${args[*]}" >&2
+    if [[ "$PROCS" -gt 1 ]]; then
+      OMP_NUM_THREADS="$THREADS" "$PYTHON" -m torch.distributed.run --standalone \
+        --nproc_per_node="$PROCS" -m mpbench.train "${args[@]}"
+    else
+      "$MPBENCH" train "${args[@]}"
+    fi
+  done
 done

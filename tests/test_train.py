@@ -423,7 +423,7 @@ def test_the_default_checkpoints_script_takes_a_task_and_refuses_others():
     run = subprocess.run(["bash", str(script)], env={**os.environ, "TASK": "av3"},
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert run.returncode == 2 and "TASK must be av1 or av2, not 'av3'" in run.stderr
-    assert 'OUT="${OUT:-mpbench/models/checkpoints/$TASK}"' in script.read_text()
+    assert 'SHIPPED="mpbench/models/checkpoints/$TASK"' in script.read_text()
 
 
 def test_the_default_checkpoints_script_lists_every_trainable_torch_model(tmp_path):
@@ -436,6 +436,14 @@ def test_the_default_checkpoints_script_lists_every_trainable_torch_model(tmp_pa
                          text=True, timeout=300)  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
     assert run.stdout.startswith("train vectornet --data synthetic --task av1")
+    seeds = subprocess.run(["bash", str(script), "vectornet"], env={**env, "SEEDS": "0 1"},
+                           capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert [line.split("--out ")[1].split()[0] for line in seeds.stdout.splitlines()] == [
+        str(tmp_path / "vectornet" / f"seed{s}.pt") for s in (0, 1)
+    ]
+    real = {**env, "DATA": "av1:x.tar.xz", "OUT": str(ROOT / "mpbench/models/checkpoints/av1")}
+    refused = subprocess.run(["bash", str(script)], env=real, capture_output=True, text=True)
+    assert refused.returncode == 2 and "is not synthetic: give an OUT outside" in refused.stderr
 
 
 def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, cache, monkeypatch):
