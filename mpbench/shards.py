@@ -6,8 +6,9 @@
 scene order, so the records are the same however the chunks were shared out:
 
 - one worker (the default): in this process, with a progress bar;
-- N workers: N processes (forkserver: torch's threads do not survive a fork), each given the
-  model, the maps and its share of the cores once, then chunks as it frees up. A chunk of a
+- N workers: N processes (`mpbench.data.bulk.process_context`: forked unless torch is loaded,
+  whose threads do not survive a fork), each given the model, the maps and its share of the
+  cores once, then chunks as it frees up. A chunk of a
   Dataset pickles as its store's path and rows, so no scene is copied. A worker that dies is
   the model's RunError naming the chunk it was on; the run goes on with the next model;
 - under torchrun (`mpbench.distributed.Group`, WORLD_SIZE > 1): rank r scores chunks r, r + W,
