@@ -45,6 +45,8 @@ Where it deviates:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from baselines._knn import (
@@ -95,10 +97,10 @@ class NearestNeighbour(TaskSized):
         local = frame.to_local(observed)
         return step_deltas(local), frame, local[-1]
 
-    def training_set(self, scenes: list[Scene]) -> tuple[np.ndarray, np.ndarray, list[Scene]]:
-        """Features (N, F), targets (N, 2 horizon) and the N scenes they come from (those with a
-        usable focal future; see `focal_future`)."""
-        feats, targets, kept = [], [], []
+    def training_set(self, scenes: Sequence[Scene]) -> tuple[np.ndarray, np.ndarray]:
+        """Features (N, F) and targets (N, 2 horizon) of the N scenes with a usable focal future
+        (`focal_future`), read one scene at a time: nothing but these arrays is kept."""
+        feats, targets = [], []
         for s in scenes:
             fut = focal_future(s, self.t_obs, self.horizon)
             if fut is None:
@@ -106,24 +108,22 @@ class NearestNeighbour(TaskSized):
             x, frame, last = self.encode(focal_observed(s, self.t_obs))
             feats.append(x)
             targets.append((frame.to_local(fut) - last).reshape(-1))
-            kept.append(s)
         f = 2 * (self.t_obs - 1)
         return (
             np.array(feats, np.float64).reshape(-1, f),
             np.array(targets, np.float64).reshape(-1, 2 * self.horizon),
-            kept,
         )
 
     # ------------------------------------------------------------------ contract
 
     def fit(self, scenes: list[Scene], maps: MapLookup | None = None) -> None:
         """Cross-validate n_neighbors on `scenes` (the train split) and keep them as the bank."""
-        x, y, kept = self.training_set(scenes)
-        self.skipped_ = len(scenes) - len(kept)
-        if len(kept) < self.modes:
+        x, y = self.training_set(scenes)
+        self.skipped_ = len(scenes) - len(x)
+        if len(x) < self.modes:
             raise ValueError(
                 f"nearest neighbour needs at least {self.modes} training scenes with a full "
-                f"{self.horizon}-step future, got {len(kept)} (of {len(scenes)})"
+                f"{self.horizon}-step future, got {len(x)} (of {len(scenes)})"
             )
         self.bank_ = NeighbourBank(self.modes, self.grid, self.folds, self.seed).fit(x, y)
         self.n_neighbors_ = self.bank_.n_neighbors_

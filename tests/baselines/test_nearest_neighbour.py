@@ -167,7 +167,7 @@ def test_k1_is_the_nearest_neighbour_and_probabilities_rank_the_modes(task):
     model.fit(train)
     pred = model.predict(val)
     assert pred.trajectories.shape == (10, 6, task.horizon, 2)
-    x_train, y_train, _ = model.training_set(train)
+    x_train, y_train = model.training_set(train)
     for i, s in enumerate(val):
         x, frame, last = model.encode(focal_observed(s, task.t_obs))
         dist = np.linalg.norm(x_train - x, axis=1)
@@ -281,7 +281,7 @@ def test_regress_is_the_cross_validated_regressor():
     model = NearestNeighbour(grid=(3,))
     model.fit(train)
     assert model.n_neighbors_ == 3
-    x, y, _ = model.training_set(train)
+    x, y = model.training_set(train)
     ref = KNeighborsRegressor(n_neighbors=3, weights="distance").fit(x, y)
     for s, out in zip(val, model.regress(val), strict=True):
         q, frame, last = model.encode(focal_observed(s, T_OBS))
