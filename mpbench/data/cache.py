@@ -1,7 +1,7 @@
 """A cache of parsed scenes, keyed by the content of the files they came from.
 
-One store per load (`mpbench.data.store`: Arrow IPC files, memory-mapped on a repeat load, so
-the scenes come back as views and the operating system pages their data in as it is used). The
+One store per load (`mpbench.data.store`: Arrow IPC files, read a record batch at a time on a
+repeat load, so the scenes come back as views of the batch that holds them). The
 key is a digest of the loader's version and code and of the source files' contents (and names,
 which give scene ids): an edited file changes the key even when its name and stat do not. The
 contents' digests come from each source's manifest (`mpbench.data.manifest`), which hashes only

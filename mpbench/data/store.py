@@ -1,4 +1,4 @@
-"""The on-disk store of parsed scenes: Arrow IPC files any Arrow reader opens, memory-mapped here.
+"""The on-disk store of parsed scenes: Arrow IPC files any Arrow reader opens.
 
 A store is a folder (`SceneCache.path(key)`):
 
@@ -15,8 +15,11 @@ A store is a folder (`SceneCache.path(key)`):
 - `used.json`: the last open (`mark_used`), rewritten atomically on every open; the only file
   of a store that changes, read by `mpbench cache list|prune`.
 
-Opening is O(1) in memory: the files are memory-mapped and a scene's arrays are views of them
-(read-only), decoded one record batch at a time (`Chunk`).
+Opening is O(1) in memory: it reads the file's footer and one small column. A record batch is
+read from the file when a scene of it is asked for and decoded once (`Chunk`); its scenes'
+arrays are read-only views of it, and its memory goes with the last of them. The files are read,
+not memory-mapped: pages a map has touched count in the process's resident set until it exits,
+so one pass over a 7 GB store would show 7 GB resident.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import os
 import shutil
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -137,7 +140,7 @@ def _strings(values: pa.Array, few: bool = False) -> np.ndarray:
 
 class Chunk:
     """One record batch decoded to numpy: the scalars, and the flat arrays with their offsets.
-    Floats and categories are views of the memory map; strings and validity are decoded."""
+    Floats and categories are views of the batch read; strings and validity are decoded."""
 
     def __init__(self, batch: pa.RecordBatch):
         col = batch.column
@@ -317,16 +320,32 @@ class StoreWriter:
             shutil.rmtree(self.tmp, ignore_errors=True)
 
 
+#: The columns a summary reads (`StoreFile.columns`), without the tracks.
+SUMMARY_COLUMNS = ("n_agents", "t_obs", "n_steps", "dt", "timestamps", "city")
+
+
+def _reader(path: Path, names: tuple[str, ...] | None = None) -> pa.ipc.RecordBatchFileReader:
+    """A reader of `path` that reads record batches from the file when asked for (not a
+    memory map: pages a map has touched stay in the process's resident set, so a pass over a
+    7 GB store would hold 7 GB), of the columns `names` alone (None: all)."""
+    options = None
+    if names is not None:
+        options = pa.ipc.IpcReadOptions(included_fields=[SCHEMA.get_field_index(n) for n in names])
+    return pa.ipc.open_file(pa.OSFile(str(path)), options=options)
+
+
 @dataclass
 class StoreFile:
-    """An opened store: its memory-mapped scenes, the row each record batch starts at, and its
-    rejections."""
+    """An opened store: a reader of its scenes, the row each record batch starts at, and its
+    rejections. A chunk is read from the file when asked for, and its memory is freed with the
+    last scene that uses it; column scans (scene ids, summaries) read those columns alone."""
 
     path: Path
     meta: dict
     reader: pa.ipc.RecordBatchFileReader
     starts: np.ndarray  #: (n_chunks + 1,) int64: the first row of each chunk, then the total
     rejected: list[DataError]
+    _column_readers: dict = field(default_factory=dict, repr=False)
 
     def __len__(self) -> int:
         return int(self.starts[-1])
@@ -334,9 +353,15 @@ class StoreFile:
     def chunk(self, i: int) -> Chunk:
         return Chunk(self.reader.get_batch(i))
 
+    def reader_of(self, names: tuple[str, ...]) -> pa.ipc.RecordBatchFileReader:
+        """A reader of these columns alone (one per set of columns, kept)."""
+        if names not in self._column_readers:
+            self._column_readers[names] = _reader(self.path / SCENES, names)
+        return self._column_readers[names]
+
     def columns(self, i: int) -> SceneColumns:
         """Chunk `i`'s SceneColumns, read from its columns alone (no scene is built)."""
-        col = self.reader.get_batch(i).column
+        col = self.reader_of(SUMMARY_COLUMNS).get_batch(i).column
         ints = {k: col(k).to_numpy().astype(np.int64) for k in ("n_agents", "t_obs", "n_steps")}
         dt = col("dt").to_numpy()
         ts = col("timestamps")
@@ -345,7 +370,8 @@ class StoreFile:
 
     def column(self, name: str) -> list:
         """One scalar column of every scene (as scene ids, for a split), chunk by chunk."""
-        batches = (self.reader.get_batch(i) for i in range(self.reader.num_record_batches))
+        reader = self.reader_of((name,))
+        batches = (reader.get_batch(i) for i in range(reader.num_record_batches))
         return [v for b in batches for v in b.column(name).to_pylist()]
 
 
@@ -362,8 +388,8 @@ def read_meta(path: Path) -> dict | str:
 
 def open_store(path: Path) -> StoreFile | str:
     """The store at `path`, or why it cannot be used (then it is rebuilt): unfinished, of
-    another format, truncated or unreadable. (Its files are never changed in place: a mapped
-    file cut short under a reader would be SIGBUS; writes and prunes replace or unlink.)"""
+    another format, truncated or unreadable. (Its files are never changed in place: writes
+    and prunes replace or unlink, so a reader that has it open reads on.)"""
     path = Path(path)
     meta = read_meta(path)
     if isinstance(meta, str):
@@ -375,9 +401,10 @@ def open_store(path: Path) -> StoreFile | str:
             have = (path / name).stat().st_size
             if have != size:
                 return f"truncated ({name} has {have:,} of its {size:,} bytes)"
-        reader = pa.ipc.open_file(pa.memory_map(str(path / SCENES)))
-        counts = [reader.get_batch(i).num_rows for i in range(reader.num_record_batches)]
-        rej = pa.ipc.open_file(pa.memory_map(str(path / REJECTED))).read_all()
+        reader = _reader(path / SCENES)
+        small = _reader(path / SCENES, ("dt",))
+        counts = [small.get_batch(i).num_rows for i in range(small.num_record_batches)]
+        rej = _reader_all(path / REJECTED)
     except (OSError, KeyError, TypeError, AttributeError, pa.ArrowInvalid) as e:
         return f"unreadable ({str(e).splitlines()[0] if str(e) else type(e).__name__})"
     if not reader.schema.equals(SCHEMA) or sum(counts) != meta.get("scenes"):
@@ -385,7 +412,12 @@ def open_store(path: Path) -> StoreFile | str:
     columns = (rej[c].to_pylist() for c in REJECTED_SCHEMA.names)
     rejected = [DataError(*r) for r in zip(*columns, strict=True)]
     starts = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)])
-    return StoreFile(path, meta, reader, starts, rejected)
+    return StoreFile(path, meta, reader, starts, rejected, {("dt",): small})
+
+
+def _reader_all(path: Path) -> pa.Table:
+    with pa.OSFile(str(path)) as f:
+        return pa.ipc.open_file(f).read_all()
 
 
 def last_used(path: Path) -> str | None:
