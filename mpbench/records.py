@@ -73,6 +73,15 @@ IDENTITY = ("task", "data", "split", "content_hash", "map", "settings", "train_d
 SPLIT_KINDS = ("official", "hash", "generated")
 
 
+def _fill(old: dict, new: dict) -> None:
+    """Add to `old` the keys of `new` it lacks, in nested dicts too."""
+    for key, value in new.items():
+        if key not in old:
+            old[key] = value
+        elif isinstance(old[key], dict) and isinstance(value, dict):
+            _fill(old[key], value)
+
+
 def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
@@ -328,7 +337,8 @@ class RunFile:
 
         A run file of another data source, content hash, split, map or metric settings is
         refused: numbers that do not compare must not share a table. A setting the file lacks
-        (it was written before the setting existed) is taken from `header`.
+        (it was written before the setting existed), at any depth of the settings (the cost
+        suites' are a dict of their own), is taken from `header`.
         """
         path = Path(out) / RUN_FILE
         session = {
@@ -342,8 +352,7 @@ class RunFile:
             run.save()
             return run
         run = cls.load(path)
-        for key, value in header.settings.items():  # a file older than a setting lacks it
-            run.header.settings.setdefault(key, value)
+        _fill(run.header.settings, header.settings)  # a file older than a setting lacks it
         old, new = run.header.identity(), header.identity()
         diff = [k for k in IDENTITY if old[k] != new[k]]
         if diff:

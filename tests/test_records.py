@@ -166,11 +166,14 @@ def test_a_file_older_than_a_setting_resumes(tmp_path):
     def header(**settings) -> RunHeader:
         return RunHeader(data="d", split="val", content_hash="h", map="auto", settings=settings)
 
-    RunFile.open(tmp_path, header(a=1))
-    run = RunFile.open(tmp_path, header(a=1, b=2))
-    assert run.header.settings == {"a": 1, "b": 2} and len(run.sessions) == 2
+    RunFile.open(tmp_path, header(a=1, cost={"n": [1, 2]}))
+    run = RunFile.open(tmp_path, header(a=1, b=2, cost={"n": [1, 2], "only": [2]}))
+    assert run.header.settings == {"a": 1, "b": 2, "cost": {"n": [1, 2], "only": [2]}}
+    assert len(run.sessions) == 2
     with pytest.raises(MpbenchError, match="holds another run"):
-        RunFile.open(tmp_path, header(a=1, b=3))
+        RunFile.open(tmp_path, header(a=1, b=3, cost={"n": [1, 2], "only": [2]}))
+    with pytest.raises(MpbenchError, match="holds another run"):  # nested, as at the top
+        RunFile.open(tmp_path, header(a=1, b=2, cost={"n": [1, 2], "only": [1]}))
 
 
 def test_the_run_file_holds_one_record_a_line_and_reads_back_the_same():

@@ -8,7 +8,10 @@ architectures, the paper's four models, VectorNet) at the scene size of the tabl
 `PAPER_SCENE_AGENTS` agents, into `--out`, then writes beside its `run.json` the usual tables
 (`efficiency.md`, `latency.md`, `map_size.md`, `paper-check.md`, now with the table re-ranked by
 measured cost) and `table2.md` / `.tex` / `.csv` (the table itself and its agent sweep), each
-with the command and environment. `--no-latency` runs the complexity suite only (parameters and
+with the command and environment. MACs are counted over the agent sweep; latency is timed at the
+table's scene size (`CostSettings.latency_agents`: timing ten systems, some of 26 GFLOPs a
+call, on six runtimes at eleven agent counts would take most of a day on two cores), and the map
+readers over the map-size grid. `--no-latency` runs the complexity suite only (parameters and
 MACs, deterministic); `--quick` takes CI-sized timing repetitions (numbers for checking the
 pipeline, not for quoting). A folder already holding a run resumes it.
 
@@ -46,7 +49,11 @@ def run_table2(
     from mpbench.report.table2 import table2_models
     from mpbench.suites import run_suites
 
-    cost = replace(CostSettings.of(quick, runtimes=runtimes), table_agents=PAPER_SCENE_AGENTS)
+    cost = replace(
+        CostSettings.of(quick, runtimes=runtimes),
+        table_agents=PAPER_SCENE_AGENTS,
+        latency_agents=(PAPER_SCENE_AGENTS,),
+    )
     suites = ("complexity", "latency") if latency else ("complexity",)
     run = run_suites(
         models or table2_models(),

@@ -16,10 +16,11 @@ The systems of one thread setting are interleaved in one measurement (`time_inte
 their ratios come from the same minutes of the machine. Per (runtime, threads, N): p50 / p90 /
 p99 / IQR / mean / min (ms) and the peak resident memory one call adds (MB). Per model and
 runtime: batched throughput (`throughput_sps`, scenes per second at `THROUGHPUT_BATCH` scenes of
-`TABLE_AGENTS` agents), the fit of p50 against N (c0 + c1 N + c2 N^2) and, for torch models,
-against FLOPs (overhead + FLOPs / rate), and per N the compute floor (FLOPs / this machine's
-single-thread GEMM peak, measured at the start of the suite) and the ratio of p50 to it; per
-checked runtime, its largest difference from eager (`parity_max_abs_m`, `parity_logits_max_abs`).
+`TABLE_AGENTS` agents, fewer for a slow module: `throughput_batch`), the fit of p50 against N
+(c0 + c1 N + c2 N^2) and, for torch models, against FLOPs (overhead + FLOPs / rate), and per N
+the compute floor (FLOPs / this machine's single-thread GEMM peak, measured at the start of the
+suite) and the ratio of p50 to it; per checked runtime, its largest difference from eager
+(`parity_max_abs_m`, `parity_logits_max_abs`).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from mpbench.profile.settings import (
     REFERENCE_COUNTER,
     SCENE_SEED,
     THROUGHPUT_BATCH,
+    THROUGHPUT_CALL_S,
     CostSettings,
 )
 from mpbench.records import Record, RunError
@@ -218,16 +220,27 @@ def _flops(m: _Model, sweep: Sequence[int]) -> dict[int, float]:
     }
 
 
-def _throughput(m: _Model, settings, timing) -> list:
-    """Scenes per second at THROUGHPUT_BATCH scenes of TABLE_AGENTS agents: the module on
+def throughput_batch(one_scene_ms: float | None) -> int:
+    """Scenes per call of the throughput measurement: THROUGHPUT_BATCH, or as many as fit in
+    THROUGHPUT_CALL_S for a module whose one-scene call takes `one_scene_ms` (at least 1), so
+    that a heavy model's throughput costs minutes, not hours."""
+    if one_scene_ms is None or one_scene_ms <= 0:
+        return THROUGHPUT_BATCH
+    return max(1, min(THROUGHPUT_BATCH, int(THROUGHPUT_CALL_S * 1e3 / one_scene_ms)))
+
+
+def _throughput(m: _Model, settings, timing, per_n: dict) -> list:
+    """Scenes per second at `throughput_batch` scenes of TABLE_AGENTS agents: the module on
     each runtime (the scene repeated), `predict` on that many synthetic scenes."""
     from mpbench.profile.inputs import batched, scenes_of
     from mpbench.profile.timing import thread_limit, time_interleaved
 
     out = []
     n = settings.table_agents
-    scenes = scenes_of(n, THROUGHPUT_BATCH, SCENE_SEED, task=m.ctx.task)
-    inputs = batched(m.model.example_inputs(n), THROUGHPUT_BATCH) if m.torch else ()
+    one = [by_n[n].p50_ms for (_, threads), by_n in per_n.items() if threads == 1 and n in by_n]
+    batch = throughput_batch(max(one) if one else None)
+    scenes = scenes_of(n, batch, SCENE_SEED, task=m.ctx.task)
+    inputs = batched(m.model.example_inputs(n), batch) if m.torch else ()
     for threads in _threads():
         systems = {r: e.bind(inputs, threads) for r, e in m.engines.items()}
         if threads == 1:
@@ -235,11 +248,11 @@ def _throughput(m: _Model, settings, timing) -> list:
         with thread_limit(threads):
             stats = time_interleaved(systems, timing, device=m.device)
         for runtime, st in stats.items():
-            sps = THROUGHPUT_BATCH / (st.p50_ms / 1e3)
+            sps = batch / (st.p50_ms / 1e3)
             out.append(
                 Record(
-                    m.name, "throughput_sps", sps, None, "", THROUGHPUT_BATCH, KIND,
-                    n_agents=n, runtime=runtime, threads=threads, batch=THROUGHPUT_BATCH,
+                    m.name, "throughput_sps", sps, None, "", batch, KIND,
+                    n_agents=n, runtime=runtime, threads=threads, batch=batch,
                     device=device_label(m.device),
                 )
             )  # fmt: skip
@@ -266,7 +279,7 @@ def _time_model(m: _Model, sweep, scenes: dict, settings, timing, peak) -> list:
     flops = _flops(m, sweep) if m.torch else {}
     records += _fit_records(m.name, per_n, flops)
     records += _floor_records(m.name, per_n, flops, peak)
-    records += _throughput(m, settings, timing)
+    records += _throughput(m, settings, timing, per_n)
     return records + m.prepare_records() + m.parity_records()
 
 
@@ -292,7 +305,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
         "memory_method": memory_method(),
         "loadavg_start": load_average(),
     }
-    sweep = settings.sweep()
+    sweep = settings.latency_sweep()
     scenes = {n: scenes_of(n, 1, SCENE_SEED, task=ctx.task)[0] for n in sweep}
     with tempfile.TemporaryDirectory(prefix="mpbench-onnx-") as workdir:
         for name in todo:

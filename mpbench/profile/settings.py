@@ -15,8 +15,10 @@ AGENT_COUNTS: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
 QUICK_AGENT_COUNTS: tuple[int, ...] = (1, 4, 16, 64, 256)
 #: Agents per scene of the efficiency table's columns (and of the batched throughput).
 TABLE_AGENTS = 10
-#: Scenes per call of the batched-throughput measurement.
+#: Scenes per call of the batched-throughput measurement, at most:
 THROUGHPUT_BATCH = 64
+#: ... fewer for a module whose one-scene call is slow: as many as fit in this many seconds.
+THROUGHPUT_CALL_S = 0.25
 #: Agent counts at which an ONNX export is checked against torch (none is the export size).
 PARITY_AGENTS: tuple[int, ...] = (1, 3, 37, 200)
 #: Agents of the scene an ONNX model is exported with (its agent axis stays dynamic).
@@ -55,6 +57,9 @@ class CostSettings:
     device: str = "cpu"  #: torch device of the timed calls (`mpbench.device.resolve_device`)
     #: runtimes the module is timed on (`mpbench.profile.runtimes`); None: every registered one
     runtimes: tuple[str, ...] | None = None
+    #: agent counts the latency suite times (with `table_agents`); None: the whole sweep. The
+    #: paper's Table 2 times its scene size alone; MACs are counted over the sweep regardless.
+    latency_agents: tuple[int, ...] | None = None
 
     @classmethod
     def of(
@@ -75,11 +80,23 @@ class CostSettings:
             "quick": self.quick,
             **({"device": self.device} if self.device != "cpu" else {}),
             **({"runtimes": list(self.runtimes)} if self.runtimes is not None else {}),
+            **(
+                {"latency_agents": list(self.latency_agents)}
+                if self.latency_agents is not None
+                else {}
+            ),
         }
 
     def sweep(self) -> tuple[int, ...]:
         """Every agent count measured: the sweep and the table's column."""
         return tuple(sorted(set(self.agent_counts) | {self.table_agents}))
+
+    def latency_sweep(self) -> tuple[int, ...]:
+        """The agent counts the latency suite times: `latency_agents` and the table's column,
+        or the whole sweep."""
+        if self.latency_agents is None:
+            return self.sweep()
+        return tuple(sorted(set(self.latency_agents) | {self.table_agents}))
 
     def data_sample(self) -> int:
         """Scenes of the evaluated split the latency-data suite times, at most."""

@@ -20,6 +20,7 @@ from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
     MISSING,
+    find,
     fmt,
     latency_cell,
     models_of,
@@ -37,6 +38,12 @@ RAW = (("fvcore-raw", "fvcore"), ("torch-raw", "FlopCounterMode"), ("thop", "tho
 LATENCY_COLUMNS = ("torch-eager", "onnxruntime", "predict")
 #: The suites an efficiency row reads: its ADE, its counts, its timings.
 EFFICIENCY_KINDS = ("accuracy", "complexity", "latency")
+
+
+def _throughput(recs, model: str, fields: dict) -> str:
+    """Batched scenes per second and the batch they were timed at."""
+    r = find(recs, model, "throughput_sps", **fields)
+    return fmt(None, "") if r is None else f"{fmt(r.value, '.4g')} ({r.batch})"
 
 
 def _raw_cell(recs: list[Record], model: str, counter: str, n: int) -> tuple[str, list]:
@@ -227,7 +234,7 @@ def latency_terms_table(run: RunFile) -> Table:
         "R² (FLOPs)",
         f"p50 / floor, N={n_tab}",
         f"p50 / floor, N={n_max}",
-        "scenes/s, batch 64",
+        "scenes/s (batch)",
         f"peak MB / call, N={n_max}",
     ]
     rows, origin = [], []
@@ -251,7 +258,7 @@ def latency_terms_table(run: RunFile) -> Table:
                     fmt(pick(recs, m, "fit_flops_r2", **f), ".3f"),
                     fmt(pick(recs, m, "floor_ratio", n_agents=n_tab, **f), ".0f"),
                     fmt(pick(recs, m, "floor_ratio", n_agents=n_max, **f), ".0f"),
-                    fmt(pick(recs, m, "throughput_sps", **f), ".4g"),
+                    _throughput(recs, m, f),
                     fmt(pick(recs, m, "latency_peak_mem_mb", n_agents=n_max, batch=1, **f), ".3g"),
                 ]
             )

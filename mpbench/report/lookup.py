@@ -11,9 +11,9 @@ from mpbench.records import Record, RunFile
 MISSING = "—"  #: the cell of a value not measured
 
 
-def pick(records: list[Record], model: str, metric: str, **fields) -> float | None:
-    """The last recorded value of `metric` for `model` whose fields match; None if absent or
-    NaN. Records over a group of scenes (breakdown) match only when `group` is given."""
+def find(records: list[Record], model: str, metric: str, **fields) -> Record | None:
+    """The last record of `metric` for `model` whose fields match, or None. Records over a
+    group of scenes (breakdown) match only when `group` is given."""
     fields.setdefault("group", None)
     for r in reversed(records):
         if (
@@ -21,8 +21,14 @@ def pick(records: list[Record], model: str, metric: str, **fields) -> float | No
             and r.metric == metric
             and all(getattr(r, k) == v for k, v in fields.items())
         ):
-            return None if math.isnan(r.value) else r.value
+            return r
     return None
+
+
+def pick(records: list[Record], model: str, metric: str, **fields) -> float | None:
+    """The value of `find`'s record; None if absent or NaN."""
+    r = find(records, model, metric, **fields)
+    return None if r is None or math.isnan(r.value) else r.value
 
 
 def fmt(value: float | None, spec: str) -> str:

@@ -158,3 +158,22 @@ def test_every_cell_records_its_stability_and_the_run_its_load(run):
         assert machine[key] is None or len(machine[key]) == 3
     assert machine["timing"]["max_spread"] > 0
     assert "torch_parallel" in run.header.threads
+
+
+def test_a_slow_module_is_timed_for_throughput_at_a_smaller_batch():
+    from mpbench.profile.latency_suite import throughput_batch
+    from mpbench.profile.settings import THROUGHPUT_BATCH, THROUGHPUT_CALL_S
+
+    assert throughput_batch(None) == throughput_batch(1.0) == THROUGHPUT_BATCH
+    assert throughput_batch(THROUGHPUT_CALL_S * 1e3 / 10) == 10
+    assert throughput_batch(5 * THROUGHPUT_CALL_S * 1e3) == 1
+    assert throughput_batch(THROUGHPUT_CALL_S * 1e3 / 10) == 10
+
+
+def test_latency_agents_time_fewer_agent_counts_than_are_counted():
+    settings = CostSettings(agent_counts=(1, 4, 16), table_agents=10, latency_agents=(33,))
+    assert settings.sweep() == (1, 4, 10, 16)
+    assert settings.latency_sweep() == (10, 33)
+    assert settings.identity()["latency_agents"] == [33]
+    assert "latency_agents" not in CostSettings().identity()
+    assert CostSettings().latency_sweep() == CostSettings().sweep()
