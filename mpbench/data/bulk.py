@@ -22,7 +22,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from mpbench.data.cache import SceneCache, cache_key
+from mpbench.data.cache import SceneCache, cache_key, content_key
 from mpbench.data.dataset import Dataset
 from mpbench.data.files import content_digest, is_archive, iter_archive, list_names
 from mpbench.data.manifest import Manifest, Snapshot, changed_file
@@ -245,13 +245,14 @@ def load_files(
     if cache is None:
         # Without a cache no key is needed, so a folder's contents are not hashed.
         digests = [content_digest(path)] if is_archive(path) else ["-"] * len(keyed)
-        key = _key(scheme, path, keyed, digests)
+        parts = _parts(scheme, path, keyed, digests)
         scenes, rejected = parse_items(items, parse, opts, total)
         state = "off"
     else:
         manifest = Manifest(cache.root, path)
         snap = manifest.snapshot(keyed)
-        key = _key(scheme, path, keyed, snap.digests)
+        parts = _parts(scheme, path, keyed, snap.digests)
+        key = cache_key(*parts)
         cached = cache.load(key)
         state = "hit"
         if cached is None:
@@ -271,14 +272,16 @@ def load_files(
         n_files=len(scenes) + len(rejected),
         seconds=time.perf_counter() - start,
         cache=state,
-        content_hash=key,
+        content_hash=content_key(*parts),
     )
 
 
-def _key(scheme: str, path: Path, keyed: Sequence[str | Path], digests: list[str]) -> str:
-    if is_archive(path):  # its name is in every item name, so it joins the key
-        return cache_key(scheme, "archive", path.name, digests[0])
-    return cache_key(scheme, *(f"{f}:{d}" for f, d in zip(keyed, digests, strict=True)))
+def _parts(scheme: str, path: Path, keyed: Sequence[str | Path], digests: list[str]) -> list[str]:
+    """What identifies a source's contents: its files' names and digests (an archive's name,
+    in every item name, and digest)."""
+    if is_archive(path):
+        return [scheme, "archive", path.name, digests[0]]
+    return [scheme, *(f"{f}:{d}" for f, d in zip(keyed, digests, strict=True))]
 
 
 def _parse_into_store(

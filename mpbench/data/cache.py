@@ -53,7 +53,20 @@ def code_digest() -> str:
 
 
 def cache_key(*parts: str) -> str:
-    h = hashlib.sha1(f"mpbench {__version__} cache {CACHE_FORMAT} {code_digest()}".encode())
+    """The key of a store: the source's contents (`parts`) and the code that parses them."""
+    return _digest(f"mpbench {__version__} cache {CACHE_FORMAT} {code_digest()}", parts)
+
+
+def content_key(*parts: str) -> str:
+    """The digest of a source's contents alone (`parts`: its files' names and digests, or a
+    generator's version and settings): a run's `content_hash`, which an edit of mpbench's
+    code leaves as it is, so that a run folder resumes across code changes that do not change
+    the data (its store is rebuilt meanwhile: `cache_key`)."""
+    return _digest("mpbench content 1", parts)
+
+
+def _digest(head: str, parts: tuple[str, ...]) -> str:
+    h = hashlib.sha1(head.encode())
     for p in parts:
         h.update(b"\0" + p.encode())
     return h.hexdigest()

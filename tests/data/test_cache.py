@@ -136,6 +136,18 @@ def test_cache_key():
     assert len({cache_key("av1", "a:1"), cache_key("av2", "a:1"), cache_key("av1", "a", ":1")}) == 3
 
 
+def test_a_code_edit_rebuilds_the_store_but_keeps_the_content_hash(folder, tmp_path, monkeypatch):
+    """The store's key digests the parsing code; a run's content hash the files alone, so a run
+    folder resumes after an edit of mpbench/data (its store is parsed again)."""
+    from mpbench.data import cache
+
+    first = _load(folder, tmp_path / "c")
+    monkeypatch.setattr(cache, "code_digest", lambda: "edited")
+    again = _load(folder, tmp_path / "c")
+    assert again.cache == "miss" and len(_packs(tmp_path / "c")) == 2
+    assert again.content_hash == first.content_hash
+
+
 # ---------------------------------------------------------------- loads through the cache
 
 
@@ -145,7 +157,7 @@ def test_miss_then_hit(folder, tmp_path):
     assert (first.cache, second.cache) == ("miss", "hit")
     assert first.content_hash == second.content_hash
     assert_same((second.scenes, second.rejected), (first.scenes, first.rejected))
-    assert _packs(tmp_path / "c") == [SceneCache(tmp_path / "c").path(first.content_hash)]
+    assert len(_packs(tmp_path / "c")) == 1
 
 
 def test_hit_does_not_parse(folder, tmp_path, monkeypatch):
@@ -276,4 +288,4 @@ def test_load_uses_env_cache_dir(clean_env, tmp_path, folder):
     clean_env.setenv("MPBENCH_CACHE_DIR", str(tmp_path / "env-cache"))
     result = load_source(f"av1:{folder}", options=LoadOptions(workers=1, progress=False))
     assert result.cache == "miss"
-    assert _packs(tmp_path / "env-cache") == [SceneCache().path(result.content_hash)]
+    assert len(_packs(tmp_path / "env-cache")) == 1

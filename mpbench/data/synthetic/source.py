@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from tqdm import tqdm
 
 from mpbench.data.bulk import MAX_IN_FLIGHT_PER_WORKER, LoadOptions, LoadResult, process_context
-from mpbench.data.cache import SceneCache, cache_key
+from mpbench.data.cache import SceneCache, cache_key, content_key
 from mpbench.data.dataset import concat
 from mpbench.data.sources import register_source
 from mpbench.data.splits import ALL, SPLITS, check_split
@@ -166,11 +166,10 @@ def iter_generated(
         bar.close()
 
 
-def _key(opts: SyntheticOptions, split: str, st: SceneSettings = DEFAULT_SCENES) -> str:
+def _parts(opts: SyntheticOptions, split: str, st: SceneSettings = DEFAULT_SCENES) -> list[str]:
+    """What the scenes of a split are made from: the generator's version and settings."""
     settings = f"{DEFAULT_WORLD!r} {st!r} {DEFAULT_DRIVERS!r}"
-    return cache_key(
-        "synthetic", f"generator {GENERATOR_VERSION}", settings, opts.canonical(), split
-    )
+    return ["synthetic", f"generator {GENERATOR_VERSION}", settings, opts.canonical(), split]
 
 
 @register_source("synthetic", USAGE, own_splits=True)
@@ -192,7 +191,7 @@ def load_synthetic(arg: str, options: LoadOptions, split: str = ALL) -> LoadResu
             parts.append(list(made))
             states.append("off")
             continue
-        key = _key(opts, sp, st)
+        key = cache_key(*_parts(opts, sp, st))
         cached = cache.load(key)
         states.append("hit")
         if cached is None:
@@ -210,5 +209,5 @@ def load_synthetic(arg: str, options: LoadOptions, split: str = ALL) -> LoadResu
         n_files=len(scenes),
         seconds=time.perf_counter() - start,
         cache=state,
-        content_hash=_key(opts, split, st),
+        content_hash=content_key(*_parts(opts, split, st)),
     )
