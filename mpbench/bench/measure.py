@@ -1,10 +1,12 @@
 """A command's wall time and peak memory, measured from outside it, as a user would see them.
 
-`measure(cmd)` runs a command as a child process and returns its wall seconds and two peaks:
-`peak_process_gb`, the largest resident set of any one process of it (the kernel's `ru_maxrss`
-from `os.wait4`: exact, whatever the sampling), and `peak_tree_gb`, the largest sum of the
-resident sets of the command and all its descendants (worker processes), sampled from /proc every
-`SAMPLE_S` seconds (a peak shorter than that can be missed). Linux only.
+`measure(cmd)` runs a command as a child process and returns its wall seconds and two peaks,
+read from /proc every `SAMPLE_S` seconds: `peak_process_gb`, the largest high-water mark of the
+resident set (VmHWM) of any one process of it, and `peak_tree_gb`, the largest sum of the
+resident sets of the command and all its descendants (worker processes) at one moment (a peak
+shorter than a sample can be missed). Not `ru_maxrss`: a child forked from a large process
+(pytest, say) keeps that process's resident set as its own maximum from before its exec. Linux
+only.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 SAMPLE_S = 0.1  #: seconds between two samples of the process tree's memory
-_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
 GB = 1e9
 
 
@@ -36,42 +37,53 @@ class Measured:
 TAIL = 4000
 
 
-def _tree_rss(root: int) -> int:
-    """Bytes resident in `root` and every process descending from it, now."""
-    parent, rss = {}, {}
+def _status_kb(pid: int, field: str) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith(field):
+                return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+def _tree(root: int) -> tuple[int, int]:
+    """(bytes resident in `root` and every process descending from it now, the largest
+    high-water mark of the resident set among them), from /proc."""
+    parent = {}
     for entry in os.scandir("/proc"):
         if not entry.name.isdigit():
             continue
         try:
             stat = Path(entry.path, "stat").read_text()
-            fields = stat[stat.rindex(")") + 2 :].split()
-            parent[int(entry.name)] = int(fields[1])
-            rss[int(entry.name)] = int(fields[21]) * _PAGE
+            parent[int(entry.name)] = int(stat[stat.rindex(")") + 2 :].split()[1])
         except (OSError, ValueError, IndexError):
             continue
-    total, todo = 0, [root]
+    total, hwm, todo = 0, 0, [root]
     while todo:
         pid = todo.pop()
-        total += rss.get(pid, 0)
+        total += _status_kb(pid, "VmRSS:") * 1024
+        hwm = max(hwm, _status_kb(pid, "VmHWM:") * 1024)
         todo += [c for c, p in parent.items() if p == pid]
-    return total
+    return total, hwm
 
 
 def measure(cmd: list[str], env: dict | None = None, cwd: Path | None = None) -> Measured:
     """Run `cmd` to its end: its wall time, peaks and output (see the module docstring)."""
     log = Path(os.environ.get("TMPDIR", "/tmp")) / f"mpbench-measure-{os.getpid()}.log"
-    peak, done = [0], threading.Event()
+    peak, done = [0, 0], threading.Event()  #: tree sum, largest process
     with open(log, "w+b") as out:
         t0 = time.perf_counter()
         child = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env, cwd=cwd)
 
         def sample() -> None:
             while not done.wait(SAMPLE_S):
-                peak[0] = max(peak[0], _tree_rss(child.pid))
+                tree, hwm = _tree(child.pid)
+                peak[0], peak[1] = max(peak[0], tree), max(peak[1], hwm)
 
         sampler = threading.Thread(target=sample, daemon=True)
         sampler.start()
-        _, status, usage = os.wait4(child.pid, 0)
+        _, status, _usage = os.wait4(child.pid, 0)
         seconds = time.perf_counter() - t0
         done.set()
         sampler.join()
@@ -79,5 +91,5 @@ def measure(cmd: list[str], env: dict | None = None, cwd: Path | None = None) ->
         out.seek(0)
         text = out.read().decode(errors="replace")[-TAIL:]
     log.unlink(missing_ok=True)
-    process = usage.ru_maxrss * 1024  # KiB on Linux
+    process = peak[1]
     return Measured(seconds, process / GB, max(peak[0], process) / GB, child.returncode, text)
