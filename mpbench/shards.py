@@ -103,16 +103,16 @@ def _here(model, scenes, maps, job: Job):
 
 
 def _on_ranks(model, scenes, maps, job: Job, group: Group):
-    outcomes: list[Outcome] = []
-    for s in _slices(len(scenes), job.batch)[group.rank :: group.world]:
+    slices, outcomes = _slices(len(scenes), job.batch), []
+    for s in slices[group.rank :: group.world]:
         outcomes.append(_chunk(model, maps, job, scenes[s]))
         if isinstance(outcomes[-1][0], RunError):
             break  # rank 0 reports the first error of every rank's chunks
     gathered = group.to_zero(outcomes)
     if not group.lead:
         return None, None, sum(s for _, s in outcomes)
-    n = len(_slices(len(scenes), job.batch))  # chunk i is rank i % W's (i // W)-th
-    got = [(i % group.world, i // group.world) for i in range(n)]
+    # chunk i is rank i % W's (i // W)-th
+    got = [(i % group.world, i // group.world) for i in range(len(slices))]
     return _joined([gathered[r][j] for r, j in got if j < len(gathered[r])])
 
 
