@@ -2,9 +2,12 @@
 
 `measure(cmd)` runs a command as a child process and returns its wall seconds and two peaks,
 read from /proc every `SAMPLE_S` seconds: `peak_process_gb`, the largest high-water mark of the
-resident set (VmHWM) of any one process of it, and `peak_tree_gb`, the largest sum of the
-resident sets of the command and all its descendants (worker processes) at one moment (a peak
-shorter than a sample can be missed). Not `ru_maxrss`: a child forked from a large process
+resident set (VmHWM) of any one process of it, and `peak_tree_gb`, the largest memory of the
+command and all its descendants (worker processes) at one moment (a peak shorter than a sample
+can be missed). The tree's memory sums each process's proportional set size (Pss): a page that
+n processes share (a forked worker's copy-on-write pages, torch's libraries) counts 1/n in each,
+so the sum is what the tree occupies, where a sum of resident sets counts such a page n times.
+Not `ru_maxrss`: a child forked from a large process
 (pytest, say) keeps that process's resident set as its own maximum from before its exec. Linux
 only.
 """
@@ -47,9 +50,22 @@ def _status_kb(pid: int, field: str) -> int:
     return 0
 
 
+def _pss_kb(pid: int) -> int:
+    """The process's proportional set size, or its resident set where smaps_rollup (Linux
+    4.14) cannot be read."""
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return _status_kb(pid, "VmRSS:")
+
+
 def _tree(root: int) -> tuple[int, int]:
-    """(bytes resident in `root` and every process descending from it now, the largest
-    high-water mark of the resident set among them), from /proc."""
+    """(bytes of memory `root` and every process descending from it occupy now, as a sum of
+    proportional set sizes; the largest high-water mark of the resident set among them), from
+    /proc."""
     parent = {}
     for entry in os.scandir("/proc"):
         if not entry.name.isdigit():
@@ -62,7 +78,7 @@ def _tree(root: int) -> tuple[int, int]:
     total, hwm, todo = 0, 0, [root]
     while todo:
         pid = todo.pop()
-        total += _status_kb(pid, "VmRSS:") * 1024
+        total += _pss_kb(pid) * 1024
         hwm = max(hwm, _status_kb(pid, "VmHWM:") * 1024)
         todo += [c for c, p in parent.items() if p == pid]
     return total, hwm

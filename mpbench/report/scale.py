@@ -56,8 +56,9 @@ def render(rows: dict, env: dict) -> str:
         "# Datasets of the field's size: parse, reopen, score\n",
         "Synthetic scenes exported in the Argoverse formats (`mpbench data export`); each step is "
         "a command of its own, measured from outside it. Times are wall seconds. Memory is "
-        "**the peak of the largest process / of the whole process tree** (workers included), "
-        "in GB.\n",
+        "**the peak of the largest process (VmHWM) / of the whole process tree** (workers "
+        "included; the sum of each process's proportional set size, so a page processes share "
+        "counts once), in GB.\n",
         "## Parsing and reopening\n",
         "`parse`: `mpbench data info` on a cold cache (the files parsed into the store). "
         "`reopen`: the cached store opened inside a process (median of 3). `info`: the whole "
@@ -127,7 +128,7 @@ def _reference(rows: dict) -> list[str]:
 def _targets(rows: dict) -> list[str]:
     checks = []
     for label, row in rows.items():
-        for step in ("parse", "baselines"):
+        for step in ("parse", "baselines", "baselines-2w"):
             if step in row:
                 gb = row[step]["peak_tree_gb"]
                 what = f"{label} {step} peak (tree) <= {TARGET_GB} GB"

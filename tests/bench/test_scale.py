@@ -33,6 +33,17 @@ def test_measure_sees_the_peak_of_a_process_and_of_its_children():
     assert tree.peak_tree_gb >= 0.4  # both at once
 
 
+def test_measure_counts_pages_a_forked_child_shares_once():
+    share = (
+        "import numpy as np, os, time; a = np.ones(300_000_000 // 8); pid = os.fork()\n"
+        "time.sleep(0.8)\n"
+        "if pid: os.waitpid(pid, 0)"
+    )
+    m = measure([sys.executable, "-c", share])
+    assert m.returncode == 0 and m.peak_process_gb >= 0.3
+    assert m.peak_tree_gb < 0.45  # 0.6 if the child's shared copy were counted again
+
+
 def test_measure_reports_a_failing_command_and_its_output():
     m = measure([sys.executable, "-c", "import sys; print('boom'); sys.exit(3)"])
     assert m.returncode == 3 and "boom" in m.output
