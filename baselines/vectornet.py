@@ -46,6 +46,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from mpbench.contract import MapLookup
+from mpbench.errors import MpbenchError
 from mpbench.maps.raster import DrivableMap
 from mpbench.models.base import Batch, TorchModel, as_tensors
 from mpbench.models.blocks import attention, per_real_row
@@ -214,8 +215,9 @@ class VectorNetNet(nn.Module):
     `mode_queries`, the head decodes each mode from a learned query (`ModeHead`) instead of all
     modes from one layer; with `cv_anchor`, each mode's displacements are offsets from the focal
     agent's constant-velocity extrapolation (its last vector, end - start, repeated). With
-    `focal_state`, the head also reads the focal agent's last displacement itself (the node
-    features are L2-normalised, so its speed is otherwise only implied); with
+    `focal_steps` n > 0, the head also reads the focal agent's last n displacements (metres a
+    step; 0 where a step is unobserved) itself: the node features are L2-normalised and the
+    subgraph layer-normed, so its speed is otherwise only implied. With
     `score_endpoints`, a mode's logit comes from the context and that mode's end point (a
     separate MLP, as LaneGCN scores its goals), not from the regression head."""
 
@@ -228,13 +230,13 @@ class VectorNetNet(nn.Module):
         velocity: bool = False,
         mode_queries: bool = False,
         cv_anchor: bool = False,
-        focal_state: bool = False,
+        focal_steps: int = 0,
         score_endpoints: bool = False,
     ):
         super().__init__()
         self.modes, self.horizon, self.velocity = modes, horizon, velocity
-        self.cv_anchor, self.focal_state = cv_anchor, focal_state
-        context = 3 * hidden + 2 * focal_state
+        self.cv_anchor, self.focal_steps = cv_anchor, focal_steps
+        context = 3 * hidden + 2 * focal_steps
         scale = [POS_SCALE] * 4 + [1.0] * (len(VECTOR_FEATURES) - 4)
         self.register_buffer("scale", torch.tensor(scale), persistent=False)
         dims = [len(VECTOR_FEATURES) + 2 * velocity] + [2 * hidden] * (layers - 1)
@@ -264,8 +266,10 @@ class VectorNetNet(nn.Module):
         g = attention(
             self.q(focal)[:, None], self.k(node)[:, None], self.v(node)[:, None], polyline_mask
         )[:, 0, 0]
-        last = polylines[:, 0, -1, 2:4] - polylines[:, 0, -1, 0:2]  # the focal's last step
-        context = torch.cat([g, focal[:, 0], *([last] if self.focal_state else [])], dim=-1)
+        steps_obs = polylines[:, 0, :, 2:4] - polylines[:, 0, :, 0:2]  # the focal's (B, V, 2)
+        last = steps_obs[:, -1]
+        own = [steps_obs[:, v - self.focal_steps :].flatten(1)] if self.focal_steps else []
+        context = torch.cat([g, focal[:, 0], *own], dim=-1)
         out = self.head(context)
         k, h = self.modes, self.horizon
         if self.mode_queries:
@@ -314,10 +318,15 @@ class VectorNet(TorchModel):
         velocity: bool = False,
         mode_queries: bool = False,
         cv_anchor: bool = False,
-        focal_state: bool = False,
+        focal_steps: int = 0,
         score_endpoints: bool = False,
         seed: int = 0,
     ):
+        if not 0 <= focal_steps <= task.t_obs:
+            raise MpbenchError(
+                f"model 'vectornet': focal_steps must be 0 to t_obs ({task.t_obs}), got "
+                f"{focal_steps}"
+            )
         super().__init__(
             task,
             hidden=hidden,
@@ -325,7 +334,7 @@ class VectorNet(TorchModel):
             velocity=velocity,
             mode_queries=mode_queries,
             cv_anchor=cv_anchor,
-            focal_state=focal_state,
+            focal_steps=focal_steps,
             score_endpoints=score_endpoints,
             map_radius_m=map_radius_m,
             spacing_m=spacing_m,
@@ -358,7 +367,7 @@ class VectorNet(TorchModel):
             c.get("velocity", False),
             c.get("mode_queries", False),
             c.get("cv_anchor", False),
-            c.get("focal_state", False),
+            c.get("focal_steps", 0),
             c.get("score_endpoints", False),
         )
 

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mpbench.task import DEFAULT_TASK
+
 #: The recipe the shipped checkpoint was trained with: the paper's loss, every augmentation.
 BASE = {"delta": 0.0}
 
@@ -37,6 +39,10 @@ class Variant:
     model_args: dict = field(default_factory=dict)
     settings: dict = field(default_factory=dict)  #: TrainSettings fields over BASE
 
+
+#: The model options and training settings of the first screening's "all five changes".
+ALL_CV = {"velocity": True, "mode_queries": True, "cv_anchor": True}
+FIXED_TRAINING = {"delta": 1.0, "p_rotate": 0.0}
 
 VARIANTS = (
     Variant("base", "as shipped: the paper's loss, quarter turns, positions only, one head"),
@@ -51,30 +57,31 @@ VARIANTS = (
         {"velocity": True, "mode_queries": True},
         {"delta": 1.0, "p_rotate": 0.0},
     ),
+    Variant("all_cv", "all five changes", ALL_CV, FIXED_TRAINING),
+    Variant("focal_state", "+ the focal agent's last step read by the head", {"focal_steps": 1}),
     Variant(
-        "all_cv",
-        "all five changes",
-        {"velocity": True, "mode_queries": True, "cv_anchor": True},
-        {"delta": 1.0, "p_rotate": 0.0},
+        "focal_track",
+        "+ the focal agent's observed steps read by the head",
+        {"focal_steps": DEFAULT_TASK.t_obs},
     ),
-    Variant("focal_state", "+ the focal agent's last step read by the head", {"focal_state": True}),
     Variant(
         "score_endpoints",
         "modes scored from the context and their end points",
         {"score_endpoints": True},
         {"delta": 1.0},
     ),
+    Variant("agents_only", "no map polylines (what the map adds)", {"max_map_polylines": 0}),
     Variant(
         "all_cv_scored",
         "all_cv + focal_state + score_endpoints",
-        {
-            "velocity": True,
-            "mode_queries": True,
-            "cv_anchor": True,
-            "focal_state": True,
-            "score_endpoints": True,
-        },
-        {"delta": 1.0, "p_rotate": 0.0},
+        {**ALL_CV, "focal_steps": 1, "score_endpoints": True},
+        FIXED_TRAINING,
+    ),
+    Variant(
+        "all_cv_track",
+        "all_cv + focal_track + score_endpoints",
+        {**ALL_CV, "focal_steps": DEFAULT_TASK.t_obs, "score_endpoints": True},
+        FIXED_TRAINING,
     ),
 )
 

@@ -188,7 +188,8 @@ def scale_plot(rows: dict, path: Path) -> None:
         ax.set_xlabel("scenes in the dataset")
         ax.set_ylabel(what)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:  # empty while the first dataset is measured
+            ax.legend(fontsize=7)
     fig.tight_layout()
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120))
     plt.close(fig)

@@ -139,9 +139,9 @@ VARIANTS = [
     {"velocity": True},
     {"mode_queries": True},
     {"velocity": True, "mode_queries": True},
-    {"cv_anchor": True, "focal_state": True},
+    {"cv_anchor": True, "focal_steps": 1},
     {"mode_queries": True, "score_endpoints": True},
-    {"score_endpoints": True, "focal_state": True},
+    {"score_endpoints": True, "focal_steps": 20},
 ]
 
 
@@ -163,7 +163,7 @@ def test_vectornet_scores_modes_from_their_end_points():
     the regression head gets no gradient from the logits, the scorer does."""
     from mpbench.registry import create_model
 
-    model = create_model("vectornet", pretrained=False, score_endpoints=True, focal_state=True)
+    model = create_model("vectornet", pretrained=False, score_endpoints=True, focal_steps=3)
     net = model.module
     inputs = model.example_inputs(4, n_polylines=3)
     _, logits = net(*inputs)
@@ -171,4 +171,27 @@ def test_vectornet_scores_modes_from_their_end_points():
     head = net.head[-1].weight
     assert head.grad is None or not head.grad.abs().any()
     assert net.scorer[0].weight.grad.abs().sum() > 0
-    assert net.head[0].in_features == 3 * model.config["hidden"] + 2  # + the last step
+    assert net.head[0].in_features == 3 * model.config["hidden"] + 6  # + the last 3 steps
+
+
+@pytest.mark.parametrize("steps", [-1, 21])
+def test_vectornet_rejects_focal_steps_beyond_the_window(steps):
+    from mpbench.errors import MpbenchError
+    from mpbench.registry import create_model
+
+    with pytest.raises(MpbenchError, match="focal_steps must be 0 to t_obs"):
+        create_model("vectornet", pretrained=False, focal_steps=steps)
+
+
+def test_vectornet_head_reads_the_focal_agents_own_steps():
+    """focal_steps n: the head's input ends with the focal agent's last n displacements."""
+    from mpbench.registry import create_model
+
+    model = create_model("vectornet", pretrained=False, focal_steps=2)
+    net, inputs = model.module, model.example_inputs(2, n_polylines=1)
+    seen = {}
+    net.head[0].register_forward_pre_hook(lambda _m, args: seen.update(x=args[0]))
+    net(*inputs)
+    poly = inputs[0]
+    want = (poly[:, 0, -2:, 2:4] - poly[:, 0, -2:, 0:2]).flatten(1)
+    assert (seen["x"][:, -4:] == want).all()
