@@ -221,6 +221,9 @@ def cmd_table(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from mpbench.train import TrainSettings, train
+    from mpbench.train.memory import keep_freed_memory
+
+    keep_freed_memory()
 
     given = {
         k: getattr(args, k)
