@@ -266,10 +266,10 @@ class VectorNetNet(nn.Module):
         g = attention(
             self.q(focal)[:, None], self.k(node)[:, None], self.v(node)[:, None], polyline_mask
         )[:, 0, 0]
-        steps_obs = polylines[:, 0, :, 2:4] - polylines[:, 0, :, 0:2]  # the focal's (B, V, 2)
-        last = steps_obs[:, -1]
-        own = [steps_obs[:, v - self.focal_steps :].flatten(1)] if self.focal_steps else []
-        context = torch.cat([g, focal[:, 0], *own], dim=-1)
+        n = max(self.focal_steps, 1)  # the focal agent's last n steps, (B, n, 2)
+        own = polylines[:, 0, v - n :, 2:4] - polylines[:, 0, v - n :, 0:2]
+        last = own[:, -1]
+        context = torch.cat([g, focal[:, 0], *([own.flatten(1)] if self.focal_steps else [])], -1)
         out = self.head(context)
         k, h = self.modes, self.horizon
         if self.mode_queries:
