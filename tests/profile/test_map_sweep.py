@@ -85,6 +85,16 @@ def test_counting_polylines_of_a_model_without_a_map():
     assert count_macs(create_model("vectornet"), 2, "analytic", n_polylines=5).n_polylines == 5
 
 
+def test_analytic_vectornet_follows_the_focal_steps_its_head_reads():
+    model = create_model("vectornet", pretrained=False, focal_steps=20)
+    assert (
+        count_macs(model, 3, "analytic", n_polylines=4).macs
+        == count_macs(model, 3, "fvcore", n_polylines=4).macs
+    )
+    with pytest.raises(MpbenchError, match="no analytic MAC count with mode_queries"):
+        count_macs(create_model("vectornet", pretrained=False, mode_queries=True), 3, "analytic")
+
+
 def test_models_without_a_map_have_no_grid():
     model = create_model("lstm_mhsa")
     assert map_complexity_records(model, "lstm_mhsa", COST) == []

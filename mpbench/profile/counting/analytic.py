@@ -124,6 +124,9 @@ def vectornet_polylines(model: Any, n: int, n_polylines: int | None = None) -> i
 
 def _vectornet(model: Any, n: int, n_polylines: int | None = None) -> dict[str, int]:
     c = model.config
+    beyond = [o for o in ("mode_queries", "score_endpoints") if c.get(o)]
+    if beyond:
+        raise MpbenchError(f"vectornet: no analytic MAC count with {', '.join(beyond)}")
     h, p, k = c["hidden"], vectornet_polylines(model, n, n_polylines), model.modes
     rows = p * model.task.t_obs  # a polyline has one vector per observed step
     features = model.module.subgraph[0].lin.in_features  # 9 values per vector
@@ -134,7 +137,8 @@ def _vectornet(model: Any, n: int, n_polylines: int | None = None) -> dict[str, 
     )
     out["global attention scores and values"] = attention_macs(1, p, h)
     heads = k * (2 * model.task.horizon + 1)
-    out["head"] = linear_layer_macs(1, 3 * h, h) + linear_layer_macs(1, h, heads)
+    context = model.module.head[0].in_features  # 3 h, + 2 per focal step read (focal_steps)
+    out["head"] = linear_layer_macs(1, context, h) + linear_layer_macs(1, h, heads)
     return out
 
 
