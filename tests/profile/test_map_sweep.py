@@ -85,14 +85,23 @@ def test_counting_polylines_of_a_model_without_a_map():
     assert count_macs(create_model("vectornet"), 2, "analytic", n_polylines=5).n_polylines == 5
 
 
-def test_analytic_vectornet_follows_the_focal_steps_its_head_reads():
-    model = create_model("vectornet", pretrained=False, focal_steps=20)
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"focal_steps": 20},
+        {"mode_queries": True},
+        {"score_endpoints": True, "focal_steps": 3},
+        {"velocity": True, "mode_queries": True, "cv_anchor": True, "focal_steps": 20,
+         "score_endpoints": True},
+    ],
+)  # fmt: skip
+def test_analytic_vectornet_follows_its_options(options):
+    """The closed form counts what each head option adds, as fvcore with mpbench's rules does."""
+    model = create_model("vectornet", pretrained=False, **options)
     assert (
         count_macs(model, 3, "analytic", n_polylines=4).macs
         == count_macs(model, 3, "fvcore", n_polylines=4).macs
     )
-    with pytest.raises(MpbenchError, match="no analytic MAC count with mode_queries"):
-        count_macs(create_model("vectornet", pretrained=False, mode_queries=True), 3, "analytic")
 
 
 def test_models_without_a_map_have_no_grid():

@@ -124,9 +124,6 @@ def vectornet_polylines(model: Any, n: int, n_polylines: int | None = None) -> i
 
 def _vectornet(model: Any, n: int, n_polylines: int | None = None) -> dict[str, int]:
     c = model.config
-    beyond = [o for o in ("mode_queries", "score_endpoints") if c.get(o)]
-    if beyond:
-        raise MpbenchError(f"vectornet: no analytic MAC count with {', '.join(beyond)}")
     h, p, k = c["hidden"], vectornet_polylines(model, n, n_polylines), model.modes
     rows = p * model.task.t_obs  # a polyline has one vector per observed step
     features = model.module.subgraph[0].lin.in_features  # 9 values per vector
@@ -136,9 +133,15 @@ def _vectornet(model: Any, n: int, n_polylines: int | None = None) -> dict[str, 
         p, 2 * h, h
     )
     out["global attention scores and values"] = attention_macs(1, p, h)
-    heads = k * (2 * model.task.horizon + 1)
-    context = model.module.head[0].in_features  # 3 h, + 2 per focal step read (focal_steps)
-    out["head"] = linear_layer_macs(1, context, h) + linear_layer_macs(1, h, heads)
+    per_mode = 2 * model.task.horizon + 1
+    context = 3 * h + 2 * c.get("focal_steps", 0)  # + the focal agent's own steps it reads
+    if c.get("mode_queries"):  # the shared layer once, then an MLP on each mode's query
+        out["head"] = linear_layer_macs(1, context, h) + linear_layer_macs(k, h, h)
+        out["head"] += linear_layer_macs(k, h, per_mode)
+    else:
+        out["head"] = linear_layer_macs(1, context, h) + linear_layer_macs(1, h, k * per_mode)
+    if c.get("score_endpoints"):  # (context, end point) -> a logit, per mode
+        out["mode scorer"] = linear_layer_macs(k, context + 2, h) + linear_layer_macs(k, h, 1)
     return out
 
 
