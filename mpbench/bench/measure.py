@@ -40,9 +40,10 @@ class Measured:
 TAIL = 4000
 
 
-def _status_kb(pid: int, field: str) -> int:
+def _proc_kb(pid: int, name: str, field: str) -> int:
+    """A "<field> <n> kB" line of /proc/<pid>/<name>, in kB; 0 where it cannot be read."""
     try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        for line in Path(f"/proc/{pid}/{name}").read_text().splitlines():
             if line.startswith(field):
                 return int(line.split()[1])
     except (OSError, ValueError, IndexError):
@@ -53,13 +54,7 @@ def _status_kb(pid: int, field: str) -> int:
 def _pss_kb(pid: int) -> int:
     """The process's proportional set size, or its resident set where smaps_rollup (Linux
     4.14) cannot be read."""
-    try:
-        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-            if line.startswith("Pss:"):
-                return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        pass
-    return _status_kb(pid, "VmRSS:")
+    return _proc_kb(pid, "smaps_rollup", "Pss:") or _proc_kb(pid, "status", "VmRSS:")
 
 
 def _tree(root: int) -> tuple[int, int]:
@@ -79,7 +74,7 @@ def _tree(root: int) -> tuple[int, int]:
     while todo:
         pid = todo.pop()
         total += _pss_kb(pid) * 1024
-        hwm = max(hwm, _status_kb(pid, "VmHWM:") * 1024)
+        hwm = max(hwm, _proc_kb(pid, "status", "VmHWM:") * 1024)
         todo += [c for c, p in parent.items() if p == pid]
     return total, hwm
 
