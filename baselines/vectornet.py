@@ -1,11 +1,12 @@
 """VectorNet-style baseline (Gao et al. 2020, "VectorNet"), K = 6, input "Map + Traj.".
 
-`vectornet`: 78,446 parameters with the defaults (Argoverse 1's task). It is made for a task
-(`mpbench.task.Task`): V = `task.t_obs` vectors per polyline (20 for Argoverse 1, 50 for
-Argoverse 2) and a head of H = `task.horizon` steps per mode. Every scene, in its focal agent's
-frame (`mpbench.models.features`), becomes a set of polylines of V vectors, each vector 9 values
-(`VECTOR_FEATURES`): start x, y and end x, y (metres, scaled by 0.1 in the module), one-hot kind
-(agent, focal, lane, boundary) and its order along the polyline (index / (V - 1)):
+`vectornet`: 80,958 parameters with the defaults at Argoverse 1's task (92,538 at Argoverse
+2's). It is made for a task (`mpbench.task.Task`): V = `task.t_obs` vectors per polyline (20 for
+Argoverse 1, 50 for Argoverse 2) and a head of H = `task.horizon` steps per mode. Every scene,
+in its focal agent's frame (`mpbench.models.features`), becomes a set of polylines of V vectors,
+each vector 9 values (`VECTOR_FEATURES`): start x, y and end x, y (metres, scaled by 0.1 in the
+module), one-hot kind (agent, focal, lane, boundary) and its order along the polyline (index /
+(V - 1)):
 - one polyline per agent (the focal agent first): one vector per observed step, from the
   previous valid point (itself at the first) to the point of that step; invalid steps masked;
 - map polylines within `map_radius_m` (a square, city-axis aligned) of the focal agent: the map's
@@ -19,16 +20,27 @@ lies on the crop's edge, simplified by `simplify_m` (the pixel staircase) and me
 gives the boundary lines.
 
 Module: a polyline subgraph of 3 layers (Linear -> LayerNorm -> ReLU, hidden 64, then the
-polyline's masked max-pool concatenated to each vector: 128 wide), a max-pool into one node per
-polyline, L2-normalised; one global self-attention layer (single head, width 64, padding masked);
-an MLP head (Linear(192, 64) + ReLU + Linear(64, 6 (2 H + 1) = 366)) on [the focal node's
-attention output, the focal node] -> 6 trajectories (running sums of H displacements) and 6
-logits.
+polyline's masked max-pool concatenated to each vector: 128 wide), each vector's 9 values and
+its displacement (end - start) in; a max-pool into one node per polyline, L2-normalised; one
+global self-attention layer (single head, width 64, padding masked); a head on the context
+[the focal node's attention output, the focal node, the focal agent's V observed displacements]
+(Linear(192 + 2 V, 64) + ReLU, plus one learned query per mode, then a shared MLP 64 -> 64 ->
+2 H + 1): each mode's H displacements as offsets from the focal agent's constant velocity,
+summed into a trajectory; each mode's logit from a scorer MLP on (context, its end point).
+
+These defaults are the ablation's `all_cv_track` recipe (`results/vectornet_ablation/`): the
+first recipe, positions only and one output layer for all modes, lost to nearest neighbour,
+because the layer norms, max-pools and L2 norm leave the focal agent's own speed only implied.
+`velocity`, `mode_queries`, `cv_anchor`, `focal_steps` (0 to V) and `score_endpoints` switch
+each change; all off is that first recipe (78,446 parameters), which older checkpoints load as.
+It trains without quarter turns (`augment_layout`).
 
 Where it deviates from VectorNet:
 - The global layer's output is computed for the focal node only (the head reads nothing else), so
   its cost is linear in the number of polylines, as VectorNet's per-target cost; attention is
   scaled by 1/sqrt(64).
+- The head reads the focal agent's observed displacements beside its graph node, and scores
+  modes by their end points (VectorNet's decoder reads the node alone).
 - No auxiliary node-completion loss, no lane attributes beyond the kind (maps here carry none),
   no polyline ids; the head is multi-modal (6 modes and scores) where VectorNet's decoder is a
   single-trajectory MLP, and is trained with the suite's loss (`mpbench train`).
@@ -39,6 +51,7 @@ Where it deviates from VectorNet:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -303,6 +316,15 @@ class VectorNet(TorchModel):
     name = "vectornet"
     modes = 6
     loose_keys = ("seed", "example_map_polylines")
+    #: The head options default on since the ablation (`results/vectornet_ablation/`); the
+    #: checkpoints written before they existed had them off.
+    legacy_config: ClassVar[dict] = {
+        "velocity": False,
+        "mode_queries": False,
+        "cv_anchor": False,
+        "focal_steps": 0,
+        "score_endpoints": False,
+    }
 
     def __init__(
         self,
@@ -315,13 +337,14 @@ class VectorNet(TorchModel):
         boundary_cell_m: float = 1.0,
         simplify_m: float = 0.75,
         example_map_polylines: int | None = None,
-        velocity: bool = False,
-        mode_queries: bool = False,
-        cv_anchor: bool = False,
-        focal_steps: int = 0,
-        score_endpoints: bool = False,
+        velocity: bool = True,
+        mode_queries: bool = True,
+        cv_anchor: bool = True,
+        focal_steps: int | None = None,
+        score_endpoints: bool = True,
         seed: int = 0,
     ):
+        focal_steps = task.t_obs if focal_steps is None else focal_steps
         if not 0 <= focal_steps <= task.t_obs:
             raise MpbenchError(
                 f"model 'vectornet': focal_steps must be 0 to t_obs ({task.t_obs}), got "
@@ -364,11 +387,11 @@ class VectorNet(TorchModel):
             c["layers"],
             self.modes,
             self.task.horizon,
-            c.get("velocity", False),
-            c.get("mode_queries", False),
-            c.get("cv_anchor", False),
-            c.get("focal_steps", 0),
-            c.get("score_endpoints", False),
+            c["velocity"],
+            c["mode_queries"],
+            c["cv_anchor"],
+            c["focal_steps"],
+            c["score_endpoints"],
         )
 
     def encode(self, scenes: list[Scene], maps: MapLookup | None = None) -> Batch:
@@ -387,10 +410,12 @@ class VectorNet(TorchModel):
 
     def augment_layout(self):
         """For `mpbench train`'s augmentations: the polylines' start and end points are (x, y)
-        pairs to rotate; drops and noise are not applied (vector starts would go stale)."""
+        pairs; drops and noise are not applied (vector starts would go stale), and neither are
+        quarter turns: the model reads the focal agent's heading from the frame, and turned
+        scenes cost it more than they taught it (the ablation's `no_turns` row)."""
         from mpbench.train.augment import Layout, Points
 
-        return Layout(points=(Points(0, xy=(0, 2)),))
+        return Layout(points=(Points(0, xy=(0, 2)),), quarter_turns=False)
 
     def example_inputs(self, n_agents: int, n_polylines: int | None = None) -> tuple[Tensor, ...]:
         """One made-up scene of `n_agents` agents and `n_polylines` map polylines (default

@@ -28,8 +28,10 @@ task, `mpbench/models/checkpoints/<task>/<name>.pt`, if the file exists (a `Rand
 and random weights if not); `pretrained=False` skips them. A checkpoint's own config rebuilds the
 model; a checkpoint of another task (other observed or predicted steps) is an error, and so are
 overrides that contradict its config, except in `loose_keys` (`seed`, example sizes), which do
-not shape the weights and may differ. A checkpoint whose config has no task was written before
-tasks existed, for the only one there was: Argoverse 1's.
+not shape the weights and may differ. Options added to a model after its checkpoints were
+written are read from them as `legacy_config` says (the value that rebuilds them). A checkpoint
+whose config has no task was written before tasks existed, for the only one there was:
+Argoverse 1's.
 """
 
 from __future__ import annotations
@@ -97,6 +99,9 @@ class TorchModel:
     #: Config keys that do not shape the weights (initialisation, example sizes): a checkpoint
     #: that differs in them still loads.
     loose_keys: ClassVar[tuple[str, ...]] = ("seed",)
+    #: Options added after checkpoints were written, with the value that rebuilds those
+    #: checkpoints: a checkpoint config without the key gets it (`checkpoint_config`).
+    legacy_config: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, task: Task = DEFAULT_TASK, **config: Any):
         self.task = task
@@ -181,7 +186,8 @@ class TorchModel:
         """Load the weights of a checkpoint of this model and config; returns its extra keys."""
         ckpt = read_checkpoint(path, self.name)
         check_task(path, ckpt["config"], self.task)
-        mismatch = config_mismatch(ckpt["config"], self.config, (*self.loose_keys, TASK_KEY))
+        have = self.checkpoint_config(ckpt["config"])
+        mismatch = config_mismatch(have, self.config, (*self.loose_keys, TASK_KEY))
         if mismatch:
             raise MpbenchError(f"{path}: checkpoint config differs from the model's: {mismatch}")
         self._load_weights(path, ckpt["state_dict"])
@@ -194,6 +200,11 @@ class TorchModel:
             first = str(e).strip().splitlines()
             detail = " ".join(line.strip() for line in first)[:300]
             raise MpbenchError(f"{path}: the weights do not fit {self.name}: {detail}") from None
+
+    @classmethod
+    def checkpoint_config(cls, config: dict) -> dict:
+        """A checkpoint's config with the `legacy_config` values of the options it predates."""
+        return {**cls.legacy_config, **config}
 
     @classmethod
     def create(
@@ -221,7 +232,7 @@ class TorchModel:
             return cls(task=task, **overrides)
         ckpt = read_checkpoint(path, cls.name)
         check_task(path, ckpt["config"], task)
-        config = {k: v for k, v in ckpt["config"].items() if k != TASK_KEY}
+        config = {k: v for k, v in cls.checkpoint_config(ckpt["config"]).items() if k != TASK_KEY}
         wrong = config_mismatch(config, {**config, **_canonical(overrides)}, cls.loose_keys)
         if wrong:
             raise MpbenchError(f"{path}: options contradict the checkpoint's config: {wrong}")

@@ -17,7 +17,8 @@ which tensors and channels are what: a `Layout`, which a model gives as `model.a
 Rotation by k * 90 degrees turns every xy and vector pair of every input and the target alike:
 exact (swaps and sign changes), so four quarter turns are the identity bit for bit. Channels that
 are not named (speeds, flags, types) are left alone; a model whose features hold angles or other
-frame-dependent scalars must say so with its own layout or turn rotation off (p_rotate=0).
+frame-dependent scalars must say so with its own layout or turn rotation off (p_rotate=0, or
+`Layout.quarter_turns=False` for a model that should never be turned).
 
 Dropping zeroes every channel of the chosen (agent, step) entries of non-focal agents and marks
 them invalid (flags 0, mask False); an agent left with no valid step is cleared in `agent_mask`.
@@ -66,6 +67,9 @@ class Points:
 class Layout:
     tracks: tuple[Tracks, ...] = ()
     points: tuple[Points, ...] = ()
+    #: False: the model is never turned (the trainer sets p_rotate to 0 and records it), for a
+    #: model that learns the focal agent's heading from the frame rather than from its inputs.
+    quarter_turns: bool = True
 
 
 # cos and sin of k * 90 degrees, exactly

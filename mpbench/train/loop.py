@@ -233,6 +233,8 @@ def _train(
     va = encode_split(model, val_scenes, maps, "val", progress and lead) if lead else None
     encode_s = time.perf_counter() - t_enc
     layout = aug.layout_of(model, tr.inputs[0]) if s.augment else None
+    if layout is not None and not layout.quarter_turns:
+        s = replace(s, p_rotate=0.0)  # the model's own recipe, recorded in the sidecar
 
     place(model, device, name)
     module = model.module

@@ -8,6 +8,7 @@ import importlib
 
 import numpy as np
 import pytest
+import torch
 
 from mpbench.goals import GoalSettings, goal_points_batch
 from mpbench.maps.provider import MapLookup
@@ -163,15 +164,35 @@ def test_vectornet_scores_modes_from_their_end_points():
     the regression head gets no gradient from the logits, the scorer does."""
     from mpbench.registry import create_model
 
-    model = create_model("vectornet", pretrained=False, score_endpoints=True, focal_steps=3)
+    model = create_model("vectornet", pretrained=False, focal_steps=3)
+    assert model.config["score_endpoints"]  # the default
     net = model.module
     inputs = model.example_inputs(4, n_polylines=3)
     _, logits = net(*inputs)
     logits.sum().backward()
-    head = net.head[-1].weight
-    assert head.grad is None or not head.grad.abs().any()
+    head = [m for m in net.head.modules() if isinstance(m, torch.nn.Linear)]
+    assert head[-1].weight.grad is None or not head[-1].weight.grad.abs().any()
     assert net.scorer[0].weight.grad.abs().sum() > 0
-    assert net.head[0].in_features == 3 * model.config["hidden"] + 6  # + the last 3 steps
+    assert head[0].in_features == 3 * model.config["hidden"] + 6  # + the last 3 steps
+
+
+def test_vectornet_defaults_are_the_ablations_recipe_and_old_checkpoints_still_load(tmp_path):
+    """The defaults read the focal agent's whole track; a checkpoint written before the head
+    options existed (its config without them) loads as the first recipe, all of them off."""
+    from mpbench.registry import create_model
+
+    model = create_model("vectornet", pretrained=False)
+    assert model.config["focal_steps"] == model.task.t_obs
+    old = create_model("vectornet", pretrained=False, **model.legacy_config)
+    config = {k: v for k, v in old.config.items() if k not in model.legacy_config}
+    torch.save(
+        {"model": "vectornet", "config": config, "state_dict": old.module.state_dict()},
+        tmp_path / "old.pt",
+    )
+    loaded = create_model("vectornet", checkpoint=tmp_path / "old.pt")
+    assert loaded.config["focal_steps"] == 0 and not loaded.config["velocity"]
+    inputs = old.example_inputs(3, n_polylines=2)
+    assert torch.equal(loaded.module(*inputs)[0], old.module(*inputs)[0])
 
 
 @pytest.mark.parametrize("steps", [-1, 21])
@@ -190,7 +211,8 @@ def test_vectornet_head_reads_the_focal_agents_own_steps():
     model = create_model("vectornet", pretrained=False, focal_steps=2)
     net, inputs = model.module, model.example_inputs(2, n_polylines=1)
     seen = {}
-    net.head[0].register_forward_pre_hook(lambda _m, args: seen.update(x=args[0]))
+    first = next(m for m in net.head.modules() if isinstance(m, torch.nn.Linear))
+    first.register_forward_pre_hook(lambda _m, args: seen.update(x=args[0]))
     net(*inputs)
     poly = inputs[0]
     want = (poly[:, 0, -2:, 2:4] - poly[:, 0, -2:, 0:2]).flatten(1)

@@ -71,8 +71,9 @@ def test_parameter_count_is_stated_and_in_range(name):
 def _extra_weights(name: str, a: Task, b: Task) -> int:
     """Weights a model of task b has beyond one of task a, by the architectures' docstrings:
     the Set Transformer's token embedding reads 5 values per observed step and its trajectory
-    head gives 2 per future step and mode; VectorNet's head gives 6 (2 H + 1) outputs; the
-    LSTMs run over time and have the same weights at every task."""
+    head gives 2 per future step and mode; VectorNet's head gives 2 H + 1 outputs a mode and
+    reads 2 values per observed step (twice: the head and the mode scorer); the LSTMs run over
+    time and have the same weights at every task."""
     c = fresh(name).config
     dt, dh = b.t_obs - a.t_obs, b.horizon - a.horizon
     if name.startswith("r18_"):  # the stem reads 3 channels per step; one FC of 2 H
@@ -85,8 +86,10 @@ def _extra_weights(name: str, a: Task, b: Task) -> int:
         return 3 * dt * (8 * 8 * 32 + 32)
     if name.startswith("set_transformer"):
         return 5 * (b.t_obs - a.t_obs) * c["dim"] + (c["dim"] + 1) * 2 * (b.horizon - a.horizon)
-    if name == "vectornet":
-        return (c["hidden"] + 1) * 6 * 2 * (b.horizon - a.horizon)
+    if name == "vectornet":  # the output layer, per mode; the head and scorer read every step
+        h, modes = c["hidden"], 1 if c["mode_queries"] else 6
+        extra_steps = 2 * (b.t_obs - a.t_obs) * h * (1 + c["score_endpoints"])
+        return (h + 1) * modes * 2 * (b.horizon - a.horizon) + extra_steps
     return 0
 
 

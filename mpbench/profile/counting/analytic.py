@@ -134,13 +134,13 @@ def _vectornet(model: Any, n: int, n_polylines: int | None = None) -> dict[str, 
     )
     out["global attention scores and values"] = attention_macs(1, p, h)
     per_mode = 2 * model.task.horizon + 1
-    context = 3 * h + 2 * c.get("focal_steps", 0)  # + the focal agent's own steps it reads
-    if c.get("mode_queries"):  # the shared layer once, then an MLP on each mode's query
+    context = 3 * h + 2 * c["focal_steps"]  # + the focal agent's own steps it reads
+    if c["mode_queries"]:  # the shared layer once, then an MLP on each mode's query
         out["head"] = linear_layer_macs(1, context, h) + linear_layer_macs(k, h, h)
         out["head"] += linear_layer_macs(k, h, per_mode)
     else:
         out["head"] = linear_layer_macs(1, context, h) + linear_layer_macs(1, h, k * per_mode)
-    if c.get("score_endpoints"):  # (context, end point) -> a logit, per mode
+    if c["score_endpoints"]:  # (context, end point) -> a logit, per mode
         out["mode scorer"] = linear_layer_macs(k, context + 2, h) + linear_layer_macs(k, h, 1)
     return out
 
