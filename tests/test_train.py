@@ -306,6 +306,8 @@ def test_every_torch_model_of_the_registry_trains(name, task, tmp_path, cache, m
                  progress=False, task=task)  # fmt: skip
     assert math.isfinite(info["history"][0]["train"]["loss"])
     assert info["augment"] != "off"  # every model gets the paper's augmentations
+    turns = "quarter_turns=False" not in info["augment"]  # but a model may refuse the turns
+    assert info["settings"]["p_rotate"] == (s.p_rotate if turns else 0.0)
     assert info["task"] == task.to_json()
     model = create_model(name, task=task, checkpoint=out)
     saved = read_checkpoint(out)["state_dict"]
@@ -477,9 +479,10 @@ def test_model_args_shape_the_model_and_are_recorded(tmp_path, cache):
         _model_args(["x"])
     settings = TrainSettings(epochs=1, batch=16, max_scenes=16, max_val_scenes=8)
     out = tmp_path / "v.pt"
-    info = train("vectornet", DATA, "auto", out, settings, model_args={"velocity": True},
+    info = train("vectornet", DATA, "auto", out, settings, model_args={"velocity": False},
                  load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
-    assert info["config"]["velocity"] is True
+    assert info["config"]["velocity"] is False
+    assert info["settings"]["p_rotate"] == 0.0 < settings.p_rotate  # VectorNet is never turned
     with pytest.raises(MpbenchError, match="bad option"):
         train("vectornet", DATA, "auto", out, settings, model_args={"nope": 1},
               load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
