@@ -111,6 +111,20 @@ def run_header(
     )
 
 
+def redo_models(names: Sequence[str], patterns: Sequence[str]) -> set[str]:
+    """The models of a run (`names`) that `run --redo` patterns match; a pattern matching none
+    of them is an error."""
+    from mpbench.registry import list_models
+
+    out: set[str] = set()
+    for p in patterns:
+        hit = set(list_models(p)) & set(names)
+        if not hit:
+            raise MpbenchError(f"--redo {p!r} matches none of the models run ({', '.join(names)})")
+        out |= hit
+    return out
+
+
 def resolve_models(patterns: Sequence[str] | None) -> list[str]:
     """Registered names matching any of the wildcard patterns, in pattern order (None: all but
     the architectures for cost only, family "reference": `--all`, whose model set they would

@@ -16,7 +16,14 @@ from pathlib import Path
 
 from mpbench.accuracy_suite import accuracy_suite
 from mpbench.predicting import BATCH
-from mpbench.run_context import DEFAULT_DATA, DEFAULT_OUT, DEFAULT_SPLIT, open_run, resolve_models
+from mpbench.run_context import (
+    DEFAULT_DATA,
+    DEFAULT_OUT,
+    DEFAULT_SPLIT,
+    open_run,
+    redo_models,
+    resolve_models,
+)
 
 SUITES = ("accuracy", "complexity", "latency", "latency-data")
 
@@ -39,6 +46,7 @@ def run_suites(
     train: str | None = None,
     runtimes: Sequence[str] | None = None,
     workers: int = 1,
+    redo: Sequence[str] = (),
 ):
     """Run `suites` (in SUITES order) for the models matching `patterns` (wildcards on names or
     `package.name`; None: every registered model, `--all`); returns the RunFile. settings:
@@ -50,7 +58,8 @@ def run_suites(
     source models are fitted on (None: the train split of `data`). runtimes: the runtimes
     (`mpbench.profile.runtimes`) the latency suite times and whose non-exact ones the accuracy
     suite scores as `MODEL@RUNTIME` rows (None: `cost.runtimes`, all by default). workers:
-    processes that predict and score (`mpbench.shards`). Under torchrun every rank scores its
+    processes that predict and score (`mpbench.shards`). redo: patterns of models (of those
+    run) whose records in `out` are dropped and measured again. Under torchrun every rank scores its
     share of the scenes and rank 0 writes the run; the cost suites run on rank 0 alone."""
     from mpbench.profile.complexity_suite import complexity_suite
     from mpbench.profile.latency_data import latency_data_suite
@@ -62,6 +71,7 @@ def run_suites(
 
     import_models(list(imports))
     names = resolve_models(patterns)
+    again = redo_models(names, redo)
     if runtimes is not None:
         runtimes = check_runtimes(runtimes)
     cost = cost or CostSettings.of(quick, runtimes=runtimes)
@@ -71,6 +81,7 @@ def run_suites(
         data, split, map_spec, out, settings, load_options, checkpoints, extra, task, train,
         workers,
     )  # fmt: skip
+    ctx.run.forget(again)
     if "accuracy" in suites:
         accuracy_suite(ctx, names, batch)
         runtime_accuracy_suite(ctx, names, runtimes)

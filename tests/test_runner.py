@@ -274,3 +274,38 @@ def test_several_checkpoints_of_a_model_are_one_row_of_mean_and_std(tmp_path, op
     assert rec.std == pytest.approx(np.std(each, ddof=1))
     table = accuracy_table(run)
     assert "set_transformer (2 seeds)" in table and f"{rec.value:.2f} ± {rec.std:.2f}" in table
+
+
+class Scaled(ConstantVelocity):
+    """Constant velocity at `factor` of the speed: new "weights" under one name."""
+
+    factor = 1.0
+
+    def predict(self, scenes, maps=None):
+        p = super().predict(scenes, maps)
+        last = np.stack([s.xy_obs[s.focal, -1] for s in scenes])[:, None, None]
+        return Prediction(last + (p.trajectories - last) * Scaled.factor, p.probabilities,
+                          p.scene_ids)  # fmt: skip
+
+
+def test_redo_measures_a_model_again_and_keeps_the_others(tmp_path, opts, monkeypatch):
+    """A re-run into a folder skips what is there, unless `redo` names it: then its old records
+    go (in memory first, the file when its new ones are added) and the others stay."""
+    with temp_model("test_scaled", Scaled):
+        first = run_accuracy(["test_scaled", "constant_velocity"], data=DATA, out=tmp_path,
+                             load_options=opts)  # fmt: skip
+        monkeypatch.setattr(Scaled, "factor", 2.0)
+        kept = run_accuracy(["test_scaled"], data=DATA, out=tmp_path, load_options=opts)
+        assert by(kept, "test_scaled") == by(first, "test_scaled")  # skipped: stale
+        again = run_accuracy(["test_scaled", "constant_velocity"], data=DATA, out=tmp_path,
+                             load_options=opts, redo=["test_*"])  # fmt: skip
+        with pytest.raises(MpbenchError, match="--redo 'nope' matches none of the models run"):
+            run_accuracy(["test_scaled"], data=DATA, out=tmp_path, load_options=opts,
+                         redo=["nope"])  # fmt: skip
+    assert by(again, "test_scaled")["FDE"] > by(first, "test_scaled")["FDE"]
+    assert by(again, "constant_velocity") == by(first, "constant_velocity")
+    on_disk = RunFile.load(tmp_path)
+    assert len([r for r in on_disk.records if r.model == "test_scaled"]) == len(
+        [r for r in first.records if r.model == "test_scaled"]
+    )  # replaced, not appended
+    assert {r.session for r in on_disk.records if r.model == "test_scaled"} == {2}

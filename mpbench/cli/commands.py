@@ -129,6 +129,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         runtimes=args.runtime,
         workers=args.workers or 1,
         batch=args.batch,
+        redo=args.redo,
     )
     if run.read_only:  # a torchrun rank other than 0: rank 0 writes the tables
         return 0

@@ -255,6 +255,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="a folder of MODEL.pt from `mpbench train`, used instead of the shipped weights",
     )
     run.add_argument(
+        "--redo",
+        action="append",
+        default=[],
+        metavar="PATTERN",
+        help="measure these models again though DIR has them (new weights, a changed model): "
+        "their records, with their MODEL@RUNTIME rows, are replaced; repeatable",
+    )
+    run.add_argument(
         "--batch",
         type=int,
         default=BATCH,
