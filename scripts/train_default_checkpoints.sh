@@ -18,11 +18,11 @@
 # row (the mean and std over the seeds). DATA other than synthetic needs an OUT outside the
 # package: weights trained on Argoverse data are never shipped (CC BY-NC-SA 4.0).
 #
-# Environment: TASK (av1 or av2, default av1), EPOCHS (default 30), THREADS (torch threads per
-# process, default: cores / PROCS), PROCS (default 1), MPBENCH (default: the mpbench of this
-# checkout's .venv, else on PATH), PYTHON (default: the python beside MPBENCH), OUT (default
-# mpbench/models/checkpoints/$TASK), SEEDS (default 0), DATA (default synthetic), MAP (default
-# auto).
+# Environment: TASK (av1 or av2, default av1), EPOCHS (default 100, a cap: training stops 8
+# epochs after its best on val), THREADS (torch threads per process, default: cores / PROCS),
+# PROCS (default 1), MPBENCH (default: the mpbench of this checkout's .venv, else on PATH),
+# PYTHON (default: the python beside MPBENCH), OUT (default mpbench/models/checkpoints/$TASK),
+# SEEDS (default 0), DATA (default synthetic), MAP (default auto).
 # Results depend on the thread and process counts only through float rounding; each checkpoint
 # records its settings, world size and data hash, and its .json sidecar the per-epoch history.
 set -euo pipefail
@@ -34,7 +34,7 @@ case "$TASK" in
   av1|av2) ;;
   *) echo "train_default_checkpoints.sh: TASK must be av1 or av2, not '$TASK'" >&2; exit 2 ;;
 esac
-EPOCHS="${EPOCHS:-30}"
+EPOCHS="${EPOCHS:-100}"
 PROCS="${PROCS:-1}"
 THREADS="${THREADS:-$(( $(nproc) / PROCS > 0 ? $(nproc) / PROCS : 1 ))}"
 if [[ -n "${MPBENCH:-}" ]]; then :; elif [[ -x .venv/bin/mpbench ]]; then MPBENCH=.venv/bin/mpbench
