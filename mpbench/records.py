@@ -381,20 +381,19 @@ class RunFile:
         return [r for r in self.records if r.kind == kind]
 
     # --- writing -------------------------------------------------------------------------
-    def forget(self, names: set[str]) -> None:
-        """Drop the records, errors, details and metadata of models `names` and of their
+    def forget(self, names: set[str], kinds: tuple[str, ...]) -> None:
+        """Drop the records, errors and details of `kinds` of models `names` and of their
         `MODEL@RUNTIME` rows, so the suites measure them again (`run --redo`: new weights). In
         memory only: the file keeps them until the next model is added, so a run killed
         before then loses nothing."""
 
-        def gone(model: str) -> bool:
-            return model in names or model.partition("@")[0] in names
+        def gone(model: str, kind: str) -> bool:
+            return kind in kinds and (model in names or model.partition("@")[0] in names)
 
-        self.records = [r for r in self.records if not gone(r.model)]
-        self.errors = [e for e in self.errors if not gone(e.model)]
-        self.models = {k: v for k, v in self.models.items() if not gone(k)}
-        for entries in self.details.values():
-            for key in [k for k in entries if gone(k)]:
+        self.records = [r for r in self.records if not gone(r.model, r.kind)]
+        self.errors = [e for e in self.errors if not gone(e.model, e.kind)]
+        for kind, entries in self.details.items():
+            for key in [k for k in entries if gone(k, kind)]:
                 del entries[key]
 
     def add(

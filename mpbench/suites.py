@@ -26,6 +26,13 @@ from mpbench.run_context import (
 )
 
 SUITES = ("accuracy", "complexity", "latency", "latency-data")
+#: The record (and details) kinds each suite writes: what `redo` replaces.
+SUITE_KINDS = {
+    "accuracy": ("accuracy", "breakdown", "runtime-accuracy"),
+    "complexity": ("complexity",),
+    "latency": ("latency",),
+    "latency-data": ("latency-data",),
+}
 
 
 def run_suites(
@@ -59,8 +66,9 @@ def run_suites(
     (`mpbench.profile.runtimes`) the latency suite times and whose non-exact ones the accuracy
     suite scores as `MODEL@RUNTIME` rows (None: `cost.runtimes`, all by default). workers:
     processes that predict and score (`mpbench.shards`). redo: patterns of models (of those
-    run) whose records in `out` are dropped and measured again. Under torchrun every rank scores its
-    share of the scenes and rank 0 writes the run; the cost suites run on rank 0 alone."""
+    run) whose records of these suites in `out` are dropped and measured again. Under torchrun
+    every rank scores its share of the scenes and rank 0 writes the run; the cost suites run on
+    rank 0 alone."""
     from mpbench.profile.complexity_suite import complexity_suite
     from mpbench.profile.latency_data import latency_data_suite
     from mpbench.profile.latency_suite import latency_suite
@@ -81,7 +89,7 @@ def run_suites(
         data, split, map_spec, out, settings, load_options, checkpoints, extra, task, train,
         workers,
     )  # fmt: skip
-    ctx.run.forget(again)
+    ctx.run.forget(again, tuple(k for s in suites for k in SUITE_KINDS[s]))
     if "accuracy" in suites:
         accuracy_suite(ctx, names, batch)
         runtime_accuracy_suite(ctx, names, runtimes)

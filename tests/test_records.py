@@ -79,6 +79,20 @@ def test_errors_replaced_when_a_model_is_retried(tmp_path):
     assert run.done("a") and not run.done("b") and not run.done("a", "latency")
 
 
+def test_forget_drops_a_models_kinds_and_its_runtime_rows_and_nothing_else(tmp_path):
+    run = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
+    lat = replace(rec("a", "p50_ms"), kind="latency")
+    run.add([rec("a"), rec("a@int8"), lat, rec("ab"), rec("b")],
+            details={"accuracy": {"a": 1, "b": 2}, "latency": {"a": 3}})  # fmt: skip
+    run.add_error(RunError("a@int8", None, "bad"))
+    run.forget({"a"}, ("accuracy",))
+    assert [(r.model, r.kind) for r in run.records] == [
+        ("a", "latency"), ("ab", "accuracy"), ("b", "accuracy"),
+    ]  # fmt: skip
+    assert run.details == {"accuracy": {"b": 2}, "latency": {"a": 3}} and not run.errors
+    assert len(RunFile.load(tmp_path).records) == 5  # the file, until the next add
+
+
 @pytest.mark.parametrize(
     "field", ["data", "split", "content_hash", "map", "settings", "task", "train_data"]
 )
