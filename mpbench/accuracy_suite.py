@@ -140,6 +140,7 @@ def accuracy_suite(ctx: RunContext, names: Sequence[str], batch: int = BATCH) ->
             if done is None:
                 continue
             records, meta, details = done
+            meta["weights_id"] = ctx.weights_id(name)
             run.note_threads()
             run.add(records, {name: meta}, details={"accuracy": {name: details}})
             continue
@@ -147,5 +148,6 @@ def accuracy_suite(ctx: RunContext, names: Sequence[str], batch: int = BATCH) ->
         records = _score(ctx, name, model, meta, batch)
         if records is None:
             continue
+        meta["weights_id"] = ctx.weights_id(name)
         run.note_threads()
         run.add(records, {name: meta}, details=_notes(model, name, ev, ctx.maps))

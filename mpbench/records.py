@@ -411,7 +411,8 @@ class RunFile:
         here = len(self.sessions) - 1 if self.sessions else None
         self.records += [r if r.session is not None else replace(r, session=here) for r in records]
         self.errors.extend(errors)
-        self.models.update(model_meta or {})
+        for name, meta in (model_meta or {}).items():  # merged: each suite adds what it knows
+            self.models[name] = {**self.models.get(name, {}), **meta}
         for kind, entries in (details or {}).items():
             self.details.setdefault(kind, {}).update(entries)
         self.save()

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mpbench.data.files import digest_file
 from mpbench.distributed import Group
 from mpbench.errors import MpbenchError
 from mpbench.evalset import EvalSet, load_eval_set
@@ -227,6 +228,29 @@ class RunContext:
             else:
                 out.append(name)
         return out
+
+    def weights_id(self, name: str) -> str | None:
+        """What identifies the weights the run gives `name`: its checkpoint file's digest, or
+        the digests of its replicates joined; None for a model without a weights file."""
+        replicates = self.replicates(name)
+        if replicates:
+            return "+".join(digest_file(p) for p in replicates)
+        return getattr(self.create(name), "weights", {}).get("sha1")
+
+    def check_weights(self, names) -> None:
+        """MpbenchError of one line if a model of `names` has records in the run made with
+        other weights than it has now (retrained): resuming would keep its stale numbers."""
+        for name in names:
+            old = self.run.models.get(name, {}).get("weights_id")
+            if old is None or not any(r.model == name for r in self.run.records):
+                continue  # not measured yet, or by a file older than the check
+            new = self.weights_id(name)
+            if new != old:
+                raise MpbenchError(
+                    f"{self.run.path}: {name} was measured with other weights (digest "
+                    f"{old[:12]} there, {str(new)[:12]} now): --redo {name} to measure it again, "
+                    "or choose another --out"
+                )
 
     def replicates(self, name: str) -> list[Path]:
         """The checkpoints of `name` in the folder `checkpoints/<name>/` (one per seed, say),

@@ -90,6 +90,7 @@ def run_suites(
         workers,
     )  # fmt: skip
     ctx.run.forget(again, tuple(k for s in suites for k in SUITE_KINDS[s]))
+    ctx.check_weights([n for n in names if n not in again])
     if "accuracy" in suites:
         accuracy_suite(ctx, names, batch)
         runtime_accuracy_suite(ctx, names, runtimes)

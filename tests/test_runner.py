@@ -223,6 +223,18 @@ def test_checkpoint_folder_overrides_shipped_weights(tmp_path, opts):
     assert not run.errors
     assert any("set_transformer: weights from" in n for n in run.header.notes)
     assert not any(n.startswith("constant_velocity: weights") for n in run.header.notes)
+    fde = by(run, "set_transformer", 6)["minFDE"]
+
+    retrained = create_model("set_transformer", pretrained=False, seed=8)
+    retrained.save_checkpoint(tmp_path / "ckpt" / "set_transformer.pt", {})
+    again = {"data": DATA, "out": tmp_path / "r", "load_options": opts,
+             "checkpoints": tmp_path / "ckpt"}  # fmt: skip
+    with pytest.raises(MpbenchError, match="set_transformer was measured with other weights"):
+        run_accuracy(["set_transformer", "constant_velocity"], **again)
+    assert run_accuracy(["constant_velocity"], **again).records  # the others still resume
+    redone = run_accuracy(["set_transformer"], **again, redo=["set_transformer"])
+    assert by(redone, "set_transformer", 6)["minFDE"] != fde
+    assert run_accuracy(["set_transformer"], **again).records == redone.records  # resumes
 
 
 class Noting(ConstantVelocity):

@@ -48,6 +48,7 @@ from torch import Tensor, nn
 
 from mpbench.atomic import atomic_write
 from mpbench.contract import MapLookup, Prediction
+from mpbench.data.files import digest_file
 from mpbench.errors import MpbenchError
 from mpbench.scene import Scene
 from mpbench.task import AV1, DEFAULT_TASK, TASKS, Task
@@ -245,6 +246,7 @@ class TorchModel:
         model.weights = {
             "source": "shipped" if checkpoint is None else "checkpoint",
             "path": str(path),
+            "sha1": digest_file(path),
             "task": config_task(ckpt["config"]).name,
             "trained_on": ckpt.get("data"),
             "selected_on": ckpt.get("selected_on"),
