@@ -5,7 +5,9 @@ an accuracy cost. For each torch model and each non-exact runtime that runs on t
 applies to it, the evaluated split is predicted through the runtime - the model's own `encode`
 and decoding, its module swapped for the prepared engine (`runtimes.as_module.through_engine`) -
 and scored as the accuracy suite scores a model, under the name `MODEL@RUNTIME`; its model meta
-is the base model's with `base_model`, `runtime` and `exact`. Like every model, a variant
+is the base model's with `base_model`, `runtime` and `exact`. A model with several checkpoints
+(seeds) gets each prepared and scored, and the variant's row is their mean and std, as the
+model's own row is. Like every model, a variant
 already in the run is skipped, so a killed run resumes; a runtime that does not apply (nothing
 to quantise) is said and skipped, one that fails is a RunError of the variant.
 """
@@ -42,32 +44,57 @@ def scored_runtimes(runtimes: Sequence[str] | None = None) -> list[str]:
     return [s.name for s in chosen if not s.exact and "cpu" in s.devices]
 
 
-def _score_variant(ctx: RunContext, name: str, model, runtime: str, workdir: Path) -> None:
-    """Prepare `runtime` for `model`, predict the split through it and record the variant."""
+def _variant(ctx: RunContext, name: str, model, runtime: str, workdir: Path):
+    """Prepare `runtime` for `model` and score the split through it: (records, meta, details)
+    of the variant, or None if it does not apply or failed (said, or recorded as a RunError)."""
     from mpbench.env import usable_cores
     from mpbench.profile.runtimes import RuntimeUnavailable, prepare_runtime
     from mpbench.profile.runtimes.as_module import through_engine
 
-    run, ev, vname = ctx.run, ctx.ev, variant_name(name, runtime)
+    ev, vname = ctx.ev, variant_name(name, runtime)
     try:
         engine = prepare_runtime(runtime, model, workdir / name, threads=(usable_cores(),))
     except RuntimeUnavailable as e:
         say(f"{vname}: not scored, {e}")
-        return
+        return None
     except Exception as e:
         why = str(e) if isinstance(e, MpbenchError) else f"{type(e).__name__}: {e}"
         ctx.fail(RunError(vname, None, f"cannot prepare {runtime}: {why}"))
-        return
+        return None
     meta = {**model_meta(name, model), "base_model": name, "runtime": runtime, "exact": False}
     # an engine (an ONNX Runtime session) does not pickle: scored in this process
     done = ctx.score(through_engine(model, engine), vname, meta["modes"], BATCH, workers=1)
     if done is None:
-        return
+        return None
     terms, predict_s = done
     records = terms_records(vname, terms, ev.split, ctx.settings)
     records.append(Record(vname, "predict_s", predict_s, None, ev.split, len(ev.scenes)))
-    details = {vname: {"prepare_s": engine.prepare_s, **engine.details}}
-    run.add(records, {vname: meta}, details={DETAILS: details})
+    return records, meta, {"prepare_s": engine.prepare_s, **engine.details}
+
+
+def _score_variant(ctx: RunContext, name: str, runtime: str, workdir: Path) -> None:
+    """Record `MODEL@RUNTIME`: of the run's model, or, for a model with several checkpoints
+    (`RunContext.replicates`), the mean and std over them as its accuracy row is."""
+    from mpbench.accuracy_suite import mean_over_seeds
+
+    vname = variant_name(name, runtime)
+    checkpoints = ctx.replicates(name)
+    if not checkpoints:
+        done = _variant(ctx, name, ctx.create(name), runtime, workdir)
+        if done is not None:
+            records, meta, details = done
+            ctx.run.add(records, {vname: meta}, details={DETAILS: {vname: details}})
+        return
+    runs, per_seed = [], []
+    for ckpt in checkpoints:
+        done = _variant(ctx, name, ctx.create(name, ckpt), runtime, workdir / ckpt.stem)
+        if done is None:
+            return
+        records, meta, details = done
+        runs.append(records)
+        per_seed.append({"checkpoint": str(ckpt), **details})
+    meta["checkpoints"] = [str(c) for c in checkpoints]
+    ctx.run.add(mean_over_seeds(runs), {vname: meta}, details={DETAILS: {vname: per_seed}})
 
 
 def runtime_accuracy_suite(
@@ -88,9 +115,6 @@ def runtime_accuracy_suite(
                     say(f"{variant_name(name, r)}: already in {ctx.run.path}, skipped")
             if not todo:
                 continue
-            if ctx.replicates(name):  # its row is a mean over seeds: one engine would not match
-                say(f"{name}: several checkpoints, its runtimes' accuracy is not scored")
-                continue
             try:
                 model = ctx.create(name)
             except Exception:  # the accuracy suite recorded why
@@ -98,4 +122,4 @@ def runtime_accuracy_suite(
             if not isinstance(model, TorchPredictor):
                 continue
             for runtime in todo:
-                _score_variant(ctx, name, model, runtime, Path(workdir))
+                _score_variant(ctx, name, runtime, Path(workdir))

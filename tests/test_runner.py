@@ -275,12 +275,19 @@ def test_several_checkpoints_of_a_model_are_one_row_of_mean_and_std(tmp_path, op
         ["set_transformer"], data=DATA, out=tmp_path / "run", load_options=opts,
         checkpoints=tmp_path / "ckpts",
     )  # fmt: skip
-    assert {r.model for r in run.records} == {"set_transformer"}  # no runtime rows for a mean
+    int8 = {r.model for r in run.records} - {"set_transformer"}
+    assert int8 == {"set_transformer@onnxruntime-int8", "set_transformer@torch-int8"}
+    assert all(r.n_seeds == 2 for r in run.records if r.model in int8 and r.kind == "accuracy")
+    assert len(run.details["runtime-accuracy"]["set_transformer@torch-int8"]) == 2  # per seed
     per_seed = run.details["accuracy"]["set_transformer"]["seeds"]
     assert [p["checkpoint"].rsplit("/", 1)[1] for p in per_seed] == ["seed0.pt", "seed1.pt"]
     each = [p["metrics"]["minFDE@6"] for p in per_seed]
     assert each[0] != each[1]
-    (rec,) = [r for r in run.select("accuracy") if r.metric == "minFDE" and r.k == 6]
+    (rec,) = [
+        r
+        for r in run.select("accuracy")
+        if r.metric == "minFDE" and r.k == 6 and r.model == "set_transformer"
+    ]
     assert rec.n_seeds == 2
     assert rec.value == pytest.approx(np.mean(each))
     assert rec.std == pytest.approx(np.std(each, ddof=1))
