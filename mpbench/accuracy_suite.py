@@ -83,7 +83,8 @@ def _score(ctx: RunContext, name: str, model, meta: dict, batch: int) -> list[Re
 
 def mean_over_seeds(runs: list[list[Record]]) -> list[Record]:
     """Records of several checkpoints of one model (the same metrics each) -> one record per
-    metric: the mean value, the sample std (ddof 1) and the number of checkpoints."""
+    metric: the mean value, the sample std (ddof 1; None for one checkpoint) and the number of
+    checkpoints."""
     from dataclasses import replace
 
     by_key: dict[tuple, list[Record]] = {}
@@ -93,7 +94,7 @@ def mean_over_seeds(runs: list[list[Record]]) -> list[Record]:
     out = []
     for recs in by_key.values():
         values = np.array([r.value for r in recs], np.float64)
-        std = float(values.std(ddof=1)) if len(values) > 1 else 0.0
+        std = float(values.std(ddof=1)) if len(values) > 1 else None  # undefined for one
         out.append(replace(recs[0], value=float(values.mean()), std=std, n_seeds=len(values)))
     return out
 

@@ -12,7 +12,7 @@ from mpbench.contract import Prediction
 from mpbench.data.bulk import LoadOptions
 from mpbench.errors import MpbenchError
 from mpbench.evalset import exclusion_reason, load_eval_set
-from mpbench.records import RunFile
+from mpbench.records import Record, RunFile
 from mpbench.suites import run_accuracy
 from mpbench.task import AV1
 from tests.registry_util import temp_model
@@ -328,3 +328,16 @@ def test_redo_measures_a_model_again_and_keeps_the_others(tmp_path, opts, monkey
         [r for r in first.records if r.model == "test_scaled"]
     )  # replaced, not appended
     assert {r.session for r in on_disk.records if r.model == "test_scaled"} == {2}
+
+
+def test_one_checkpoint_in_a_seed_folder_is_a_mean_without_a_spread():
+    from mpbench.accuracy_suite import mean_over_seeds
+    from mpbench.report.accuracy import accuracy_table
+
+    fde = Record("m", "FDE", 2.5, 1, "test", 4)
+    (one,) = mean_over_seeds([[fde]])
+    assert (one.value, one.std, one.n_seeds) == (2.5, None, 1)
+    table = accuracy_table([one])
+    assert "m (1 seed)" in table and "±" not in table.split("\n\n")[1]
+    (two,) = mean_over_seeds([[fde], [Record("m", "FDE", 3.5, 1, "test", 4)]])
+    assert (two.value, two.n_seeds) == (3.0, 2) and two.std == pytest.approx(0.5**0.5)

@@ -66,7 +66,9 @@ class Row:
     @property
     def label(self) -> str:
         """The row's name in a table: the model, with its seeds where it is a mean over them."""
-        return self.model if self.seeds is None else f"{self.model} ({self.seeds} seeds)"
+        if self.seeds is None:
+            return self.model
+        return f"{self.model} ({self.seeds} seed{'s' if self.seeds > 1 else ''})"
 
 
 # --- rows -----------------------------------------------------------------------------------
