@@ -239,9 +239,12 @@ class RunContext:
 
     def check_weights(self, names) -> None:
         """MpbenchError of one line if a model of `names` has records in the run made with
-        other weights than it has now (retrained): resuming would keep its stale numbers."""
+        other weights than it has now (retrained): resuming would keep its stale numbers. The
+        run's meta names them: `weights_id` (the accuracy suite), else the `weights` digest
+        (every suite of a torch model)."""
         for name in names:
-            old = self.run.models.get(name, {}).get("weights_id")
+            meta = self.run.models.get(name, {})
+            old = meta.get("weights_id") or meta.get("weights", {}).get("sha1")
             if old is None or not any(r.model == name for r in self.run.records):
                 continue  # not measured yet, or by a file older than the check
             new = self.weights_id(name)

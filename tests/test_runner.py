@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import ClassVar
 
 import numpy as np
@@ -341,3 +342,21 @@ def test_one_checkpoint_in_a_seed_folder_is_a_mean_without_a_spread():
     assert "m (1 seed)" in table and "±" not in table.split("\n\n")[1]
     (two,) = mean_over_seeds([[fde], [Record("m", "FDE", 3.5, 1, "test", 4)]])
     assert (two.value, two.n_seeds) == (3.0, 2) and two.std == pytest.approx(0.5**0.5)
+
+
+def test_a_cost_suite_refuses_to_resume_other_weights_too(tmp_path, opts):
+    """The cost suites record the weights' digest in the model's meta as well."""
+    from mpbench.profile.settings import CostSettings
+    from mpbench.registry import create_model
+    from mpbench.suites import run_suites
+
+    ckpt = tmp_path / "ckpt" / "set_transformer.pt"
+    create_model("set_transformer", pretrained=False, seed=7).save_checkpoint(ckpt, {})
+    cost = replace(CostSettings.of(quick=True), agent_counts=(1, 4))
+    kw = {"data": DATA, "out": tmp_path / "r", "load_options": opts, "checkpoints": ckpt.parent,
+          "cost": cost}  # fmt: skip
+    run = run_suites(["set_transformer"], ("complexity",), **kw)
+    assert run.models["set_transformer"]["weights"]["sha1"]
+    create_model("set_transformer", pretrained=False, seed=8).save_checkpoint(ckpt, {})
+    with pytest.raises(MpbenchError, match="measured with other weights"):
+        run_suites(["set_transformer"], ("complexity",), **kw)

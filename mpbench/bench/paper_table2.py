@@ -41,9 +41,10 @@ def run_table2(
     runtimes: list[str] | None = None,
     data: str = "synthetic",
     models: list[str] | None = None,
+    redo: list[str] | None = None,
 ):
-    """Measure the table (`models`: some of its models; None: all) into `out` and write its
-    files; returns the RunFile."""
+    """Measure the table (`models`: some of its models; None: all; `redo`: patterns measured
+    again though `out` has them) into `out` and write its files; returns the RunFile."""
     from mpbench.profile.settings import CostSettings
     from mpbench.report.outputs import write_outputs, write_table2
     from mpbench.report.table2 import table2_models
@@ -63,6 +64,7 @@ def run_table2(
         cost=cost,
         runtimes=runtimes,
         quick=quick,
+        redo=redo or (),
     )
     write_outputs(run)
     write_table2(run)
@@ -76,9 +78,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="CI-sized timing repetitions")
     ap.add_argument("--runtime", action="append", metavar="NAME", help="repeatable; default all")
     ap.add_argument("--data", default="synthetic", metavar="SOURCE", help="the run's source")
+    ap.add_argument(
+        "--redo", action="append", metavar="PATTERN", help="measure again (`mpbench run --redo`)"
+    )
     args = ap.parse_args(argv)
     try:
-        run = run_table2(args.out, not args.no_latency, args.quick, args.runtime, args.data)
+        run = run_table2(
+            args.out, not args.no_latency, args.quick, args.runtime, args.data, redo=args.redo
+        )
     except MpbenchError as e:
         print(f"mpbench: {e}", file=sys.stderr)
         return 2
