@@ -215,6 +215,11 @@ def test_run_writes_records_and_tables(capsys, tmp_path):
     assert md.startswith(out.rstrip()) and "Command: `" in md and "Environment: git" in md
     code, out2, err = run(capsys, *argv)  # resumed: nothing left to do
     assert code == 0 and out2 == out and "constant_velocity: already in" in err
+    code, _, err = run(capsys, *argv, "--redo", "constant_velocity")
+    assert code == 0 and "already in" not in err
+    code, _, err = run(capsys, *argv, "--redo", "nearest_neighbour")
+    assert code == 2
+    assert_one_line_error(err, "--redo 'nearest_neighbour' matches none of the models run")
 
 
 def test_run_errors(capsys, tmp_path):
