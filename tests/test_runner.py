@@ -294,6 +294,12 @@ def test_several_checkpoints_of_a_model_are_one_row_of_mean_and_std(tmp_path, op
     assert rec.std == pytest.approx(np.std(each, ddof=1))
     table = accuracy_table(run)
     assert "set_transformer (2 seeds)" in table and f"{rec.value:.2f} ± {rec.std:.2f}" in table
+    from mpbench.report.breakdown import breakdown_table
+
+    labels = [row[0] for row in breakdown_table(run).rows]
+    assert (
+        "set_transformer (2 seeds)" in labels and "set_transformer@torch-int8 (2 seeds)" in labels
+    )
 
 
 class Scaled(ConstantVelocity):

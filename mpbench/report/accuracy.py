@@ -65,10 +65,14 @@ class Row:
 
     @property
     def label(self) -> str:
-        """The row's name in a table: the model, with its seeds where it is a mean over them."""
-        if self.seeds is None:
-            return self.model
-        return f"{self.model} ({self.seeds} seed{'s' if self.seeds > 1 else ''})"
+        return seeds_label(self.model, self.seeds)
+
+
+def seeds_label(model: str, seeds: int | None) -> str:
+    """A row's name in a table: the model, with its seeds where it is a mean over them."""
+    if seeds is None:
+        return model
+    return f"{model} ({seeds} seed{'s' if seeds > 1 else ''})"
 
 
 # --- rows -----------------------------------------------------------------------------------

@@ -13,6 +13,7 @@ import math
 from mpbench.breakdown import CLASSES, KIND, bucket_names
 from mpbench.records import Record, RunFile
 from mpbench.report.accuracy import caption as accuracy_caption
+from mpbench.report.accuracy import seeds_label
 from mpbench.report.layout import Table
 from mpbench.report.lookup import MISSING, models_of, pick
 
@@ -55,7 +56,8 @@ def breakdown_table(run: RunFile, axis: int = 0) -> Table:
     per_k = {k: sum(_k_of(recs, m) == k for m in models) for k in SHOWN}
     for m in models:
         k = _k_of(recs, m)
-        cells, full = [m, f"{SHOWN[k][0]}@{k}"], [m, str(k)]
+        seeds = max((r.n_seeds for r in recs if r.model == m and r.n_seeds), default=None)
+        cells, full = [seeds_label(m, seeds), f"{SHOWN[k][0]}@{k}"], [m, str(k)]
         for g, _ in groups:
             fde, mr = values[m, g]
             text = MISSING if fde is None else f"{fde:.2f} ({mr:.2f})"
