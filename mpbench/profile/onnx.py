@@ -233,11 +233,14 @@ def ort_session(path: str | Path, threads: int = 1, **options) -> OrtSession:
 @dataclass(frozen=True)
 class ParityPoint:
     """Largest |ONNX Runtime - torch eager| at one agent count, over its example inputs and its
-    seeded random inputs: trajectories in metres, logits unitless."""
+    seeded random inputs: trajectories in metres, logits unitless; and the largest |torch eager|
+    output of each (at least 1), the scale float32's rounding grows with."""
 
     n_agents: int
     traj_max_abs_m: float
     logits_max_abs: float
+    traj_scale_m: float = 1.0
+    logits_scale: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -260,16 +263,28 @@ class ParityResult:
     def logits_max_abs(self) -> float:
         return max(p.logits_max_abs for p in self.points)
 
+    @property
+    def max_scaled(self) -> float:
+        """The largest difference relative to its output's scale, over outputs and counts."""
+        return max(
+            max(p.traj_max_abs_m / p.traj_scale_m, p.logits_max_abs / p.logits_scale)
+            for p in self.points
+        )
+
     def ok(self, tolerance: float = PARITY_TOLERANCE) -> bool:
-        """Both differences below `tolerance` (metres for trajectories) at every agent count."""
-        return max(self.max_abs.values()) < tolerance
+        """Every difference below `tolerance` times its output's scale (absolute for outputs
+        under 1: metres for trajectories), at every agent count: random inputs can drive a
+        model's trajectories to kilometres, where float32 steps are 1e-4 m apart."""
+        return self.max_scaled < tolerance
 
 
-def _max_abs(a: np.ndarray, b: Tensor) -> float:
-    ref = b.detach().numpy()
+def _max_abs(a: np.ndarray, b: Tensor) -> tuple[float, float]:
+    """(largest |a - b|, the scale: largest |b|, at least 1)."""
+    ref = b.detach().numpy().astype(np.float64)
     if a.shape != ref.shape:
         raise MpbenchError(f"ONNX output shape {a.shape} differs from torch's {ref.shape}")
-    return float(np.max(np.abs(a.astype(np.float64) - ref.astype(np.float64)), initial=0.0))
+    diff = float(np.max(np.abs(a.astype(np.float64) - ref), initial=0.0))
+    return diff, float(max(1.0, np.max(np.abs(ref), initial=0.0)))
 
 
 def check_parity(
@@ -295,6 +310,6 @@ def check_parity(
                 diffs.append([_max_abs(o, r) for o, r in zip(out, ref, strict=True)])
             except MpbenchError as e:
                 raise MpbenchError(f"model {name} at {n} agents: {e}") from None
-        traj, logits = np.max(diffs, axis=0)
-        points.append(ParityPoint(n, float(traj), float(logits)))
+        (traj, traj_scale), (logits, logits_scale) = np.max(diffs, axis=0)
+        points.append(ParityPoint(n, *map(float, (traj, logits, traj_scale, logits_scale))))
     return ParityResult(name, tuple(points))

@@ -23,7 +23,8 @@ THROUGHPUT_CALL_S = 0.25
 PARITY_AGENTS: tuple[int, ...] = (1, 3, 37, 200)
 #: Agents of the scene an ONNX model is exported with (its agent axis stays dynamic).
 EXPORT_AGENTS = 16
-#: Largest |ONNX Runtime - torch| accepted, metres (and logits).
+#: Largest |ONNX Runtime - torch| accepted, metres (and logits), relative to the output's
+#: largest magnitude where that is over 1 (`ParityResult.ok`).
 PARITY_TOLERANCE = 1e-4
 #: Counters the complexity suite runs on torch models; "fvcore" is the reference.
 REFERENCE_COUNTER = "fvcore"

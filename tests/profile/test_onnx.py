@@ -82,8 +82,18 @@ def test_parity_at_other_agent_counts(exported):
     if model.name in ORT_NOT_EXACT and not result.ok(PARITY_TOLERANCE):
         pytest.xfail(ORT_NOT_EXACT[model.name])
     assert result.ok(PARITY_TOLERANCE), result
-    assert result.traj_max_abs_m < 1e-4 and result.logits_max_abs < 1e-4
-    assert max(result.max_abs.values()) < 1e-4
+    assert result.max_scaled < 1e-4 and all(p.traj_scale_m >= 1.0 for p in result.points)
+
+
+def test_parity_is_relative_to_the_outputs_scale_above_1():
+    """float32 steps are 2.4e-4 m apart at 2 km: a difference of 2 steps there passes, the same
+    difference on outputs under 1 m does not."""
+    from mpbench.profile.onnx import ParityPoint, ParityResult
+
+    far = ParityResult("m", (ParityPoint(200, 4.9e-4, 1e-6, traj_scale_m=2102.6),))
+    near = ParityResult("m", (ParityPoint(200, 4.9e-4, 1e-6),))
+    assert far.ok(1e-4) and not near.ok(1e-4)
+    assert far.max_abs["trajectories_m"] == 4.9e-4  # the absolute difference is still reported
 
 
 @pytest.mark.parametrize("n_agents", [1, 512])

@@ -114,7 +114,7 @@ def parity_details(result: ParityResult) -> dict:
 def require_parity(runtime: str, result: ParityResult, tolerance: float) -> None:
     """MpbenchError unless `result` is within `tolerance` (an exact runtime that is not)."""
     if not result.ok(tolerance):
-        worst = max(result.max_abs.values())
         raise MpbenchError(
-            f"{runtime} differs from torch eager by {worst:.2e} (tolerance {tolerance:g})"
+            f"{runtime} differs from torch eager by {result.max_scaled:.2e} of its outputs' "
+            f"scale (tolerance {tolerance:g})"
         )
