@@ -24,7 +24,8 @@ killed run resumes where it stopped (`mpbench.records`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -99,21 +100,37 @@ def mean_over_seeds(runs: list[list[Record]]) -> list[Record]:
     return out
 
 
+def over_checkpoints(checkpoints: Sequence[Path], score: Callable):
+    """Score each checkpoint with `score(ckpt) -> (records, meta, details) | None` and join
+    them: (the mean records, the meta with `checkpoints`, one details dict a checkpoint, its
+    path under "checkpoint"), or None as soon as one failed (its failure said or recorded)."""
+    runs, per_seed, meta = [], [], {}
+    for ckpt in checkpoints:
+        done = score(ckpt)
+        if done is None:
+            return None
+        records, meta, details = done
+        runs.append(records)
+        per_seed.append({"checkpoint": str(ckpt), **details})
+    meta["checkpoints"] = [str(c) for c in checkpoints]
+    return mean_over_seeds(runs), meta, per_seed
+
+
 def _seeds(ctx: RunContext, name: str, checkpoints: list, batch: int):
     """Every checkpoint of `name` scored: (the mean records, the model meta, per-checkpoint
     details), or None if one failed."""
-    runs, per_seed = [], []
-    for ckpt in checkpoints:
+
+    def score(ckpt: Path):
         model = ctx.create(name, ckpt)
         meta = model_meta(name, model)
         records = _score(ctx, name, model, meta, batch)
         if records is None:
             return None
-        runs.append(records)
         values = {f"{r.metric}@{r.k}": r.value for r in records if r.kind == "accuracy"}
-        per_seed.append({"checkpoint": str(ckpt), "metrics": values})
-    meta["checkpoints"] = [str(c) for c in checkpoints]
-    return mean_over_seeds(runs), meta, {"seeds": per_seed}
+        return records, meta, {"metrics": values}
+
+    done = over_checkpoints(checkpoints, score)
+    return None if done is None else (done[0], done[1], {"seeds": done[2]})
 
 
 def accuracy_suite(ctx: RunContext, names: Sequence[str], batch: int = BATCH) -> None:

@@ -75,7 +75,7 @@ def _variant(ctx: RunContext, name: str, model, runtime: str, workdir: Path):
 def _score_variant(ctx: RunContext, name: str, runtime: str, workdir: Path) -> None:
     """Record `MODEL@RUNTIME`: of the run's model, or, for a model with several checkpoints
     (`RunContext.replicates`), the mean and std over them as its accuracy row is."""
-    from mpbench.accuracy_suite import mean_over_seeds
+    from mpbench.accuracy_suite import over_checkpoints
 
     vname = variant_name(name, runtime)
     checkpoints = ctx.replicates(name)
@@ -85,16 +85,13 @@ def _score_variant(ctx: RunContext, name: str, runtime: str, workdir: Path) -> N
             records, meta, details = done
             ctx.run.add(records, {vname: meta}, details={DETAILS: {vname: details}})
         return
-    runs, per_seed = [], []
-    for ckpt in checkpoints:
-        done = _variant(ctx, name, ctx.create(name, ckpt), runtime, workdir / ckpt.stem)
-        if done is None:
-            return
-        records, meta, details = done
-        runs.append(records)
-        per_seed.append({"checkpoint": str(ckpt), **details})
-    meta["checkpoints"] = [str(c) for c in checkpoints]
-    ctx.run.add(mean_over_seeds(runs), {vname: meta}, details={DETAILS: {vname: per_seed}})
+    done = over_checkpoints(
+        checkpoints,
+        lambda ckpt: _variant(ctx, name, ctx.create(name, ckpt), runtime, workdir / ckpt.stem),
+    )
+    if done is not None:
+        records, meta, per_seed = done
+        ctx.run.add(records, {vname: meta}, details={DETAILS: {vname: per_seed}})
 
 
 def runtime_accuracy_suite(
