@@ -103,15 +103,25 @@ def mean_over_seeds(runs: list[list[Record]]) -> list[Record]:
 def over_checkpoints(checkpoints: Sequence[Path], score: Callable):
     """Score each checkpoint with `score(ckpt) -> (records, meta, details) | None` and join
     them: (the mean records, the meta with `checkpoints`, one details dict a checkpoint, its
-    path under "checkpoint"), or None as soon as one failed (its failure said or recorded)."""
-    runs, per_seed, meta = [], [], {}
+    path under "checkpoint"), or None as soon as one failed (its failure said or recorded).
+    The joint meta's `weights` keeps what every checkpoint's shares (source, task, data), each
+    checkpoint's own (path, digest, epoch, training) go to its details."""
+    runs, per_seed, metas = [], [], []
     for ckpt in checkpoints:
         done = score(ckpt)
         if done is None:
             return None
         records, meta, details = done
         runs.append(records)
-        per_seed.append({"checkpoint": str(ckpt), **details})
+        metas.append(meta)
+        own = {"weights": meta["weights"]} if "weights" in meta else {}
+        per_seed.append({"checkpoint": str(ckpt), **own, **details})
+    meta = dict(metas[-1])
+    if "weights" in meta:
+        first = metas[0]["weights"]
+        meta["weights"] = {
+            k: v for k, v in first.items() if all(m["weights"].get(k) == v for m in metas)
+        }
     meta["checkpoints"] = [str(c) for c in checkpoints]
     return mean_over_seeds(runs), meta, per_seed
 

@@ -300,6 +300,12 @@ def test_several_checkpoints_of_a_model_are_one_row_of_mean_and_std(tmp_path, op
     assert (
         "set_transformer (2 seeds)" in labels and "set_transformer@torch-int8 (2 seeds)" in labels
     )
+    from mpbench.report.training import training_table
+
+    assert "path" not in run.models["set_transformer"]["weights"]  # not one seed's
+    assert [p["weights"]["path"] for p in per_seed] == [str(seeds / "seed0.pt"),
+                                                        str(seeds / "seed1.pt")]  # fmt: skip
+    assert [row[1] for row in training_table(run).rows] == ["seed0.pt", "seed1.pt"]
 
 
 class Scaled(ConstantVelocity):

@@ -216,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
         "accuracy rows. latency-data: predict and the module timed scene by scene over a "
         "seeded sample of the evaluated split, with percentiles over the scenes. Writes "
         "DIR/run.json after each model (a re-run into DIR skips what is there), then "
-        "accuracy, breakdown, efficiency and latency tables (.md, .tex), latency.png, "
+        "accuracy, breakdown, training, efficiency and latency tables (.md, .tex), latency.png, "
         "pareto.png, paper-check.md, latency_data.md / .png, map_size.md / .png, and prints "
         "the Markdown tables. Exit status 1 if a model failed (see run.json errors).",
     )
@@ -365,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="accuracy",
         choices=TABLE_KINDS,
         help="accuracy (default), breakdown, efficiency, runtimes, latency, latency-terms, "
-        "latency-data or map-size",
+        "latency-data, map-size or training (how each learned checkpoint was trained)",
     )
     table.add_argument("--format", default="md", help="md, tex or csv")
     table.add_argument(

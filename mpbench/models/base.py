@@ -52,6 +52,7 @@ from mpbench.data.files import digest_file
 from mpbench.errors import MpbenchError
 from mpbench.scene import Scene
 from mpbench.task import AV1, DEFAULT_TASK, TASKS, Task
+from mpbench.train.checkpoint import training_summary
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
 PREDICT_BATCH = 64  #: scenes per forward pass in `predict`
@@ -251,6 +252,7 @@ class TorchModel:
             "trained_on": ckpt.get("data"),
             "selected_on": ckpt.get("selected_on"),
             "epoch": ckpt.get("epoch"),
+            "training": training_summary(ckpt),
         }
         return model
 

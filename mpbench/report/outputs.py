@@ -1,6 +1,7 @@
 """Everything `mpbench run` writes beside `run.json`, each with the command and environment:
 
 accuracy.md / .tex (Table 1-like), breakdown.md / .tex (errors by manoeuvre and scene size),
+training.md / .tex / .csv (how each learned model's checkpoints were trained),
 efficiency.md / .tex / .csv (Table 2-like; .md and .tex with the runtime block after it, whose
 CSV is efficiency-runtimes.csv), latency.md / .tex (p50 per model and N, then the fitted
 terms), latency.png, pareto.png, paper-check.md, and latency_data.md / .tex with
@@ -34,10 +35,12 @@ def _has(run: RunFile, kind: str) -> bool:
 
 
 def write_accuracy_tables(run: RunFile) -> str:
-    """Write `accuracy.md` and `accuracy.tex` (and the breakdown, `breakdown.md` and `.tex`)
-    beside the run file; return the accuracy table's Markdown."""
+    """Write `accuracy.md` and `accuracy.tex` (and the breakdown, `breakdown.md` and `.tex`, and
+    the training table, `training.md`, `.tex` and `.csv`) beside the run file; return the
+    accuracy table's Markdown."""
     from mpbench.report.accuracy import accuracy_table
     from mpbench.report.breakdown import breakdown_tables
+    from mpbench.report.training import has_training, training_table
 
     folder, footer, tex_head = run.path.parent, _footer(run), _tex_head(run)
     md = accuracy_table(run, "md")
@@ -49,6 +52,11 @@ def write_accuracy_tables(run: RunFile) -> str:
         atomic_write_text(folder / "breakdown.md", by_group.rstrip() + "\n\n" + footer)
         tex = "\n".join(render_table(t, "tex") for t in tables)
         atomic_write_text(folder / "breakdown.tex", tex_head + tex)
+    if has_training(run):
+        table = training_table(run)
+        atomic_write_text(folder / "training.md", render_table(table, "md") + "\n" + footer)
+        atomic_write_text(folder / "training.tex", tex_head + render_table(table, "tex"))
+        atomic_write_text(folder / "training.csv", render_table(table, "csv"))
     return md
 
 

@@ -1,6 +1,6 @@
 """`mpbench table RUN.json` and `mpbench list`: a table of a run file by kind and format, and
 the registered models. The tables themselves are built in `accuracy`, `breakdown`, `cost_tables`,
-`scene_tables` and `runtime_table`."""
+`scene_tables`, `runtime_table` and `training`."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from mpbench.report import cost_tables, scene_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
 from mpbench.report.runtime_table import runtimes_table
+from mpbench.report.training import training_table
 
 TABLE_KINDS = (
     "accuracy",
@@ -22,6 +23,7 @@ TABLE_KINDS = (
     "latency-terms",
     "latency-data",
     "map-size",
+    "training",
 )
 
 
@@ -45,6 +47,7 @@ def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool =
         "latency-terms": lambda: cost_tables.latency_terms_table(run),
         "latency-data": lambda: scene_tables.latency_data_table(run),
         "map-size": lambda: scene_tables.map_size_table(run),
+        "training": lambda: training_table(run),
     }
     return render_table(build[kind](), fmt)
 

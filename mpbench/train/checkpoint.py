@@ -88,6 +88,31 @@ def write_sidecar(path: Path, info: dict) -> Path:
     return atomic_write_json(sidecar_path(path), jsonable(info))
 
 
+def training_summary(ckpt: dict) -> dict | None:
+    """How a checkpoint's training went, from what `mpbench train` saved with it: epochs run of
+    the cap, the epoch kept, why it stopped, the selection metric on val and the mode ranking's
+    top-1 there, and the seconds its epochs took; None for a checkpoint saved otherwise."""
+    history = ckpt.get("history")
+    if not isinstance(history, list) or not history:
+        return None
+    settings, val = ckpt.get("settings") or {}, ckpt.get("val") or {}
+    cap = settings.get("epochs")
+    stopped = ckpt.get("stopped") or ("at the epoch cap" if len(history) == cap else None)
+    seconds = sum(e.get("train_seconds", 0.0) + e.get("val_seconds", 0.0) for e in history)
+    return {
+        "epochs_run": len(history),
+        "epoch_cap": cap,
+        "epoch": ckpt.get("epoch"),
+        "stopped": stopped,
+        "select": val.get("select"),
+        "val": val.get("value"),
+        "mode_top1": val.get("mode_top1"),
+        "seconds": round(seconds, 1),
+        "threads": settings.get("num_threads"),
+        "world_size": ckpt.get("world_size"),
+    }
+
+
 def checkpoint_info(path: Path, data_hash: str | None = None) -> dict:
     """What a report says of a checkpoint: everything but the weights, plus "parameters" (the
     number of weights), "file_bytes" and "warnings" (e.g. trained on other data than

@@ -35,6 +35,7 @@ def test_render_by_kind_and_format(tmp_path):
         "latency-terms",
         "latency-data",
         "map-size",
+        "training",
     }
     with pytest.raises(MpbenchError, match="--format 'html'"):
         render(tmp_path, fmt="html")

@@ -1,0 +1,131 @@
+"""The training table: how each checkpoint behind a run's learned rows was trained, from what
+the run recorded of it (`weights`, with `training` from `mpbench.train.checkpoint.
+training_summary`), so it renders from the run file alone, also where the checkpoints are gone.
+
+One row per checkpoint: a model scored over several (`--checkpoints DIR` with DIR/MODEL/*.pt)
+has one row per seed file, in the order scored. Rows follow the accuracy table's models; those
+without a recorded training (random weights, baselines, checkpoints not written by
+`mpbench train`) have none.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mpbench.records import RunFile
+from mpbench.report.layout import Table
+from mpbench.report.lookup import MISSING, models_of
+
+HEADERS = [
+    "Model",
+    "checkpoint",
+    "trained on",
+    "epochs run (cap)",
+    "kept",
+    "stopped",
+    "val selection",
+    "val top-1 mode",
+    "minutes (threads x processes)",
+]
+
+
+def checkpoints_of(run: RunFile, model: str) -> list[dict]:
+    """The `weights` of each checkpoint `model` was scored with: one per seed file, else the
+    model's own; only those with a recorded training."""
+    seeds = run.details.get("accuracy", {}).get(model, {}).get("seeds")
+    found = [s.get("weights") for s in seeds] if seeds else [run.models[model].get("weights")]
+    return [w for w in found if isinstance(w, dict) and w.get("training")]
+
+
+def _stopped(text: str | None) -> str:
+    if not text:
+        return MISSING
+    return "early" if text.startswith("early") else "epoch cap"
+
+
+def _num(value, fmt: str) -> str:
+    return MISSING if value is None else format(value, fmt)
+
+
+def _row(model: str, w: dict) -> tuple[list[str], list[str]]:
+    t = w["training"]
+    runs = f"{t['epochs_run']} ({_num(t.get('epoch_cap'), 'd')})"
+    select = f"{t['select']} {_num(t.get('val'), '.3f')}" if t.get("select") else MISSING
+    minutes = t["seconds"] / 60.0
+    procs = f"{_num(t.get('threads'), 'd')} x {_num(t.get('world_size') or 1, 'd')}"
+    cells = [
+        model,
+        Path(w.get("path", "")).name or MISSING,
+        str(w.get("trained_on") or MISSING),
+        runs,
+        _num(t.get("epoch"), "d"),
+        _stopped(t.get("stopped")),
+        select,
+        _num(t.get("mode_top1"), ".2f"),
+        f"{minutes:.1f} ({procs})",
+    ]
+    raw = [
+        model,
+        str(w.get("path", "")),
+        str(w.get("trained_on") or ""),
+        str(t["epochs_run"]),
+        str(t.get("epoch_cap") or ""),
+        str(t.get("epoch") or ""),
+        str(t.get("stopped") or ""),
+        str(t.get("select") or ""),
+        repr(t.get("val")) if t.get("val") is not None else "",
+        repr(t.get("mode_top1")) if t.get("mode_top1") is not None else "",
+        repr(t["seconds"]),
+        str(t.get("threads") or ""),
+        str(t.get("world_size") or 1),
+        str(w.get("sha1", "")),
+    ]
+    return cells, raw
+
+
+CSV_HEADERS = [
+    "model",
+    "checkpoint",
+    "trained_on",
+    "epochs_run",
+    "epoch_cap",
+    "epoch_kept",
+    "stopped",
+    "select",
+    "val",
+    "mode_top1",
+    "seconds",
+    "threads",
+    "world_size",
+    "sha1",
+]
+
+
+def trained_models(run: RunFile) -> list[str]:
+    """The accuracy table's models with a recorded training; not their MODEL@RUNTIME rows,
+    which run the same checkpoints."""
+    names = models_of(run, "accuracy")
+    return [m for m in names if "@" not in m and checkpoints_of(run, m)]
+
+
+def has_training(run: RunFile) -> bool:
+    return bool(trained_models(run))
+
+
+def training_table(run: RunFile) -> Table:
+    """One row per checkpoint behind the run's learned models (see the module docstring)."""
+    rows, raw = [], []
+    for model in trained_models(run):
+        for w in checkpoints_of(run, model):
+            cells, full = _row(model, w)
+            rows.append(cells)
+            raw.append(full)
+    caption = (
+        "How the learned models' checkpoints were trained (as recorded in each checkpoint by "
+        "`mpbench train`): epochs run of the cap, the epoch kept (best on the selection split), "
+        "whether training stopped early (no better selection value within the patience) or "
+        "at the cap, the selection value and the mode ranking's top-1 accuracy on that split, "
+        "and the minutes the epochs took."
+    )
+    align = ["left", "left", "left"] + ["right"] * (len(HEADERS) - 3)
+    return Table(caption, HEADERS, rows, align=align, raw=raw, csv_headers=CSV_HEADERS)

@@ -1,0 +1,65 @@
+"""The training table from a made-up run: a row per checkpoint with a recorded training, per
+seed file for a model scored over several, none for baselines or untrained weights."""
+
+from __future__ import annotations
+
+from mpbench.records import Record, RunFile, RunHeader
+from mpbench.report.layout import render_table
+from mpbench.report.tables import render
+from mpbench.report.training import has_training, training_table
+from tests.report.helpers import balanced, md_rows
+
+
+def _weights(path: str, epoch: int, runs: int, stopped: str | None, val: float) -> dict:
+    training = {"epochs_run": runs, "epoch_cap": 100, "epoch": epoch, "stopped": stopped,
+                "select": "minFDE@6", "val": val, "mode_top1": 0.5, "seconds": 600.0,
+                "threads": 1, "world_size": 1}  # fmt: skip
+    return {"source": "checkpoint", "path": path, "sha1": "f" * 40, "trained_on": "synthetic",
+            "selected_on": "val", "epoch": epoch, "training": training}  # fmt: skip
+
+
+def make_run(tmp_path) -> RunFile:
+    header = RunHeader(data="synthetic", split="test", content_hash="abc", map="auto", settings={})
+    run = RunFile(tmp_path / "run.json", header)
+    recs = [Record(m, "minFDE", 3.0, 6, "test", 10) for m in ("cv", "one", "seeded", "random")]
+    seeds = [
+        {"checkpoint": "/x/seeded/seed0.pt", "weights": _weights("/x/seeded/seed0.pt", 20, 28,
+         "early: no better val minFDE@6 in 8 epochs", 2.5)},
+        {"checkpoint": "/x/seeded/seed1.pt", "weights": _weights("/x/seeded/seed1.pt", 100, 100,
+         "at the epoch cap (100)", 2.7)},
+    ]  # fmt: skip
+    meta = {
+        "cv": {"family": "baseline"},
+        "one": {"weights": _weights("/ckpt/one.pt", 7, 15, None, 3.1)},
+        "seeded": {"weights": {"source": "checkpoint", "trained_on": "synthetic"}},
+        "random": {"weights": {"source": "random", "task": "av1"}},
+    }
+    run.add(recs, meta, details={"accuracy": {"seeded": {"seeds": seeds}}})
+    return run
+
+
+def test_one_row_per_trained_checkpoint_in_the_accuracy_order(tmp_path):
+    run = make_run(tmp_path)
+    assert has_training(run)
+    rows = md_rows(render_table(training_table(run), "md"))[1:]
+    assert [r[:2] for r in rows] == [["one", "one.pt"], ["seeded", "seed0.pt"],
+                                     ["seeded", "seed1.pt"]]  # fmt: skip
+    assert [r[3:6] for r in rows] == [["15 (100)", "7", "—"], ["28 (100)", "20", "early"],
+                                      ["100 (100)", "100", "epoch cap"]]  # fmt: skip
+    assert rows[1][6] == "minFDE@6 2.500" and rows[1][8] == "10.0 (1 x 1)"
+
+
+def test_csv_keeps_full_values_and_tex_is_balanced(tmp_path):
+    run = make_run(tmp_path)
+    csv = render_table(training_table(run), "csv").splitlines()
+    assert csv[0].startswith("source,model,checkpoint,") and len(csv) == 4
+    assert "/x/seeded/seed1.pt" in csv[3] and "at the epoch cap (100)" in csv[3]
+    run.save()
+    assert balanced(render(run.path, "training", "tex"))
+
+
+def test_a_run_without_trained_checkpoints_has_no_training_table(tmp_path):
+    header = RunHeader(data="synthetic", split="test", content_hash="abc", map="auto", settings={})
+    run = RunFile(tmp_path / "run.json", header)
+    run.add([Record("cv", "FDE", 8.0, 1, "test", 10)], {"cv": {"family": "baseline"}})
+    assert not has_training(run) and training_table(run).rows == []
