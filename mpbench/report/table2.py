@@ -14,6 +14,7 @@ and its note says why (`GAP_NOTES`).
 from __future__ import annotations
 
 from mpbench.records import RunFile
+from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
     fmt,
@@ -101,7 +102,7 @@ def table2(run: RunFile) -> Table:
         *(f"{rt} p50 (ms)" for rt in timed),
     ]
     outliers = sweep_outliers(recs)
-    rows, notes, flagged = [], [], []
+    rows, notes, flagged, origin = [], [], [], []
     for system, models in SYSTEMS.items():
         rep = published[system]
         for m in models:
@@ -111,6 +112,7 @@ def table2(run: RunFile) -> Table:
             if mark and system not in flagged and system in GAP_NOTES:
                 flagged.append(system)
             lat = dict(threads=TABLE2_RUNTIMES_THREADS, n_agents=n, batch=1)
+            origin.append(sessions.row_sessions(recs, m, ("complexity", "latency")))
             rows.append(
                 [
                     system,
@@ -140,7 +142,7 @@ def table2(run: RunFile) -> Table:
               for s in flagged]  # fmt: skip
     if not timed:
         notes.append("Latency not measured in this run (complexity suite only).")
-    return Table(
+    table = Table(
         caption=f"The paper's Table 2, measured (N = {n} agents)",
         headers=headers,
         rows=rows,
@@ -148,6 +150,7 @@ def table2(run: RunFile) -> Table:
         reported_label=f"{EFFICIENCY_CITATION} (its rows copied from each system's paper)",
         notes=notes,
     )
+    return sessions.attach(table, run, origin)
 
 
 def sweep_table(run: RunFile) -> Table:

@@ -39,7 +39,7 @@ def test_counts_only_writes_the_table_and_the_paper_check(counted):
     assert f"N = {PAPER_SCENE_AGENTS}" in md and "*reported*" in md
     rows = (counted / "table2.csv").read_text().splitlines()
     assert any(r.startswith("measured,GOHOME,gohome,0.2004,") for r in rows)
-    assert "reported,GOHOME,,0.4,0.09,,,," in rows
+    assert "reported,GOHOME,,0.4,0.09,,,,,,," in rows  # session, git_sha, command: empty
     assert "†" in md  # gohome's parameters are flagged, with the note
     assert "Latency not measured" in md
     assert "Command" in md or "command" in md

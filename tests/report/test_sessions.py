@@ -115,3 +115,17 @@ def test_records_without_a_session_are_session_zero(tmp_path):
             "session 3: not among the file's 2 sessions",
         ],
     )
+
+
+def test_rows_of_two_sessions_in_the_paper_table2(tmp_path):
+    from mpbench.report.table2 import table2
+
+    RunFile.open(tmp_path, header(**FIRST)).add(scored("vectornet", 1.0), {"vectornet": {}})
+    RunFile.open(tmp_path, header(**SECOND)).add(scored("lstm_mhsa", 2.0), {"lstm_mhsa": {}})
+    t = table2(RunFile.load(tmp_path))
+    by_model = {r[1]: r[-1] for r in t.rows}
+    assert t.headers[-1] == HEADER
+    assert by_model["vectornet"] == "1111111 (0)" and by_model["lstm_mhsa"] == "2222222-dirty (1)"
+    assert by_model["home"] == ""  # not measured in this file
+    assert all(len(r) == len(t.headers) for r in t.reported)
+    assert any("`mpbench score --name b_net`" in n for n in t.notes)
