@@ -247,7 +247,15 @@ class RunContext:
             old = meta.get("weights_id") or meta.get("weights", {}).get("sha1")
             if old is None or not any(r.model == name for r in self.run.records):
                 continue  # not measured yet, or by a file older than the check
-            new = self.weights_id(name)
+            try:
+                new = self.weights_id(name)
+            except MpbenchError:
+                raise
+            except Exception as e:  # a model that no longer builds: say so, not a trace
+                raise MpbenchError(
+                    f"{self.run.path}: cannot check {name}'s weights against the run's: "
+                    f"{type(e).__name__}: {e}"
+                ) from None
             if new != old:
                 raise MpbenchError(
                     f"{self.run.path}: {name} was measured with other weights (digest "

@@ -372,3 +372,17 @@ def test_a_cost_suite_refuses_to_resume_other_weights_too(tmp_path, opts):
     create_model("set_transformer", pretrained=False, seed=8).save_checkpoint(ckpt, {})
     with pytest.raises(MpbenchError, match="measured with other weights"):
         run_suites(["set_transformer"], ("complexity",), **kw)
+
+
+def test_a_model_that_no_longer_builds_is_a_one_line_error_on_resume(tmp_path, opts, monkeypatch):
+    from mpbench.models.set_transformer import SetTransformer
+
+    run_accuracy(["set_transformer"], data=DATA, out=tmp_path, load_options=opts)
+
+    def broken(self):
+        raise RuntimeError("a layer is gone")
+
+    monkeypatch.setattr(SetTransformer, "build", broken)
+    with pytest.raises(MpbenchError, match="cannot check set_transformer's weights against the "
+                       "run's: RuntimeError: a layer is gone"):  # fmt: skip
+        run_accuracy(["set_transformer"], data=DATA, out=tmp_path, load_options=opts)
