@@ -2,8 +2,9 @@
 agent-count bucket (`mpbench.breakdown`), from a run's "breakdown" records.
 
 One row per model, at its largest K (minFDE and MR at K = 6 for six-mode models, FDE and MR at
-K = 1 otherwise); one column per group, headed by its scene count. Cells are "FDE (MR)"; the best
-FDE per column among the models of the same K is bold (where there are several).
+K = 1 otherwise); one column per group, headed by its scene count. Cells are "FDE (MR)", and
+"FDE ± std (MR)" for a row of several seeds (the std of the FDE over them); the best FDE per
+column among the models of the same K is bold (where there are several).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from mpbench.records import Record, RunFile
 from mpbench.report.accuracy import caption as accuracy_caption
 from mpbench.report.accuracy import seeds_label
 from mpbench.report.layout import Table
-from mpbench.report.lookup import MISSING, models_of, pick
+from mpbench.report.lookup import MISSING, find, models_of, pick
 
 #: (axis label, group prefix, group names in order)
 AXES = (("trajectory class", "class", CLASSES), ("agents in the scene", "agents", None))
@@ -35,6 +36,16 @@ def _groups(recs: list[Record], prefix: str, order) -> list[tuple[str, int]]:
     return [(f"{prefix}={g}", n[f"{prefix}={g}"]) for g in names if f"{prefix}={g}" in n]
 
 
+def _std(record: Record | None) -> float | None:
+    """The std over seeds of a seed row's record; None for one checkpoint (or none)."""
+    ok = record is not None and record.std is not None and (record.n_seeds or 0) > 1
+    return record.std if ok else None
+
+
+def _raw(value: float | None) -> str:
+    return "" if value is None else repr(value)
+
+
 def breakdown_table(run: RunFile, axis: int = 0) -> Table:
     """The breakdown of `run` along AXES[axis]."""
     label, prefix, order = AXES[axis]
@@ -43,14 +54,14 @@ def breakdown_table(run: RunFile, axis: int = 0) -> Table:
     models = models_of(run, KIND)
     rows, raw = [], []
     best: dict[tuple[int, str], float] = {}
-    values: dict[tuple[str, str], tuple[float | None, float | None]] = {}
+    values: dict[tuple[str, str], tuple[float | None, float | None, float | None]] = {}
     for m in models:
         k = _k_of(recs, m)
         fde_m, mr_m = SHOWN[k]
         for g, _ in groups:
             fde = pick(recs, m, fde_m, k=k, group=g)
             mr = pick(recs, m, mr_m, k=k, group=g)
-            values[m, g] = (fde, mr)
+            values[m, g] = (fde, mr, _std(find(recs, m, fde_m, k=k, group=g)))
             if fde is not None and fde < best.get((k, g), float("inf")):
                 best[k, g] = fde
     per_k = {k: sum(_k_of(recs, m) == k for m in models) for k in SHOWN}
@@ -59,16 +70,17 @@ def breakdown_table(run: RunFile, axis: int = 0) -> Table:
         seeds = max((r.n_seeds for r in recs if r.model == m and r.n_seeds), default=None)
         cells, full = [seeds_label(m, seeds), f"{SHOWN[k][0]}@{k}"], [m, str(k)]
         for g, _ in groups:
-            fde, mr = values[m, g]
-            text = MISSING if fde is None else f"{fde:.2f} ({mr:.2f})"
+            fde, mr, std = values[m, g]
+            spread = "" if std is None else f" ± {std:.2f}"
+            text = MISSING if fde is None else f"{fde:.2f}{spread} ({mr:.2f})"
             bold = fde is not None and fde == best.get((k, g)) and per_k[k] > 1
             cells.append(f"**{text}**" if bold else text)
-            full += ["" if fde is None else repr(fde), "" if mr is None else repr(mr)]
+            full += [_raw(fde), _raw(std), _raw(mr)]
         rows.append(cells)
         raw.append(full)
     head = [g.split("=", 1)[1] for g, _ in groups]
     headers = ["Model", "error", *(f"{h} (n={n})" for h, (_, n) in zip(head, groups, strict=True))]
-    csv_headers = ["model", "k", *(f"{h} {c}" for h in head for c in ("fde", "mr"))]
+    csv_headers = ["model", "k", *(f"{h} {c}" for h in head for c in ("fde", "fde_std", "mr"))]
     cap = (
         f"Errors by {label}: FDE (miss rate) per group of scenes, at each model's largest K "
         f"(minFDE at K=6, FDE at K=1). " + accuracy_caption(run, run.select("accuracy"))

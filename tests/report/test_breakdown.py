@@ -10,8 +10,8 @@ from mpbench.report.tables import render
 from tests.report.helpers import balanced, md_rows
 
 
-def _bd(model, metric, value, k, group, n):
-    return Record(model, metric, value, k, "test", n, "breakdown", group=group)
+def _bd(model, metric, value, k, group, n, **fields):
+    return Record(model, metric, value, k, "test", n, "breakdown", group=group, **fields)
 
 
 def make_run(tmp_path) -> RunFile:
@@ -57,8 +57,27 @@ def test_agent_buckets_and_formats(tmp_path):
     tex = "\n".join(render_table(t, "tex") for t in breakdown_tables(run))
     assert balanced(tex) and tex.count(r"\begin{table}") == 2
     csv = render_table(breakdown_table(run, 0), "csv").splitlines()
-    assert csv[0] == "source,model,k,straight fde,straight mr,left fde,left mr"
-    assert "measured,cv,1,8.0,0.9,9.0,1.0" in csv
+    assert csv[0] == (
+        "source,model,k,straight fde,straight fde_std,straight mr,left fde,left fde_std,left mr"
+    )
+    assert "measured,cv,1,8.0,,0.9,9.0,,1.0" in csv
+
+
+def test_a_row_of_seeds_shows_the_spread_of_its_fde(tmp_path):
+    header = RunHeader(data="synthetic", split="test", content_hash="abc", map="auto", settings={})
+    run = RunFile(tmp_path / "run.json", header)
+    seeded = dict(std=0.25, n_seeds=3)
+    run.add([
+        Record("s", "ADE", 1.0, 6, "test", 10, **seeded),
+        _bd("s", "minFDE", 2.0, 6, "class=left", 4, **seeded),
+        _bd("s", "MR", 0.5, 6, "class=left", 4, **seeded),
+        _bd("one", "minFDE", 3.0, 6, "class=left", 4, n_seeds=1),
+        _bd("one", "MR", 0.5, 6, "class=left", 4),
+    ])  # fmt: skip
+    rows = md_rows(render_table(breakdown_table(run, 0), "md"))
+    assert {r[0]: r[2] for r in rows[1:]} == {"s (3 seeds)": "**2.00 ± 0.25 (0.50)**",
+                                              "one (1 seed)": "3.00 (0.50)"}  # fmt: skip
+    assert "measured,s,6,2.0,0.25,0.5" in render_table(breakdown_table(run, 0), "csv")
 
 
 def test_table_kind_breakdown(tmp_path):
