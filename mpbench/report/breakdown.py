@@ -16,7 +16,7 @@ from mpbench.records import Record, RunFile
 from mpbench.report.accuracy import caption as accuracy_caption
 from mpbench.report.accuracy import seeds_label
 from mpbench.report.layout import Table
-from mpbench.report.lookup import MISSING, find, models_of, pick
+from mpbench.report.lookup import MISSING, find, models_of, pick, raw_cell
 
 #: (axis label, group prefix, group names in order)
 AXES = (("trajectory class", "class", CLASSES), ("agents in the scene", "agents", None))
@@ -40,10 +40,6 @@ def _std(record: Record | None) -> float | None:
     """The std over seeds of a seed row's record; None for one checkpoint (or none)."""
     ok = record is not None and record.std is not None and (record.n_seeds or 0) > 1
     return record.std if ok else None
-
-
-def _raw(value: float | None) -> str:
-    return "" if value is None else repr(value)
 
 
 def breakdown_table(run: RunFile, axis: int = 0) -> Table:
@@ -75,7 +71,7 @@ def breakdown_table(run: RunFile, axis: int = 0) -> Table:
             text = MISSING if fde is None else f"{fde:.2f}{spread} ({mr:.2f})"
             bold = fde is not None and fde == best.get((k, g)) and per_k[k] > 1
             cells.append(f"**{text}**" if bold else text)
-            full += [_raw(fde), _raw(std), _raw(mr)]
+            full += [raw_cell(fde), raw_cell(std), raw_cell(mr)]
         rows.append(cells)
         raw.append(full)
     head = [g.split("=", 1)[1] for g, _ in groups]

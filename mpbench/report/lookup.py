@@ -36,6 +36,11 @@ def fmt(value: float | None, spec: str) -> str:
     return MISSING if value is None else format(value, spec)
 
 
+def raw_cell(value: float | None) -> str:
+    """`value` at full precision for a CSV cell, "" for None."""
+    return "" if value is None else repr(value)
+
+
 def table_agents(run: RunFile) -> int:
     """The agent count the efficiency table and plots are at (the run's cost settings)."""
     return int(run.header.settings.get("cost", {}).get("table_agents", TABLE_AGENTS))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from mpbench.records import RunFile
 from mpbench.report.layout import Table
-from mpbench.report.lookup import MISSING, models_of
+from mpbench.report.lookup import MISSING, fmt, models_of, raw_cell
 
 HEADERS = [
     "Model",
@@ -43,28 +43,24 @@ def _stopped(text: str | None) -> str:
     return "early" if text.startswith("early") else "epoch cap"
 
 
-def _num(value, fmt: str) -> str:
-    return MISSING if value is None else format(value, fmt)
-
-
 def _row(model: str, w: dict) -> tuple[list[str], list[str]]:
     t = w["training"]
-    runs = f"{t['epochs_run']} ({_num(t.get('epoch_cap'), 'd')})"
-    select = f"{t['select']} {_num(t.get('val'), '.3f')}" if t.get("select") else MISSING
+    runs = f"{t['epochs_run']} ({fmt(t.get('epoch_cap'), 'd')})"
+    select = f"{t['select']} {fmt(t.get('val'), '.3f')}" if t.get("select") else MISSING
     minutes = t["seconds"] / 60.0
-    procs = f"{_num(t.get('threads'), 'd')} x {_num(t.get('world_size') or 1, 'd')}"
+    procs = f"{fmt(t.get('threads'), 'd')} x {fmt(t.get('world_size') or 1, 'd')}"
     cells = [
         model,
         Path(w.get("path", "")).name or MISSING,
         str(w.get("trained_on") or MISSING),
         runs,
-        _num(t.get("epoch"), "d"),
+        fmt(t.get("epoch"), "d"),
         _stopped(t.get("stopped")),
         select,
-        _num(t.get("mode_top1"), ".2f"),
+        fmt(t.get("mode_top1"), ".2f"),
         f"{minutes:.1f} ({procs})",
     ]
-    raw = [
+    full = [
         model,
         str(w.get("path", "")),
         str(w.get("trained_on") or ""),
@@ -73,14 +69,14 @@ def _row(model: str, w: dict) -> tuple[list[str], list[str]]:
         str(t.get("epoch") or ""),
         str(t.get("stopped") or ""),
         str(t.get("select") or ""),
-        repr(t.get("val")) if t.get("val") is not None else "",
-        repr(t.get("mode_top1")) if t.get("mode_top1") is not None else "",
-        repr(t["seconds"]),
+        raw_cell(t.get("val")),
+        raw_cell(t.get("mode_top1")),
+        raw_cell(t["seconds"]),
         str(t.get("threads") or ""),
         str(t.get("world_size") or 1),
         str(w.get("sha1", "")),
     ]
-    return cells, raw
+    return cells, full
 
 
 CSV_HEADERS = [
