@@ -192,13 +192,24 @@ def assemble(agents: np.ndarray, agent_mask: np.ndarray, maps: list[np.ndarray])
 # ---------------------------------------------------------------------------------- module
 
 
+def _segment_max(x: Tensor, rows: Tensor, n: int) -> Tensor:
+    """Values (R, D) >= 0 with their row (R,) in 0..n-1 -> each row's maximum (n, D); 0 for a
+    row without values."""
+    index = rows[:, None].expand_as(x)
+    return x.new_zeros(n, x.shape[1]).scatter_reduce(0, index, x, "amax", include_self=True)
+
+
 class SubgraphLayer(nn.Module):
     def __init__(self, dim_in: int, hidden: int):
         super().__init__()
         self.lin, self.norm = nn.Linear(dim_in, hidden), nn.LayerNorm(hidden)
 
+    def features(self, x: Tensor) -> Tensor:
+        """Each vector's own features, >= 0 (so a masked max may fill with 0)."""
+        return torch.relu(self.norm(self.lin(x)))
+
     def forward(self, x: Tensor, mask: Tensor) -> Tensor:
-        h = torch.relu(self.norm(self.lin(x)))  # >= 0, so a masked max may fill with 0
+        h = self.features(x)
         pooled = h.masked_fill(~mask[..., None], 0.0).amax(dim=-2, keepdim=True)
         return torch.cat([h, pooled.expand_as(h)], dim=-1)
 
@@ -305,9 +316,27 @@ class VectorNetNet(nn.Module):
         if self.velocity:
             d = (lines[..., 2:4] - lines[..., 0:2]) * DISPLACEMENT_SCALE
             x = torch.cat([x, d], dim=-1)
+        if self.training:
+            return self._packed_nodes(x, vmask)
         for layer in self.subgraph:
             x = layer(x, vmask)
         return F.normalize(x.masked_fill(~vmask[..., None], 0.0).amax(dim=1), dim=-1)
+
+    def _packed_nodes(self, x: Tensor, vmask: Tensor) -> Tensor:
+        """`_polyline_nodes` on the real vectors only, for training: a padded vector never
+        reaches a real one (each layer pools over the real vectors), so computing it is waste,
+        and a map piece shorter than V vectors is mostly padding (at Argoverse 2's V = 50, 44 %
+        of a synthetic training batch's vectors). Vectors (N, V, F) -> (R, F), each
+        polyline's max-pool a scatter-max over its vectors (the layers' outputs are >= 0, so
+        the zero start is exact); the same values as the padded path, in eval mode, which keeps
+        the static shapes that export and counting need."""
+        rows = vmask.nonzero()[:, 0]  # (R,) the polyline of each real vector
+        x = x[vmask]
+        n = vmask.shape[0]
+        for layer in self.subgraph:
+            h = layer.features(x)
+            x = torch.cat([h, _segment_max(h, rows, n)[rows]], dim=-1)
+        return F.normalize(_segment_max(x, rows, n), dim=-1)
 
 
 class VectorNet(TorchModel):
