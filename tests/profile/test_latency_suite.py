@@ -14,7 +14,8 @@ from torch import nn
 from baselines.constant_velocity import ConstantVelocity
 from mpbench.data.bulk import LoadOptions
 from mpbench.env import usable_cores
-from mpbench.profile.settings import CostSettings
+from mpbench.profile import latency_suite
+from mpbench.profile.settings import THROUGHPUT_BATCH, CostSettings
 from mpbench.suites import run_suites
 from mpbench.task import AV1
 from tests.profile.runtimes.tiny import NoLinear, TinyModel
@@ -60,7 +61,14 @@ def run(tmp_path_factory):
         temp_model("tiny", TinyModel, modes=2),
         temp_model("no_linear", NoLinear),
     ):
-        yield run_suites(MODELS, ("latency",), data=DATA, out=out, load_options=opts, cost=COST)
+        # A per-call budget no module here exceeds: the throughput batch is THROUGHPUT_BATCH
+        # however loaded the machine is (`throughput_batch`'s own rule is tested below).
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(latency_suite, "THROUGHPUT_CALL_S", 1e6)
+            done = run_suites(
+                MODELS, ("latency",), data=DATA, out=out, load_options=opts, cost=COST
+            )
+        yield done
 
 
 def _timed(run, model) -> set:
@@ -137,7 +145,7 @@ def test_records_cover_the_sweep_and_the_fits(run):
     assert floors and all(np.isfinite(r.value) and r.value > 0 for r in floors)
     tput = [r for r in run.records if r.metric == "throughput_sps"]
     assert {r.runtime for r in tput if r.model == "tiny"} == {*RUNTIMES, "predict"}
-    assert all(r.batch == 64 and r.n_agents == 4 for r in tput)
+    assert all(r.batch == THROUGHPUT_BATCH and r.n_agents == 4 for r in tput)
     gemm = run.details["latency"]["machine"]
     assert gemm["gemm"]["best_gflops"] > 0 and gemm["gemm_after"]["best_gflops"] > 0
 
