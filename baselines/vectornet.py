@@ -62,7 +62,7 @@ from mpbench.contract import MapLookup
 from mpbench.errors import MpbenchError
 from mpbench.maps.raster import DrivableMap
 from mpbench.models.base import Batch, TorchModel, as_tensors
-from mpbench.models.blocks import attention, per_real_row
+from mpbench.models.blocks import attention, per_real_row, skips_padding
 from mpbench.models.features import POS_SCALE, encode_tracks, example_lane_layout, example_tracks
 from mpbench.registry import register_model
 from mpbench.scene import AgentFrame, Scene
@@ -284,7 +284,9 @@ class VectorNetNet(nn.Module):
     def forward(self, polylines: Tensor, vector_mask: Tensor, polyline_mask: Tensor):
         b, p, v, f = polylines.shape
         rows = (polylines.reshape(b * p, v, f), vector_mask.reshape(b * p, v))
-        node = per_real_row(self._polyline_nodes, rows, polyline_mask.reshape(b * p), self.training)
+        node = per_real_row(
+            self._polyline_nodes, rows, polyline_mask.reshape(b * p), skips_padding(self)
+        )
         node = node.reshape(b, p, -1)
         focal = node[:, :1]  # (B, 1, 2 hidden)
         g = attention(
@@ -316,20 +318,20 @@ class VectorNetNet(nn.Module):
         if self.velocity:
             d = (lines[..., 2:4] - lines[..., 0:2]) * DISPLACEMENT_SCALE
             x = torch.cat([x, d], dim=-1)
-        if self.training:
+        if skips_padding(self):
             return self._packed_nodes(x, vmask)
         for layer in self.subgraph:
             x = layer(x, vmask)
         return F.normalize(x.masked_fill(~vmask[..., None], 0.0).amax(dim=1), dim=-1)
 
     def _packed_nodes(self, x: Tensor, vmask: Tensor) -> Tensor:
-        """`_polyline_nodes` on the real vectors only, for training: a padded vector never
-        reaches a real one (each layer pools over the real vectors), so computing it is waste,
-        and a map piece shorter than V vectors is mostly padding (at Argoverse 2's V = 50, 44 %
-        of a synthetic training batch's vectors). Vectors (N, V, F) -> (R, F), each
-        polyline's max-pool a scatter-max over its vectors (the layers' outputs are >= 0, so
-        the zero start is exact); the same values as the padded path, in eval mode, which keeps
-        the static shapes that export and counting need."""
+        """`_polyline_nodes` on the real vectors only (`blocks.skips_padding`): a padded
+        vector never reaches a real one (each layer pools over the real vectors), so computing
+        it is waste, and a map piece shorter than V vectors is mostly padding (at Argoverse 2's
+        V = 50, 44 % of a synthetic training batch's vectors). Vectors (N, V, F) -> (R, F),
+        each polyline's max-pool a scatter-max over its vectors (the layers' outputs are >= 0,
+        so the zero start is exact): the same values as the padded path, which eval mode keeps
+        (outside `blocks.skipping_padding`) for the static shapes export and counting need."""
         rows = vmask.nonzero()[:, 0]  # (R,) the polyline of each real vector
         x = x[vmask]
         n = vmask.shape[0]

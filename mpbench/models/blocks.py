@@ -17,7 +17,9 @@ encoding nor layer normalization"). One deviation from that code: scores are sca
 
 from __future__ import annotations
 
+import contextvars
 import math
+from contextlib import contextmanager
 
 import torch
 from torch import Tensor, nn
@@ -35,15 +37,36 @@ def attention(q: Tensor, k: Tensor, v: Tensor, key_mask: Tensor | None = None) -
     return torch.matmul(torch.softmax(scores, dim=-1), v)
 
 
-def per_real_row(fn, rows: tuple[Tensor, ...], mask: Tensor, training: bool) -> Tensor:
+_SKIP_PADDING = contextvars.ContextVar("skip_padding", default=False)
+
+
+@contextmanager
+def skipping_padding():
+    """Within it, modules skip a batch's padding in eval mode too (`skips_padding`), as
+    `mpbench train`'s validation does: the same values for less work. Outside it, eval mode
+    keeps the graph without data-dependent shapes that export, compilation and counting see."""
+    token = _SKIP_PADDING.set(True)
+    try:
+        yield
+    finally:
+        _SKIP_PADDING.reset(token)
+
+
+def skips_padding(module: nn.Module) -> bool:
+    """Whether `module` may compute its real rows (agents, polylines, vectors) only: in training,
+    or within `skipping_padding`."""
+    return module.training or _SKIP_PADDING.get()
+
+
+def per_real_row(fn, rows: tuple[Tensor, ...], mask: Tensor, skip: bool) -> Tensor:
     """`fn(*rows)` for tensors whose first axis N is a row each (agents, polylines) and whose
     rows are independent of one another, computed on the rows with mask (N,) True only when
-    `training` (a training batch is mostly padding: on the synthetic world 60-70 % of the
-    agents and half the polylines); padded rows then come out zero. In eval mode every row
+    `skip` (`skips_padding`: a training batch is mostly padding, on the synthetic world 60-70 %
+    of the agents and half the polylines); padded rows then come out zero. Otherwise every row
     goes through `fn`: the graph that is exported, compiled and counted has no data-dependent
     shape, and on one scene (no padding) it does the same work. Padded rows are masked
     downstream either way."""
-    if not training:
+    if not skip:
         return fn(*rows)
     real = mask.nonzero().squeeze(1)
     out = fn(*(r.index_select(0, real) for r in rows))

@@ -47,7 +47,7 @@ from torch import Tensor, nn
 
 from mpbench.contract import MapLookup
 from mpbench.models.base import Batch, TorchModel, as_tensors
-from mpbench.models.blocks import MultiHeadAttention, per_real_row
+from mpbench.models.blocks import MultiHeadAttention, per_real_row, skips_padding
 from mpbench.models.features import (
     INPUT_SCALE,
     POS_SCALE,
@@ -93,7 +93,7 @@ class LstmMhsaNet(nn.Module):
         agents only (`per_real_row`)."""
         b, a, t, c = traj.shape
         rows = (traj.reshape(b * a, t, c),)
-        h = per_real_row(self._encode_one, rows, agent_mask.reshape(b * a), self.training)
+        h = per_real_row(self._encode_one, rows, agent_mask.reshape(b * a), skips_padding(self))
         return h.reshape(b, a, -1)
 
     def _encode_one(self, traj: Tensor) -> Tensor:

@@ -112,11 +112,12 @@ def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None) -
     FDE, MR of the most probable mode) and K=min(task.k_multi, modes) if modes > 1, by the
     task's miss threshold and best-mode rule; the batches run on `device` (None: the CPU)."""
     from mpbench.metrics import MetricSettings, mode_top1, score
+    from mpbench.models.blocks import skipping_padding
 
     was = module.training
     module.eval()
     trajs, probs = [], []
-    with torch.no_grad():
+    with torch.no_grad(), skipping_padding():  # val batches of 256 scenes are mostly padding
         for i in range(0, len(split), VAL_BATCH):
             inputs, _ = split.batch(np.arange(i, min(i + VAL_BATCH, len(split))))
             t, logits = module(*_on(inputs, device))

@@ -1,17 +1,21 @@
-"""The VectorNet-style baseline's packed training path (`VectorNetNet._packed_nodes`)."""
+"""The VectorNet-style baseline's packed path (`VectorNetNet._packed_nodes`)."""
+
+import contextlib
 
 import pytest
 import torch
 
 from baselines.vectornet import LANE
+from mpbench.models.blocks import skipping_padding
 from mpbench.registry import create_model
 from mpbench.task import parse_task
 
 
 @pytest.mark.parametrize("task", ["av1", "av2"])
 def test_training_on_real_vectors_only_gives_the_padded_path_values_and_gradients(task):
-    """Map pieces shorter than V vectors (their tail padded): the training path, which skips
-    the padding, gives the eval path's trajectories, logits and parameter gradients."""
+    """Map pieces shorter than V vectors (their tail padded): the paths that skip the padding
+    (training, and eval within `skipping_padding`, as validation runs) give the padded eval
+    path's trajectories, logits and parameter gradients."""
     torch.manual_seed(0)
     model = create_model("vectornet", task=parse_task(task), pretrained=False)
     poly = model.example_inputs(3, 6)[0]
@@ -23,14 +27,16 @@ def test_training_on_real_vectors_only_gives_the_padded_path_values_and_gradient
     assert (vmask.sum(-1) < vmask.shape[-1]).sum() >= 5  # the padding is really there
     net = model.module
     results = []
-    for training in (False, True):
-        net.train(training).zero_grad()
-        traj, logits = net(poly, vmask, vmask.any(-1))
+    for mode in ("eval", "train", "eval-skipping"):
+        net.train(mode == "train").zero_grad()
+        with skipping_padding() if mode == "eval-skipping" else contextlib.nullcontext():
+            traj, logits = net(poly, vmask, vmask.any(-1))
         (traj.square().sum() + logits.square().sum()).backward()
         grads = [p.grad.clone() for p in net.parameters()]
         results.append((traj.detach(), logits.detach(), grads))
-    (t0, l0, g0), (t1, l1, g1) = results
-    torch.testing.assert_close(t1, t0, atol=1e-5, rtol=1e-5)
-    torch.testing.assert_close(l1, l0, atol=1e-5, rtol=1e-5)
-    for a, b in zip(g1, g0, strict=True):  # float sums in another order: relative to the largest
-        torch.testing.assert_close(a, b, atol=1e-4 * float(b.abs().max()), rtol=1e-3)
+    t0, l0, g0 = results[0]
+    for t1, l1, g1 in results[1:]:
+        torch.testing.assert_close(t1, t0, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(l1, l0, atol=1e-5, rtol=1e-5)
+        for a, b in zip(g1, g0, strict=True):  # float sums in another order: to the largest
+            torch.testing.assert_close(a, b, atol=1e-4 * float(b.abs().max()), rtol=1e-3)

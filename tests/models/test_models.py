@@ -4,6 +4,7 @@ invariance to the other agents' order and to padding, focal identification, prob
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import re
 import sys
@@ -287,28 +288,31 @@ def test_to_cpu_keeps_predictions_bit_for_bit(name, val, maps):
     np.testing.assert_array_equal(before.probabilities, after.probabilities)
 
 
-@pytest.mark.parametrize("training", [False, True], ids=["eval", "train"])
+@pytest.mark.parametrize("mode", ["eval", "train", "eval-skipping"])
 @pytest.mark.parametrize("name", TORCH)
-def test_a_padded_batch_gives_each_scene_what_it_gives_alone(name, training):
-    """In training, models may skip a batch's padding (`blocks.per_real_row`: VectorNet's
-    subgraph, the LSTM encoder): in either mode each scene of a padded batch gives what it
-    gives alone, and the padding gets no gradient."""
+def test_a_padded_batch_gives_each_scene_what_it_gives_alone(name, mode):
+    """In training and in `mpbench train`'s validation (`blocks.skipping_padding`), models may
+    skip a batch's padding (`blocks.per_real_row`: VectorNet's subgraph, the LSTM encoder): in
+    every mode each scene of a padded batch gives what it gives alone, and the padding gets no
+    gradient."""
+    from mpbench.models.blocks import skipping_padding
     from mpbench.train.data import collate
 
     model = fresh(name)
-    net = model.module.train(training)
-    if training and any(
+    net = model.module.train(mode == "train")
+    if mode == "train" and any(
         isinstance(m, torch.nn.modules.batchnorm._BatchNorm) for m in net.modules()
     ):
         pytest.skip("batch norm in training mode couples a batch's scenes by design")
     alone = [model.example_inputs(a) for a in (1, 4, 2)]
     batch = collate(alone)
     batch[0].requires_grad_(True)
-    traj, logits = net(*batch)
-    for i, one in enumerate(alone):
-        t1, l1 = net(*one)
-        torch.testing.assert_close(traj[i : i + 1], t1, atol=1e-5, rtol=1e-5)
-        torch.testing.assert_close(logits[i : i + 1], l1, atol=1e-5, rtol=1e-5)
+    with skipping_padding() if mode == "eval-skipping" else contextlib.nullcontext():
+        traj, logits = net(*batch)
+        for i, one in enumerate(alone):
+            t1, l1 = net(*one)
+            torch.testing.assert_close(traj[i : i + 1], t1, atol=1e-5, rtol=1e-5)
+            torch.testing.assert_close(logits[i : i + 1], l1, atol=1e-5, rtol=1e-5)
     (traj.sum() + logits.sum()).backward()
     if batch[0].grad is None:  # rasterised in the module: no gradient reaches the tracks
         return
