@@ -253,6 +253,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         task=_task(args),
         device=device,
         model_args=_model_args(args.model_arg),
+        resume=args.resume,
     )
     if os.environ.get("RANK", "0") == "0":  # under torchrun, process 0 speaks
         val = info["val"]

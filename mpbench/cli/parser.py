@@ -415,6 +415,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--threads", type=int, metavar="N", help="torch threads per process")
     tr.add_argument("--no-augment", action="store_true", help="no augmentations")
     tr.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on after the last finished epoch of a killed run of the same arguments "
+        "(its state, CKPT's stem + .resume.pt, is written after every epoch); without a "
+        "state, start afresh",
+    )
+    tr.add_argument(
         "--micro-batches",
         type=int,
         default=1,

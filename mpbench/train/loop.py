@@ -49,6 +49,7 @@ from mpbench.distributed import Group
 from mpbench.errors import MpbenchError
 from mpbench.task import Task, resolve_task
 from mpbench.train import augment as aug
+from mpbench.train import resume
 from mpbench.train.checkpoint import (
     jsonable,
     save_with_model,
@@ -171,6 +172,7 @@ def train(
     task: Task | str | None = None,
     device=None,
     model_args: dict | None = None,
+    resume: bool = False,
 ) -> dict:
     """Train `model_name` for `task` (a Task or its spec; None: that of `load_options`, else
     the source's own) on the train split of `data`, validate on val after every epoch, keep the
@@ -178,7 +180,8 @@ def train(
     beside. Returns the sidecar's contents. `device`: where the model trains (a torch.device
     or its name, resolved by `mpbench.device.resolve_device`; None: the CPU). `model_args`:
     keyword arguments of the model's factory (its hyper-parameters; the checkpoint's config
-    records them)."""
+    records them). `resume`: go on from the state a killed run of the same arguments left
+    (`mpbench.train.resume`), if there is one."""
     from mpbench.data.bulk import LoadOptions
     from mpbench.device import is_cuda, resolve_device
 
@@ -197,7 +200,7 @@ def train(
             torch.set_num_threads(s.num_threads)
         return _train(
             model_name, data, map_spec, Path(out), s, imports, load_options, progress, group, task,
-            device, model_args or {},
+            device, model_args or {}, resume,
         )  # fmt: skip
     finally:
         torch.use_deterministic_algorithms(deterministic)
@@ -206,7 +209,19 @@ def train(
 
 
 def _train(
-    name, data, map_spec, out, s, imports, load_options, progress, group, task, device, model_args
+    name,
+    data,
+    map_spec,
+    out,
+    s,
+    imports,
+    load_options,
+    progress,
+    group,
+    task,
+    device,
+    model_args,
+    resuming,
 ) -> dict:
     from tqdm import tqdm
 
@@ -267,8 +282,23 @@ def _train(
         "mpbench_version": mpbench.__version__,
         "torch_version": str(torch.__version__),
     }
-    history, best, best_state = [], None, None
-    for epoch in range(1, s.epochs + 1):
+    history, best, best_state, first = [], None, None, 1
+    ident, resumed = resume.identity(name, model.config, meta), None
+    if resuming:
+        resumed = group.from_zero(resume.load(resume.state_path(out), ident) if lead else None)
+    if resumed is not None:
+        resume.restore_random(resumed)
+        module.load_state_dict(resumed.module)
+        opt.load_state_dict(resumed.optimizer)
+        plateau.load_state_dict(resumed.plateau)
+        history, best, best_state = resumed.history, resumed.best, resumed.best_state
+        first = resumed.epoch + 1
+        meta["resumed_after"] = [*resumed.resumed_after, resumed.epoch]
+        if lead:
+            say(f"{name}: resumed after epoch {resumed.epoch}")
+        if resumed.stopped:  # it had decided to stop; only the final write was missing
+            meta["stopped"], first = resumed.stopped, s.epochs + 1
+    for epoch in range(first, s.epochs + 1):
         t0 = time.perf_counter()
         sums = np.zeros(len(TERMS) + 1)  # scenes, then TERMS (scene-weighted sums)
         bar = tqdm(
@@ -330,17 +360,25 @@ def _train(
                 f"{name} epoch {epoch}/{s.epochs}: loss {row['train']['loss']:.3f}, val "
                 f"{val['select']} {val['value']:.3f}{mark}, {train_s:.1f} s"
             )
-        if s.patience is not None and epoch - best["epoch"] >= s.patience:
+        stop = s.patience is not None and epoch - best["epoch"] >= s.patience
+        if stop:
             meta["stopped"] = f"early: no better val {val['select']} in {s.patience} epochs"
+        if lead:
+            state = resume.LoopState(
+                epoch, module.state_dict(), opt.state_dict(), plateau.state_dict(), history,
+                best, best_state, meta.get("stopped"), meta.get("resumed_after", []),
+            )  # fmt: skip
+            resume.save(resume.state_path(out), state, ident)
+        if stop:
             break
-    else:
-        meta["stopped"] = f"at the epoch cap ({s.epochs})"
+    meta.setdefault("stopped", f"at the epoch cap ({s.epochs})")
     if lead:
         say(f"{name}: stopped {meta['stopped']}; kept epoch {best['epoch']}")
     module.load_state_dict(best_state)
     info = {"model": name, "config": model.config, **meta, **best, "history": history}
     if lead:  # the best weights again, now with the whole history
         _save(model, out, {**meta, **best, "history": history})
+        resume.state_path(out).unlink(missing_ok=True)
     info["seconds"] = time.perf_counter() - start
     info["out"] = str(out)
     return info

@@ -1,0 +1,78 @@
+"""`mpbench train --resume`: a killed training goes on after its last finished epoch and ends
+with the checkpoint of an uninterrupted run; a state of another run is a one-line error."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from mpbench.data.bulk import LoadOptions
+from mpbench.errors import MpbenchError
+from mpbench.train import TrainSettings, loop, read_checkpoint, train
+from mpbench.train.resume import state_path
+from tests.train.standin import DATA, cache_fixture, registered  # noqa: F401 (fixtures)
+
+EPOCHS = 4
+
+
+def _train(out, cache, resume=False, **kw):
+    settings = TrainSettings(**{"epochs": EPOCHS, "batch": 16, "max_scenes": 32,
+                                "patience": None, **kw})  # fmt: skip
+    return train("standin_train", DATA, "auto", out, settings, resume=resume,
+                 load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
+
+
+def _killed_after(epochs: int, monkeypatch):
+    """Make validation raise (as a kill would stop the process) once `epochs` have finished."""
+    real, calls = loop.evaluate, []
+
+    def dying(*a, **kw):
+        calls.append(1)
+        if len(calls) > epochs:
+            raise KeyboardInterrupt
+        return real(*a, **kw)
+
+    monkeypatch.setattr(loop, "evaluate", dying)
+    return lambda: monkeypatch.setattr(loop, "evaluate", real)
+
+
+def _without_seconds(history):
+    return [{k: v for k, v in r.items() if not k.endswith("_seconds")} for r in history]
+
+
+def test_a_killed_training_resumes_to_the_uninterrupted_checkpoint(tmp_path, cache, monkeypatch):
+    whole = _train(tmp_path / "whole.pt", cache)
+    out = tmp_path / "cut.pt"
+    revive = _killed_after(2, monkeypatch)
+    with pytest.raises(KeyboardInterrupt):
+        _train(out, cache)
+    assert state_path(out).is_file()
+    revive()
+    resumed = _train(out, cache, resume=True)
+    assert resumed["resumed_after"] == [2] and len(resumed["history"]) == EPOCHS
+    assert _without_seconds(resumed["history"]) == _without_seconds(whole["history"])
+    a = read_checkpoint(tmp_path / "whole.pt")["state_dict"]
+    b = read_checkpoint(out)["state_dict"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not state_path(out).exists()  # removed once the checkpoint is final
+
+
+def test_resume_without_a_state_starts_afresh(tmp_path, cache):
+    info = _train(tmp_path / "m.pt", cache, resume=True, epochs=1)
+    assert "resumed_after" not in info and len(info["history"]) == 1
+
+
+def test_a_state_of_other_settings_or_a_damaged_one_is_a_one_line_error(
+    tmp_path, cache, monkeypatch
+):
+    out = tmp_path / "m.pt"
+    revive = _killed_after(1, monkeypatch)
+    with pytest.raises(KeyboardInterrupt):
+        _train(out, cache)
+    revive()
+    with pytest.raises(MpbenchError, match=r"another run \(it differs in settings\)") as e:
+        _train(out, cache, resume=True, lr=5e-4)
+    assert "\n" not in str(e.value) and str(state_path(out)) in str(e.value)
+    state_path(out).write_bytes(b"not a state")
+    with pytest.raises(MpbenchError, match="not a readable resume state"):
+        _train(out, cache, resume=True)
