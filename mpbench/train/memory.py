@@ -8,9 +8,13 @@ thread took 2.93 s of system time and 1.13 M minor page faults; with `keep_freed
 and 0.26 M (wall 11.1 -> 7.8 s, on a machine busy with two trainings).
 
 `keep_freed_memory()` turns mmap off for the process's allocations (M_MMAP_MAX 0) and never
-trims the heap (M_TRIM_THRESHOLD), so a freed block serves the next request of its size. The
-peak the process holds is unchanged, but it keeps it until it exits. It changes the whole
-process, so `mpbench train` and the training benchmarks call it, not the library's `train()`.
+trims the heap (M_TRIM_THRESHOLD), so a freed block serves the next request of its size. It
+costs memory: the process keeps its peak until it exits, and the heap fragments, so the peak
+grows with the epochs. `lstm_mhsa_goals` at the AV2 task, 1,000 synthetic scenes, 6 epochs:
+2.3 GB against 0.77 GB with trimming off alone; on 4,000 scenes it passed 9.9 GB by epoch 46
+(with trimming off alone, mmap on, VectorNet pays 74 s of system time against 2.9 s for 3
+epochs of 1,000 scenes instead). It changes the whole process, so `mpbench train` and the
+training benchmarks call it, not the library's `train()`.
 """
 
 from __future__ import annotations
