@@ -26,7 +26,7 @@ from mpbench.errors import MpbenchError
 REQUIRED = ("model", "config", "state_dict")
 
 
-def _first_line(e: BaseException) -> str:
+def first_line(e: BaseException) -> str:
     text = str(e).strip().splitlines()
     return f"{type(e).__name__}: {text[0] if text else ''}".rstrip(": ")
 
@@ -45,7 +45,7 @@ def read_checkpoint(path: Path) -> dict:
     except Exception as e:  # zip, pickle and weights-only errors alike
         raise MpbenchError(
             f"checkpoint {path}: not a readable torch checkpoint, truncated or corrupt "
-            f"[{_first_line(e)}]"
+            f"[{first_line(e)}]"
         ) from None
     missing = [k for k in REQUIRED if not isinstance(ckpt, dict) or k not in ckpt]
     if missing:

@@ -20,7 +20,7 @@ import torch
 
 from mpbench.atomic import atomic_write
 from mpbench.errors import MpbenchError
-from mpbench.train.checkpoint import jsonable
+from mpbench.train.checkpoint import first_line, jsonable
 
 #: Settings that may change between a run and its resumption: they do not change what is
 #: computed, only how fast (float rounding aside).
@@ -85,9 +85,8 @@ def load(path: Path, ident: dict) -> LoopState | None:
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:
-        first = (str(e).strip().splitlines() or [""])[0]
         raise MpbenchError(
-            f"--resume: {path} is not a readable resume state [{type(e).__name__}: {first}]"
+            f"--resume: {path} is not a readable resume state [{first_line(e)}]"
         ) from None
     if not isinstance(blob, dict) or "identity" not in blob:
         raise MpbenchError(f"--resume: {path} is not a resume state")
