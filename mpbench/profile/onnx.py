@@ -13,7 +13,6 @@ agent counts, 1 included, against torch eager.
 from __future__ import annotations
 
 import logging
-import re
 import time
 import warnings
 from collections.abc import Callable
@@ -23,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mpbench.errors import MpbenchError
+from mpbench.errors import MpbenchError, first_line
 from mpbench.profile.inputs import agent_axes, batched, dynamic_axes, randomised
 from mpbench.profile.settings import EXPORT_AGENTS, PARITY_TOLERANCE
 
@@ -85,18 +84,6 @@ def _name(model) -> str:
     return getattr(model, "name", type(model).__name__)
 
 
-def _first_line(e: BaseException) -> str:
-    """The root cause of `e` in one line: its type and first line of text (joined with the next
-    where that one ends in ':'), without colour codes, at most 300 characters."""
-    chain = [e]
-    while (nxt := chain[-1].__cause__ or chain[-1].__context__) is not None and nxt not in chain:
-        chain.append(nxt)
-    e = chain[-1]
-    lines = [ln.strip() for ln in re.sub(r"\x1b\[[0-9;]*m", "", str(e)).splitlines() if ln.strip()]
-    text = " ".join(lines[:2]) if len(lines) > 1 and lines[0].endswith(":") else "".join(lines[:1])
-    return f"{type(e).__name__}: {text}"[:300]
-
-
 def _graph_shapes(path: Path) -> tuple[tuple[str, ...], tuple[tuple[str, ...], ...], int]:
     """(input names, input dims as strings, default-domain opset) of an ONNX file."""
     import onnx
@@ -140,7 +127,7 @@ def export_onnx(
                 module, inputs, str(path), dynamo=True, dynamic_shapes=dynamic, verbose=False
             )
     except Exception as e:
-        raise MpbenchError(f"model {name}: ONNX export failed ({_first_line(e)})") from None
+        raise MpbenchError(f"model {name}: ONNX export failed ({first_line(e)})") from None
     finally:
         quiet.setLevel(level)
     seconds = time.perf_counter() - start
@@ -193,7 +180,7 @@ class OrtSession:
         try:
             self.session = ort.InferenceSession(str(path), opts, providers=providers)
         except Exception as e:
-            raise MpbenchError(f"{path}: ONNX Runtime cannot load it ({_first_line(e)})") from None
+            raise MpbenchError(f"{path}: ONNX Runtime cannot load it ({first_line(e)})") from None
         self.input_names = tuple(i.name for i in self.session.get_inputs())
 
     def feeds(self, inputs: tuple) -> dict[str, np.ndarray]:
@@ -214,7 +201,7 @@ class OrtSession:
         except Exception as e:
             shapes = ", ".join(f"{k} {tuple(v.shape)}" for k, v in feeds.items())
             raise MpbenchError(
-                f"{self.path.name}: run failed on {shapes} ({_first_line(e)})"
+                f"{self.path.name}: run failed on {shapes} ({first_line(e)})"
             ) from None
 
     def __call__(self, inputs: tuple) -> list[np.ndarray]:

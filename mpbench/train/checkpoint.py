@@ -21,14 +21,9 @@ import os
 from pathlib import Path
 
 from mpbench.atomic import atomic_write_json
-from mpbench.errors import MpbenchError
+from mpbench.errors import MpbenchError, first_line
 
 REQUIRED = ("model", "config", "state_dict")
-
-
-def first_line(e: BaseException) -> str:
-    text = str(e).strip().splitlines()
-    return f"{type(e).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
 def read_checkpoint(path: Path) -> dict:

@@ -19,8 +19,8 @@ import numpy as np
 import torch
 
 from mpbench.atomic import atomic_write
-from mpbench.errors import MpbenchError
-from mpbench.train.checkpoint import first_line, jsonable
+from mpbench.errors import MpbenchError, first_line
+from mpbench.train.checkpoint import jsonable
 
 #: Settings that may change between a run and its resumption: they do not change what is
 #: computed, only how fast (float rounding aside).

@@ -12,7 +12,7 @@ import logging
 import time
 from pathlib import Path
 
-from mpbench.errors import MpbenchError
+from mpbench.errors import MpbenchError, first_line
 from mpbench.profile.runtimes.engine import OrtEngine, parity, parity_details, require_parity
 from mpbench.profile.runtimes.registry import RuntimeUnavailable, register_runtime
 from mpbench.profile.settings import PARITY_AGENTS, PARITY_TOLERANCE
@@ -65,8 +65,6 @@ def quantise(src: Path, dst: Path) -> dict:
     from onnxruntime.quantization import QuantType, quantize_dynamic
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
-    from mpbench.profile.onnx import _first_line
-
     pre = src.with_name(src.stem + "-pre.onnx")
     try:
         # Where symbolic shape inference stops short it saves the graph to the current folder
@@ -76,13 +74,13 @@ def quantise(src: Path, dst: Path) -> dict:
             quant_pre_process(src.name, pre.name)
         done = {"pre_process": True}
     except Exception as e:
-        pre, done = src, {"pre_process": False, "pre_process_error": _first_line(e)}
+        pre, done = src, {"pre_process": False, "pre_process_error": first_line(e)}
     root, quiet = logging.getLogger(), _Quiet()
     root.addFilter(quiet)
     try:
         quantize_dynamic(str(pre), str(dst), weight_type=QuantType.QInt8)
     except Exception as e:
-        raise MpbenchError(f"{src.name}: quantize_dynamic failed ({_first_line(e)})") from None
+        raise MpbenchError(f"{src.name}: quantize_dynamic failed ({first_line(e)})") from None
     finally:
         root.removeFilter(quiet)
     return {
