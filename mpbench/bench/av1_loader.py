@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 from tabulate import tabulate
 
+from mpbench.atomic import umask_mode
 from mpbench.bench import bench_command, publish
 from mpbench.data.av1 import parse_av1_batch
 from mpbench.data.bulk import LoadOptions, parse_items
@@ -53,6 +54,7 @@ def unpacked(archive: Path, root: Path) -> Path:
     done = dest / ".complete"
     if not done.exists():
         tmp = Path(tempfile.mkdtemp(dir=root, prefix=".unpack-"))
+        tmp.chmod(umask_mode(directory=True))
         with tarfile.open(archive) as tar:
             tar.extractall(tmp, filter="data")
         if dest.exists():

@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from mpbench.atomic import atomic_write_json
+from mpbench.atomic import atomic_write_json, umask_mode
 from mpbench.errors import DataError, MpbenchError
 from mpbench.scene import Scene, Timing
 
@@ -248,6 +248,7 @@ class StoreWriter:
             self.dest.parent.mkdir(parents=True, exist_ok=True)
             prefix = f".tmp-{self.dest.name}-"
             self.tmp = Path(tempfile.mkdtemp(dir=self.dest.parent, prefix=prefix))
+            self.tmp.chmod(umask_mode(directory=True))
             self._sink = pa.OSFile(str(self.tmp / SCENES), "wb")
             self._writer = pa.ipc.new_file(self._sink, SCHEMA)
         except OSError as e:

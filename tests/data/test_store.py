@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import errno
 import json
+import os
+import stat
 
 import numpy as np
 import pyarrow as pa
@@ -46,6 +48,16 @@ def _read(path):
 def test_round_trip(tmp_path, scenes):  # noqa: F811
     _write(tmp_path / "s", [*scenes, *REJECTED])
     assert_same(_read(tmp_path / "s"), (scenes, REJECTED))
+
+
+def test_a_store_is_readable_as_the_umask_allows(tmp_path):
+    old = os.umask(0o022)
+    try:
+        dest = _write(tmp_path / "s", [])
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(dest.stat().st_mode) == 0o755
+    assert {stat.S_IMODE(f.stat().st_mode) for f in dest.iterdir()} == {0o644}
 
 
 def test_empty_and_rejections_only(tmp_path):
