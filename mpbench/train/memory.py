@@ -11,7 +11,7 @@ and 0.26 M (wall 11.1 -> 7.8 s, on a machine busy with two trainings).
 trims the heap (M_TRIM_THRESHOLD), so a freed block serves the next request of its size. It
 costs memory: the process keeps its peak until it exits, and the heap fragments, so the peak
 grows with the epochs. `lstm_mhsa_goals` at the AV2 task, 1,000 synthetic scenes, 6 epochs:
-2.3 GB against 0.77 GB with trimming off alone; on 4,000 scenes it passed 9.9 GB by epoch 46
+2.3 GB against 0.77 GB with trimming off alone; on 4,000 scenes, peaks of 12.7 to 16.2 GB
 (with trimming off alone, mmap on, VectorNet pays 74 s of system time against 2.9 s for 3
 epochs of 1,000 scenes instead). It changes the whole process, so `mpbench train` and the
 training benchmarks call it, not the library's `train()`.
