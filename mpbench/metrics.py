@@ -20,8 +20,11 @@ The official rules, from argoverse-api `argoverse/evaluation/eval_forecasting.py
    p-MR term = 1 if a miss else 1 - p; brier-minFDE = minFDE + (1 - p)^2 (also brier-minADE,
    not reported here).
 6. DAC: the share of the scene's guesses that lie entirely in the drivable area, every point
-   (`np.sum(raster_layer) == raster_layer.shape[0]`), over `trajectories[:n_guesses]`: the first
-   K *as submitted*, not sorted by probability. Off the map counts as not drivable.
+   (`np.sum(raster_layer) == raster_layer.shape[0]`), over `trajectories[:n_guesses]`, the first
+   K as submitted. Off the map counts as not drivable. mpbench scores DAC on the K modes the
+   other metrics score, the K most probable (DAC@1: the most probable, the mode ADE@1 scores),
+   so a model's order of modes does not matter; the two agree on a submission that lists its
+   modes most probable first, as `mpbench predict` writes them, and whenever K >= M.
 7. Every metric is the plain mean of its per-scene term over the scenes.
 
 **Argoverse 2.** av2-api `av2/datasets/motion_forecasting/eval/metrics.py` defines the terms per
@@ -36,17 +39,24 @@ its issue #154 picks the best of K by lowest FDE): K = 1 scores the most probabl
 mode of minimum FDE among the six most probable (`ChallengeSubmission.from_parquet` sorts by
 probability, descending), minADE being that mode's ADE, MR its miss and brier-minFDE its brier term;
 each a mean over scenarios. A submission's probabilities must sum to 1 over its modes (checked by
-`ChallengeSubmission`, see `mpbench.predictions`). Where the two differ, `MetricSettings.rules`
-says which applies (`RULES`, chosen from the task's name by `MetricSettings.for_task`):
+`ChallengeSubmission`, see `mpbench.predictions`).
 
-- the probability of a kept mode: argoverse-api renormalises the top K to sum to 1; av2-api uses
-  the one submitted, which mpbench takes as the prediction's probabilities normalised over all its
-  modes (a submission's already sum to 1). The two agree whenever K >= M (six modes at K = 6).
-- p-minADE, p-minFDE and p-MR (and their floor) exist only in argoverse-api; the AV2 summary
-  reports minADE, minFDE, MR and brier-minFDE at K = 6.
+**One rule for the kept modes' probabilities** (`rank_modes`), under both leaderboards, in
+`mpbench run` and for files alike: the top min(K, M) modes, their probabilities renormalised to
+sum to 1 over them. That is argoverse-api's rule, and what av2-api scores for the six-mode
+submission `mpbench predict` writes of a model (its top six so renormalised,
+`mpbench.submission.top_modes`, since a submission must sum to 1), so `run` and scoring the
+written file agree for any number of modes. For a file of more than six modes av2-api's brier
+terms would take the six kept modes' probabilities as given (summing to less than 1); mpbench
+scores them as the six-mode submission they make. The two agree whenever K >= M.
+
+Where the two leaderboards differ, `MetricSettings.rules` says which applies (`RULES`, chosen from
+the task's name by `MetricSettings.for_task`): p-minADE, p-minFDE and p-MR (and their floor) exist
+only in argoverse-api; the AV2 summary reports minADE, minFDE, MR and brier-minFDE at K = 6.
 
 What mpbench adds or decides where the official code is silent: probabilities need not be
-normalised; all-zero probabilities give uniform ones (the official code divides by zero);
+normalised (the runs count and say the scenes whose probabilities do not sum to 1,
+`mpbench.scoring`); all-zero probabilities give uniform ones (the official code divides by zero);
 negative, NaN or infinite probabilities and non-finite coordinates are errors; scenes without a
 map get NaN DAC and are left out of its mean (Argoverse 2's leaderboard has no DAC: mpbench reports
 it for both); `min_criterion` offers the two other conventions in use (below). The whole future
@@ -89,23 +99,17 @@ _CHUNK = 2048  # scenes per block of the distance computation: bounds its tempor
 
 @dataclass(frozen=True)
 class Rules:
-    """Where the two leaderboards' rules differ (module docstring).
+    """Where the two leaderboards' rules differ (module docstring; the kept modes'
+    probabilities follow one rule under both, `rank_modes`).
 
-    renormalise_top_k: the kept modes' probabilities are renormalised to sum to 1 over the top K
-    (argoverse-api); otherwise they are the prediction's, normalised over all its modes (av2-api,
-    whose brier terms take the submitted probabilities as they are).
     p_metrics: p-minADE, p-minFDE and p-MR are reported (argoverse-api only).
     """
 
-    renormalise_top_k: bool
     p_metrics: bool
 
 
 #: Rules by name: each built-in task's leaderboard. Other tasks are scored by DEFAULT_RULES.
-RULES = {
-    "av1": Rules(renormalise_top_k=True, p_metrics=True),
-    "av2": Rules(renormalise_top_k=False, p_metrics=False),
-}
+RULES = {"av1": Rules(p_metrics=True), "av2": Rules(p_metrics=False)}
 DEFAULT_RULES = "av1"
 
 
@@ -155,11 +159,12 @@ class Scores:
     """Per-scene terms, each (S,) float64, of the mode(s) chosen by `settings.min_criterion`.
 
     ade, fde: metres (minADE / minFDE for k > 1). miss: 1.0 where fde > the miss threshold.
-    p_ade, p_fde: ade / fde + min(-ln p, -ln p_floor), p the chosen mode's probability (over the
-    top K renormalised, or over all modes, as `settings.rules` says; under "independent", each
-    uses the probability of the mode it took); computed under any rules, reported under AV1's.
+    p_ade, p_fde: ade / fde + min(-ln p, -ln p_floor), p the chosen mode's probability over the
+    top K renormalised (`rank_modes`; under "independent", each uses the probability of the mode
+    it took); computed under any rules, reported under AV1's.
     p_miss: 1 on a miss, else 1 - p of the min-FDE mode. brier_fde: fde + (1 - p)^2.
-    dac: share of the first k submitted modes entirely in the drivable area; NaN without a map.
+    dac: share of the k modes scored (the most probable) entirely in the drivable area; NaN
+    without a map.
     k: the K asked for; n_modes: the modes scored, min(k, M).
     """
 
@@ -249,14 +254,12 @@ def normalise(p: np.ndarray) -> np.ndarray:
     return np.where(total > 0, q / np.where(total > 0, total, 1.0), uniform)
 
 
-def _rank(p: np.ndarray, k: int, renormalise: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Probabilities (S, M) >= 0 -> the top min(k, M) mode indices (S, k') by descending
-    probability (stable), and their probabilities (S, k'): renormalised over those k', or (with
-    `renormalise` False) normalised over all M modes."""
+def rank_modes(p: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The one rule for the modes scored at K (module docstring): probabilities (S, M) >= 0 ->
+    the top min(k, M) mode indices (S, k') by descending probability (stable: ties keep the given
+    order), and their probabilities (S, k') renormalised to sum to 1 over those k'."""
     order = np.argsort(-p, axis=1, kind="stable")[:, :k]
-    if renormalise:
-        return order, normalise(np.take_along_axis(p, order, axis=1))
-    return order, np.take_along_axis(normalise(p), order, axis=1)
+    return order, normalise(np.take_along_axis(p, order, axis=1))
 
 
 def top_k(trajectories, probabilities, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -266,7 +269,7 @@ def top_k(trajectories, probabilities, k: int) -> tuple[np.ndarray, np.ndarray]:
     probabilities or non-finite coordinates."""
     k = _check_k(k)
     t, p = _check_predictions(trajectories, probabilities)
-    order, probs = _rank(p, k)
+    order, probs = rank_modes(p, k)
     return np.take_along_axis(t, order[:, :, None, None], axis=1), probs
 
 
@@ -326,11 +329,13 @@ def score(
     if maps is not None and len(maps) != s:
         raise ValueError(f"maps must have one entry (or None) per scene: {len(maps)} for {s}")
 
-    order, probs = _rank(p, k, settings.rule_set.renormalise_top_k)
+    order, probs = rank_modes(p, k)
     kk = order.shape[1]
     if kk < m:  # score only the kept modes
-        ade_k, fde_k = _errors(np.take_along_axis(t, order[:, :, None, None], axis=1), gt)
+        kept = np.take_along_axis(t, order[:, :, None, None], axis=1)
+        ade_k, fde_k = _errors(kept, gt)
     else:  # score in the given order, then reorder the small (S, M) arrays
+        kept = t  # every mode: their share in the drivable area does not depend on the order
         ade_all, fde_all = _errors(t, gt)
         ade_k = np.take_along_axis(ade_all, order, axis=1)
         fde_k = np.take_along_axis(fde_all, order, axis=1)
@@ -355,7 +360,7 @@ def score(
         p_fde=fde - np.log(np.maximum(p_of_fde, settings.p_floor)),
         p_miss=np.where(miss, 1.0, 1.0 - p_of_fde),
         brier_fde=fde + (1.0 - p_of_fde) ** 2,
-        dac=np.full(s, np.nan) if maps is None else _dac(t[:, :kk], maps),
+        dac=np.full(s, np.nan) if maps is None else _dac(kept, maps),
         k=k,
         n_modes=kk,
         settings=settings,

@@ -18,11 +18,12 @@
 mode in turn, the modes of each sequence in turn. Sequence ids must be integers (Argoverse 1's file
 stems). Writing it needs h5py, which mpbench does not depend on.
 
-Each file holds a scene's `task.k_multi` (six) most probable modes, their probabilities
-renormalised to sum to 1 (the official top K, `mpbench.metrics.top_k`), in the model's order of
-modes: what the leaderboards score, so scoring the file reproduces `mpbench run`'s numbers for a
-model of at most six modes (beyond six, av2-api's brier terms and argoverse-api's DAC, which takes
-the first K modes as submitted, can differ). Writes are atomic (`mpbench.atomic`).
+Each file holds a scene's `task.k_multi` (six) most probable modes, most probable first (ties in
+the model's order), their probabilities renormalised to sum to 1: the modes and probabilities the
+metrics score at K (`mpbench.metrics.rank_modes`, the one rule of both leaderboards), so scoring
+the file reproduces `mpbench run`'s numbers for a model of any number of modes, and
+argoverse-api's DAC, which takes the first K modes as submitted, scores the most probable as
+mpbench does. Writes are atomic (`mpbench.atomic`).
 """
 
 from __future__ import annotations
@@ -86,16 +87,13 @@ def submission_format(path: Path, task: Task) -> str:
 
 
 def top_modes(pred: Prediction, k: int) -> Prediction:
-    """Each scene's min(k, K) most probable modes (the first on ties), their probabilities
-    renormalised to sum to 1 (the official top K), in the model's own order of modes: the
-    metrics sort by probability anyway, and argoverse-api's DAC takes the first K as submitted."""
-    from mpbench.metrics import normalise
+    """Each scene's min(k, K) most probable modes, most probable first (ties in the model's
+    order), their probabilities renormalised to sum to 1: exactly what the metrics score at k
+    (`mpbench.metrics.top_k`, whose rule `run` applies too), so the file scores as `run` does."""
+    from mpbench.metrics import top_k
 
-    t = np.asarray(pred.trajectories, np.float64)
-    p = np.asarray(pred.probabilities, np.float64)
-    keep = np.sort(np.argsort(-p, axis=1, kind="stable")[:, :k], axis=1)  # (S, k')
-    t = np.take_along_axis(t, keep[:, :, None, None], axis=1)
-    return Prediction(t, normalise(np.take_along_axis(p, keep, axis=1)), pred.scene_ids)
+    t, p = top_k(np.asarray(pred.trajectories, np.float64), pred.probabilities, k)
+    return Prediction(t, p, pred.scene_ids)
 
 
 def write_npz(path: Path, pred: Prediction) -> Path:

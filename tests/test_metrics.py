@@ -70,15 +70,17 @@ def _reference(trajs, probs, truth, k, threshold=2.0, floor=0.05):
 
 
 def _reference_av2(trajs, probs, truth, k, threshold=2.0):
-    """av2-api's definitions, per scene and mode in plain Python: each mode's ADE (mean distance
-    over the steps), FDE (the last step's), miss (FDE > threshold) and brier FDE (FDE + (1 - p)^2,
-    p as given after normalising over every mode submitted); the modes sorted by probability,
-    descending, the first k kept; the one of minimum FDE (first wins a tie) scored."""
+    """av2-api's definitions, per scene and mode in plain Python, on the submission of k modes a
+    prediction makes: its modes sorted by probability, descending, the first k kept, their
+    probabilities divided by their sum (a submission sums to 1); each kept mode's ADE (mean
+    distance over the steps), FDE (the last step's), miss (FDE > threshold) and brier FDE
+    (FDE + (1 - p)^2, p as submitted); the one of minimum FDE (first wins a tie) scored."""
     out = {n: [] for n in ("ade", "fde", "miss", "brier_fde")}
     for s in range(len(trajs)):
-        total = sum(float(x) for x in probs[s])
-        p = [float(x) / total for x in probs[s]]
-        order = sorted(range(len(p)), key=lambda j: -p[j])[: min(k, len(p))]
+        given = [float(x) for x in probs[s]]
+        order = sorted(range(len(given)), key=lambda j: -given[j])[: min(k, len(given))]
+        total = sum(given[m] for m in order)
+        p = {m: given[m] / total for m in order}
         n = len(truth[s])
         per_mode = []
         for m in order:
@@ -319,7 +321,7 @@ def test_matches_reference_loop(chunk, monkeypatch):
 def test_av2_matches_reference_loop(modes):
     """Reference: random scenes of 60 steps scored under the av2 rules against `_reference_av2`,
     term by term, at K = 1 and 6, with six modes (a submission) and with nine (more than the
-    leaderboard's K, where the probabilities are not renormalised over the six kept)."""
+    leaderboard's K: scored as the six-mode submission they make, renormalised over the six)."""
     rng = np.random.default_rng(11)
     s, t = 40, 60
     truth = np.cumsum(rng.normal(size=(s, t, 2)), axis=1)
@@ -333,20 +335,22 @@ def test_av2_matches_reference_loop(modes):
             np.testing.assert_allclose(getattr(sc, name), values, 1e-12, 1e-12, err_msg=name)
 
 
-def test_av2_and_av1_rules_differ_only_beyond_k():
+def test_av2_and_av1_renormalise_the_kept_modes_alike():
     """By hand: three modes, p = [0.5, 0.3, 0.2]; K = 2 keeps modes 0 and 1. The best is mode 1
-    (on the truth: FDE 0). AV1 renormalises: p = 0.3 / 0.8 = 0.375, brier (1 - 0.375)^2 =
-    0.390625; AV2 keeps the submitted 0.3: brier 0.49. With K = 3 both use 0.3."""
+    (on the truth: FDE 0). Both rules renormalise over the kept (the two-mode submission they
+    make sums to 1): p = 0.3 / 0.8 = 0.375, brier (1 - 0.375)^2 = 0.390625, and the two-mode
+    submission itself scores the same. With K = 3 both use 0.3: brier 0.49."""
     truth = _line()
     trajs = np.stack([truth[0] + [0, 5], truth[0], truth[0] + [0, 9]])[None]
     probs = [[0.5, 0.3, 0.2]]
-    av1, av2 = MetricSettings.for_task(AV1), MetricSettings.for_task(AV2)
-    assert score(trajs, probs, truth, 2, av1).brier_fde[0] == pytest.approx(0.390625)
-    assert score(trajs, probs, truth, 2, av2).brier_fde[0] == pytest.approx(0.49)
-    for rules in (av1, av2):
+    for rules in (MetricSettings.for_task(AV1), MetricSettings.for_task(AV2)):
+        assert score(trajs, probs, truth, 2, rules).brier_fde[0] == pytest.approx(0.390625)
+        sub_t, sub_p = top_k(trajs, probs, 2)
+        assert score(sub_t, sub_p, truth, 2, rules).brier_fde[0] == pytest.approx(0.390625)
         assert score(trajs, probs, truth, 3, rules).brier_fde[0] == pytest.approx(0.49)
-    # the scale of the probabilities does not matter under either
-    assert score(trajs, np.array(probs) * 7, truth, 2, av2).brier_fde[0] == pytest.approx(0.49)
+        # the scale of the probabilities does not matter
+        scaled = np.array(probs) * 7
+        assert score(trajs, scaled, truth, 2, rules).brier_fde[0] == pytest.approx(0.390625)
 
 
 def test_settings_for_task():
@@ -355,7 +359,6 @@ def test_settings_for_task():
     assert MetricSettings.for_task(AV1) == MetricSettings()
     av2 = MetricSettings.for_task(AV2)
     assert av2.rules == "av2" and not av2.rule_set.p_metrics
-    assert not av2.rule_set.renormalise_top_k
     assert (av2.miss_threshold_m, av2.min_criterion) == (2.0, "fde")
     assert MetricSettings.for_task(parse_task("obs=10,horizon=40")).rules == "av1"
     custom = MetricSettings.for_task(AV2, miss_threshold_m=3.0, min_criterion="ade")
@@ -417,16 +420,22 @@ def test_dac_shared_map_object():
     np.testing.assert_array_equal(sc.dac, [1.0, 0.0, 1.0])
 
 
-def test_dac_uses_submitted_order():
-    """By hand, after argoverse-api `get_drivable_area_compliance`, which checks
-    `trajectories[:n_guesses]` unsorted: modes [off road, on road], p = [0.1, 0.9], K = 1. The
-    displacement metrics score the most probable (mode 1, on the truth: FDE 0), DAC the first
-    submitted (mode 0): 0."""
+def test_dac_scores_the_most_probable_modes():
+    """By hand: modes [off road, on road], p = [0.1, 0.9]. K = 1 scores the most probable (mode
+    1, on the truth: FDE 0) for DAC too: 1, whatever the model's order (swapped: the same). K = 2
+    of three modes [off, on, on] with p = [0.1, 0.5, 0.4] keeps modes 1 and 2: DAC 1, not the
+    first two as given (1/2)."""
     xs = np.array([0.5, 1.5])
     on = np.stack([xs, np.full(2, 0.5)], axis=-1)
-    trajs = np.stack([on + np.array([0, 5]), on])[None]
+    off = on + np.array([0, 5])
+    trajs = np.stack([off, on])[None]
     sc = score(trajs, [[0.1, 0.9]], on[None], k=1, maps=[_strip_map()])
-    assert sc.fde[0] == 0.0 and sc.dac[0] == 0.0
+    assert sc.fde[0] == 0.0 and sc.dac[0] == 1.0
+    swapped = score(trajs[:, ::-1], [[0.9, 0.1]], on[None], k=1, maps=[_strip_map()])
+    assert swapped.dac[0] == 1.0
+    three = np.stack([off, on, on])[None]
+    assert score(three, [[0.1, 0.5, 0.4]], on[None], k=2, maps=[_strip_map()]).dac[0] == 1.0
+    assert score(three, [[0.1, 0.5, 0.4]], on[None], k=3, maps=[_strip_map()]).dac[0] == 2 / 3
 
 
 # --- bad input -------------------------------------------------------------------------------

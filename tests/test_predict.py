@@ -46,6 +46,15 @@ class Fan:
         return Prediction(t, np.tile(self.PROBS, (len(scenes), 1)), p.scene_ids)
 
 
+class Fan9(Fan):
+    """Nine modes (more than the leaderboard's six), summing to 1, the most probable not first:
+    its submission keeps six, renormalised over them (to 0.8)."""
+
+    modes = 9
+    SCALES = np.linspace(0.5, 1.5, 9)
+    PROBS = np.array([0.05, 0.1, 0.2, 0.05, 0.15, 0.1, 0.15, 0.1, 0.1])
+
+
 def _same_numbers(run, name, ran, model):
     for k in (1, 6):
         want, got = metrics(ran, model, k), metrics(run, name, k)
@@ -89,7 +98,7 @@ def av2_source(tmp_path_factory):
 def test_av2_submission_scores_as_run(tmp_path, av2_source, capsys):
     """AV2: the six-mode fan on random scenarios, two of them test-split ones without a future:
     all seven are predicted (the challenge parquet: focal tracks, 60 steps, probabilities summing
-    to 1, the model's order); scored on the five with futures, the numbers of `run`."""
+    to 1, most probable first); scored on the five with futures, the numbers of `run`."""
     data, lo, ids = av2_source
     with temp_model("test_fan", lambda task: Fan(task), modes=6):
         ran = run_accuracy(
@@ -110,8 +119,9 @@ def test_av2_submission_scores_as_run(tmp_path, av2_source, capsys):
     assert sorted(set(df["scenario_id"])) == sorted(ids) and len(df) == 7 * 6
     sums = df.groupby("scenario_id")["probability"].sum()
     np.testing.assert_allclose(sums, 1.0, rtol=0, atol=1e-12)
-    for _, rows in df.groupby("scenario_id"):  # the model's modes, in its order
-        np.testing.assert_allclose(rows["probability"], Fan.PROBS, rtol=1e-15)
+    for _, rows in df.groupby("scenario_id"):  # most probable first, ties in the model's order
+        want = Fan.PROBS[[2, 3, 0, 4, 5, 1]]
+        np.testing.assert_allclose(rows["probability"], want, rtol=1e-15)
     assert {len(x) for x in df["predicted_trajectory_x"]} == {60}
     for sid in ids:  # the focal track, from the scenario file itself
         raw = pq.read_table(next(Path(data[4:]).glob(f"{sid}/*.parquet")))
@@ -122,6 +132,34 @@ def test_av2_submission_scores_as_run(tmp_path, av2_source, capsys):
     )
     assert run.header.n_scenes == 5 and run.header.n_excluded == 2
     _same_numbers(run, "fan", ran, "test_fan")
+
+
+def test_more_than_six_modes_score_as_run(tmp_path, av2_source):
+    """AV2, nine modes: `run` and predict -> score give the same numbers, brier-minFDE included
+    (one rule: the six kept renormalised); the file holds six modes per scenario, whose
+    probabilities are the model's top six divided by their sum (0.8)."""
+    data, lo, _ = av2_source
+    with temp_model("test_fan9", lambda task: Fan9(task), modes=9):
+        ran = run_accuracy(
+            ["test_fan9"],
+            data=data,
+            split="all",
+            map_spec="none",
+            out=tmp_path / "run",
+            load_options=lo,
+            settings=MetricSettings.for_task(AV2),
+        )
+        out = tmp_path / "fan9.parquet"
+        predict_split("test_fan9", data, out, split="all", map_spec="none", load_options=lo)
+    df = pd.read_parquet(out)
+    top6 = np.sort(Fan9.PROBS)[::-1][:6]
+    for _, rows in df.groupby("scenario_id"):
+        np.testing.assert_allclose(rows["probability"], top6 / top6.sum(), rtol=1e-15)
+    run = score_predictions(
+        data, out, split="all", map_spec="none", out=tmp_path / "run", load_options=lo
+    )
+    assert "brier-minFDE" in metrics(run, "fan9", 6)
+    _same_numbers(run, "fan9", ran, "test_fan9")
 
 
 _SCENES: list = []

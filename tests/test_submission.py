@@ -33,14 +33,14 @@ def _prediction(s=3, k=8, horizon=60, seed=0, ids=None) -> Prediction:
     p = rng.uniform(0.5, 3.0, (s, k))
     if k > 5:
         p[0, 2] = p[0, 5] = p[0].max() + 1  # a tie for the top: the earlier mode comes first
-        p[1, k - 1] = p[1].max() + 1  # kept, yet written last: the model's order
+        p[1, k - 1] = p[1].max() + 1  # the model's last mode, written first
     return Prediction(t, p, tuple(ids or (f"scene-{i}" for i in range(s))))
 
 
 def _top6(pred: Prediction):
-    """By hand: each scene's six most probable modes (the first of a tie) in the model's order,
-    probabilities divided by their sum."""
-    keep = [sorted(sorted(range(len(p)), key=lambda j: -p[j])[:6]) for p in pred.probabilities]
+    """By hand: each scene's six most probable modes, most probable first (a tie in the model's
+    order: Python's sort is stable), probabilities divided by their sum."""
+    keep = [sorted(range(len(p)), key=lambda j: -p[j])[:6] for p in pred.probabilities]
     t = np.stack([pred.trajectories[i, k] for i, k in enumerate(keep)])
     p = np.stack(
         [pred.probabilities[i, k] / pred.probabilities[i, k].sum() for i, k in enumerate(keep)]
@@ -49,7 +49,7 @@ def _top6(pred: Prediction):
 
 
 def test_av2_parquet_reads_as_av2_api_reads_it(tmp_path):
-    """By hand: the six most probable of eight modes, renormalised, in the model's order, one row
+    """By hand: the six most probable of eight modes, renormalised, most probable first, one row
     per (scenario, focal track, mode), the columns and types of av2-api's SUBMISSION_COL_NAMES;
     read back as `from_parquet` does (pandas, grouped by scenario, lists stacked), exact."""
     pred = _prediction()

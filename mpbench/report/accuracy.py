@@ -156,10 +156,11 @@ def _criterion(run: RunFile | None, records: list[Record]) -> str:
 _CRITERION_TEXT = {"independent": "minADE and minFDE minimised separately", "ade": "minimum ADE"}
 
 
-#: How each leaderboard's rules take the top K modes (`MetricSettings.rules`).
+#: How each leaderboard's rules take the top K modes (`MetricSettings.rules`; the kept modes'
+#: probabilities follow one rule under both, `mpbench.metrics.rank_modes`).
 RULES_TEXT = {
     "av1": "top 6 modes by probability, renormalised (argoverse-api)",
-    "av2": "top 6 modes by probability as submitted, not renormalised (av2-api)",
+    "av2": "top 6 modes by probability, renormalised as the six-mode submission (av2-api)",
 }
 
 
