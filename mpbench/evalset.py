@@ -9,7 +9,9 @@ shorter task, are counted by reason, excluded and noted in the run header; a spl
 left is a one-line error. `predict` needs no future: `need_future=False`.
 
 The kept scenes are a selection of the loaded ones: rows of the store on disk for a cached
-source (`mpbench.data.dataset.Dataset`), so an evaluated split is never a list in memory.
+source (`mpbench.data.dataset.Dataset`), so an evaluated split is never a list in memory. Its
+content hash is the digest of the kept scenes' own digests (`mpbench.data.identity`): the same
+scenes give the same hash whatever path, link or archive they were read from.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ class EvalSet:
     data: str
     split: str
     scenes: Sequence[Scene]  #: a Dataset (rows of a store) or, for an uncached source, a list
-    content_hash: str
+    content_hash: str  #: `identity.set_digest` of the scenes: what they are, not their files
     excluded: Counter  #: reason -> scenes
     excluded_ids: set[str]
     task: Task
@@ -74,6 +76,7 @@ def load_eval_set(
     from dataclasses import replace
 
     from mpbench.data.bulk import LoadOptions
+    from mpbench.data.identity import digests_of, set_digest
     from mpbench.data.sources import load_source
 
     task = resolve_task(task if task is not None else getattr(options, "task", None), data)
@@ -84,7 +87,8 @@ def load_eval_set(
     kept, out = select_scenes(res.scenes, task, need_future)
     why = Counter({r: len(ids) for r, ids in out.items()})
     out_ids = {sid for ids in out.values() for sid in ids}
-    ev = EvalSet(data, split, kept, res.content_hash, why, out_ids, task, res.split_kind)
+    digest = set_digest(digests_of(kept))
+    ev = EvalSet(data, split, kept, digest, why, out_ids, task, res.split_kind)
     if not kept:
         need = f"{task.t_obs} observed" + (
             f" and {task.horizon} fully observed future steps" if need_future else " steps"

@@ -72,8 +72,11 @@ class PredictResult:
         return "\n".join(lines) + "\n"
 
 
-def _fit(model, name: str, data: str, split: str, options, task: Task, maps) -> int | None:
-    """Fit a model that learns by fitting on the train split of `data`: the scenes it took."""
+def _fit(model, name: str, data: str, split: str, options, task: Task, maps, scored) -> int | None:
+    """Fit a model that learns by fitting on the train split of `data`, none of whose scenes
+    may be among the `scored` ones (by content): the scenes it took."""
+    from mpbench.data.identity import check_disjoint
+
     if not hasattr(model, "fit"):
         return None
     if split in ("train", "all"):
@@ -81,6 +84,7 @@ def _fit(model, name: str, data: str, split: str, options, task: Task, maps) -> 
             f"{name} fits on the train split, which --split {split} includes: use val or test"
         )
     train = load_eval_set(data, "train", options, task).scenes
+    check_disjoint(train, f"split train of {data}", scored, f"split {split}")
     try:
         model.fit(train, maps)
     except Exception as e:
@@ -132,7 +136,7 @@ def predict_split(
     if sel.note():
         say(sel.note())
     maps = open_maps(map_spec)
-    fitted_on = _fit(predictor, model, data, split, options, task, maps)
+    fitted_on = _fit(predictor, model, data, split, options, task, maps, sel.scenes)
     modes = model_info(model).modes
     pred, err, _ = predict_all(
         predictor, model, sel.scenes, maps, batch, modes, horizon=task.horizon

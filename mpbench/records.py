@@ -68,7 +68,9 @@ SEED_FIELDS = ("std", "n_seeds")
 #: Optional record fields, written only where set: the cost fields, and `session`.
 OPTIONAL_FIELDS = (*COST_FIELDS, *SCENE_FIELDS, *GROUP_FIELDS, *SEED_FIELDS, "session")
 #: Header fields that say what a run measured: a DIR never mixes runs that differ in one of them.
-IDENTITY = ("task", "data", "split", "content_hash", "map", "settings", "train_data")
+#: The data are named by content (`content_hash`; the scenes models fitted on are checked by
+#: `train_content_hash` when they are loaded), never by how their path is spelled.
+IDENTITY = ("task", "split", "content_hash", "map", "settings")
 #: Split kinds: a source's own folders, mpbench's hash split, or generated per split (synthetic).
 SPLIT_KINDS = ("official", "hash", "generated")
 

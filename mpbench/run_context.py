@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from mpbench.data.files import digest_file
+from mpbench.data.identity import check_disjoint
 from mpbench.distributed import Group
 from mpbench.errors import MpbenchError
 from mpbench.evalset import EvalSet, load_eval_set
@@ -58,10 +59,14 @@ class TrainSource:
     @classmethod
     def of(cls, train: str | None, data: str) -> TrainSource:
         """`--train` (None: the evaluated source's train split). A source with official split
-        folders gives its train folder; another source given with `--train` is used whole."""
-        if train is None or train == data:
-            return cls(data)
+        folders gives its train folder; another source given with `--train` is used whole. The
+        evaluated source spelled another way (`./x`, `x/`, a symlink) is the evaluated source;
+        an unpacked copy of it is found by content when the train split is loaded."""
+        from mpbench.data.sources import canonical_spec
         from mpbench.data.splits import official_layout
+
+        if train is None or canonical_spec(train) == canonical_spec(data):
+            return cls(data)
 
         scheme, _, arg = train.partition(":")
         layout = official_layout(Path(arg)) if arg and scheme != "synthetic" else None
@@ -202,13 +207,32 @@ class RunContext:
 
     def train(self) -> list[Scene]:
         """The evaluable scenes of the training source (loaded on first use), noted in the run
-        header with their content hash."""
+        header with their content hash. MpbenchError if they share scenes with the evaluated
+        split (by content: `identity.check_disjoint`), or differ from the scenes an earlier
+        session of the run fitted on. A training source that is the evaluated source by
+        content (an unpacked copy of its archive, say) gives its train split instead."""
         if self._train is None:
             src = self.fitted_on
+            tr = self._load_train(src)
             try:
-                tr = load_eval_set(src.data, src.split, self.load_options, self.task)
-            except MpbenchError as e:
-                raise MpbenchError(f"--train {src.data}: {e}") from None
+                self._check_disjoint(tr, src)
+            except MpbenchError:
+                if src.data == self.ev.data or not self._same_dataset(tr):
+                    raise
+                src = self.train_source = TrainSource(self.ev.data)
+                self.run.header.train_data, self.run.header.train_split = src.data, src.split
+                self.run.header.notes.append(
+                    f"--train {tr.data} holds the same scenes as --data {self.ev.data}: "
+                    "fitted on its train split"
+                )
+                tr = self._load_train(src)
+                self._check_disjoint(tr, src)
+            old = self.run.header.train_content_hash
+            if old is not None and old != tr.content_hash:
+                raise MpbenchError(
+                    f"{self.run.path}: an earlier session fitted on other scenes (train content "
+                    f"{old[:12]} there, {tr.content_hash[:12]} now): choose another --out"
+                )
             self.run.header.train_content_hash = tr.content_hash
             note = f"fitted on {len(tr.scenes)} scenes of split {src.split} of {src.data}" + (
                 f"; {tr.note}" if tr.note else ""
@@ -217,6 +241,28 @@ class RunContext:
                 self.run.header.notes.append(note)
             self._train = tr.scenes
         return self._train
+
+    def _check_disjoint(self, tr: EvalSet, src: TrainSource) -> None:
+        check_disjoint(
+            tr.scenes,
+            f"--train {src.data} (split {src.split})",
+            self.ev.scenes,
+            f"--data {self.ev.data} (split {self.ev.split})",
+        )
+
+    def _load_train(self, src: TrainSource) -> EvalSet:
+        try:
+            return load_eval_set(src.data, src.split, self.load_options, self.task)
+        except MpbenchError as e:
+            raise MpbenchError(f"--train {src.data}: {e}") from None
+
+    def _same_dataset(self, tr: EvalSet) -> bool:
+        """Whether the training source, used whole, holds exactly the scenes of the evaluated
+        source (all its splits), by content."""
+        if tr.split != "all":
+            return False
+        whole = load_eval_set(self.ev.data, "all", self.load_options, self.task)
+        return whole.content_hash == tr.content_hash
 
     def todo(self, names, kind: str) -> list[str]:
         """Those of `names` without records of suite `kind` in the run, saying which are
@@ -376,4 +422,7 @@ def open_run(
     header = run_header(ev, map_spec, settings, extra_settings, src)
     with group.lead_first():
         run = RunFile.open(Path(out), header) if group.lead else RunFile.follow(Path(out))
-    return RunContext(run, ev, settings, maps, load_options, checkpoints, src, workers, group)
+    ctx = RunContext(run, ev, settings, maps, load_options, checkpoints, src, workers, group)
+    if train is not None:
+        ctx.train()  # a training source given: refused now if it overlaps, not after long work
+    return ctx

@@ -123,6 +123,14 @@ class Scene:
     def timing(self) -> Timing:
         return Timing.of(self.timestamps, self.dt)
 
+    @cached_property
+    def digest(self) -> str:
+        """The scene's content digest (`mpbench.data.identity.scene_digest`): what identifies
+        it whatever its id or file; a store's scenes carry the one stored."""
+        from mpbench.data.identity import scene_digest
+
+        return scene_digest(self)
+
     @property
     def n_agents(self) -> int:
         return self.xy.shape[0]

@@ -93,9 +93,7 @@ def test_forget_drops_a_models_kinds_and_its_runtime_rows_and_nothing_else(tmp_p
     assert len(RunFile.load(tmp_path).records) == 5  # the file, until the next add
 
 
-@pytest.mark.parametrize(
-    "field", ["data", "split", "content_hash", "map", "settings", "task", "train_data"]
-)
+@pytest.mark.parametrize("field", ["split", "content_hash", "map", "settings", "task"])
 def test_header_mismatch_refused(tmp_path, field):
     RunFile.open(tmp_path, RunHeader.new(**IDENTITY)).add([rec("a")])
     other = dict(IDENTITY)
@@ -104,6 +102,15 @@ def test_header_mismatch_refused(tmp_path, field):
         RunFile.open(tmp_path, RunHeader.new(**other))
     again = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))  # the same run resumes
     assert again.records == [replace(rec("a"), session=0)] and len(again.sessions) == 2
+
+
+def test_the_same_content_spelled_another_way_resumes(tmp_path):
+    """The data are named by their content hash: another spelling of their path (or of the
+    training source's) is the same run."""
+    RunFile.open(tmp_path / "r", RunHeader.new(**IDENTITY)).add([rec("a")])
+    other = {**IDENTITY, "data": f"{IDENTITY['data']}/", "train_data": "av1:./elsewhere"}
+    again = RunFile.open(tmp_path / "r", RunHeader.new(**other))
+    assert len(again.records) == 1 and len(again.sessions) == 2
 
 
 def test_not_a_run_file(tmp_path):

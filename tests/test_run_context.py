@@ -102,3 +102,105 @@ def test_a_run_folder_refuses_another_task(tmp_path, opts):
             out=tmp_path,
             load_options=opts,
         )
+
+
+# ------------------------------------------------- identity by content (fit against scored)
+
+LEAK_IDS = range(40)  #: enough scenes for a hash split with train and test scenes
+
+
+def _fitted(tmp_path, opts, train: str, data: str):
+    """Fit SixModes on `train`, score split test of `data`: (the run, the scene ids fitted on)."""
+    with temp_model("test_six", SixModes, modes=6):
+        run = run_accuracy(
+            ["test_six"], data=data, train=train, out=tmp_path / "r", load_options=opts
+        )
+    return run, set(SixModes.fitted_on)
+
+
+@pytest.mark.parametrize("spelling", ["trailing slash", "dot slash", "symlink", "archive"])
+def test_the_scored_source_spelled_another_way_fits_on_its_train_split(
+    tmp_path, opts, monkeypatch, spelling
+):
+    from mpbench.data.splits import split_of
+    from tests.data.av1_files import write_tar
+
+    files = {f"data/{i}.csv": av1_csv(seed=i) for i in LEAK_IDS}
+    write_files(tmp_path / "d", files)
+    monkeypatch.chdir(tmp_path)
+    data = "av1:d/data"
+    if spelling == "symlink":
+        (tmp_path / "link").symlink_to(tmp_path / "d" / "data")
+    if spelling == "archive":
+        write_tar(tmp_path / "d.tar.xz", list(files.items()))
+    train = {
+        "trailing slash": "av1:d/data/",
+        "dot slash": "av1:./d/data",
+        "symlink": "av1:link",
+        "archive": "av1:d.tar.xz",
+    }[spelling]
+    run, fitted = _fitted(tmp_path, opts, train, data)
+    assert not run.errors
+    assert fitted == {str(i) for i in LEAK_IDS if split_of(str(i)) == "train"}
+    assert run.header.train_split == "train"
+    if spelling == "archive":  # found by content: the header says so
+        assert any("holds the same scenes as --data" in n for n in run.header.notes)
+
+
+@pytest.mark.parametrize("layout", ["parent folder", "renamed copy"])
+def test_fitting_on_scored_scenes_is_refused_naming_both_and_the_count(tmp_path, opts, layout):
+    from mpbench.data.splits import split_of
+
+    test_ids = [i for i in LEAK_IDS if split_of(str(i)) == "test"]
+    data = folder(tmp_path / "big" / "d", LEAK_IDS)
+    if layout == "parent folder":  # the scored folder and more scenes beside it
+        write_files(tmp_path / "big" / "e", {f"{i}.csv": av1_csv(seed=i) for i in range(90, 95)})
+        train = f"av1:{tmp_path / 'big'}"
+    else:  # the scored test scenes under other ids (file names), and others
+        renamed = {f"x{i}.csv": av1_csv(seed=i) for i in test_ids}
+        write_files(tmp_path / "c", {**renamed, "99.csv": av1_csv(seed=99)})
+        train = f"av1:{tmp_path / 'c'}"
+    with (
+        temp_model("test_six", SixModes, modes=6),
+        pytest.raises(MpbenchError) as e,
+    ):
+        run_accuracy(["test_six"], data=data, train=train, out=tmp_path / "r", load_options=opts)
+    msg = str(e.value)
+    assert "\n" not in msg and train in msg and data in msg
+    assert f"share {len(test_ids)} of" in msg
+    if layout == "renamed copy":
+        assert "0 under the same ids" in msg
+
+
+def test_the_identity_sees_an_edited_file_without_a_cache(tmp_path):
+    from mpbench.run_context import open_run
+
+    off = LoadOptions(cache=False, progress=False)
+    data = folder(tmp_path / "d", LEAK_IDS)
+    open_run(data, split="all", out=tmp_path / "r", load_options=off)
+    victim = tmp_path / "d" / "data" / "3.csv"
+    victim.write_bytes(av1_csv(seed=77))  # another recording under the same name
+    with pytest.raises(MpbenchError, match=r"holds another run \(content_hash"):
+        open_run(data, split="all", out=tmp_path / "r", load_options=off)
+
+
+def test_the_run_refuses_other_train_scenes_than_an_earlier_session_fitted_on(tmp_path, opts):
+    data = folder(tmp_path / "b", range(50, 55))
+    with temp_model("test_six", SixModes, modes=6):
+        run_accuracy(
+            ["test_six"],
+            data=data,
+            split="all",
+            train=folder(tmp_path / "a", range(12)),
+            out=tmp_path / "r",
+            load_options=opts,
+        )
+        with pytest.raises(MpbenchError, match="an earlier session fitted on other scenes"):
+            run_accuracy(
+                ["constant_velocity"],
+                data=data,
+                split="all",
+                train=folder(tmp_path / "a2", range(20, 30)),
+                out=tmp_path / "r",
+                load_options=opts,
+            )

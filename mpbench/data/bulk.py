@@ -25,7 +25,7 @@ from tqdm import tqdm
 from mpbench.data.cache import SceneCache, cache_key, content_key
 from mpbench.data.dataset import Dataset
 from mpbench.data.files import content_digest, is_archive, iter_archive, list_names
-from mpbench.data.manifest import Manifest, Snapshot, changed_file
+from mpbench.data.manifest import Manifest, Snapshot, changed_file, digests_of
 from mpbench.env import usable_cores
 from mpbench.errors import DataError, MpbenchError
 from mpbench.scene import Scene
@@ -243,8 +243,9 @@ def load_files(
         total = len(files)
 
     if cache is None:
-        # Without a cache no key is needed, so a folder's contents are not hashed.
-        digests = [content_digest(path)] if is_archive(path) else ["-"] * len(keyed)
+        # No key is needed, but the content hash still digests every file's bytes: a run's
+        # identity must see an edited file (xxh3: a fraction of the parse's time).
+        digests = [content_digest(path)] if is_archive(path) else digests_of(keyed)
         parts = _parts(scheme, path, keyed, digests)
         scenes, rejected = parse_items(items, parse, opts, total)
         state = "off"

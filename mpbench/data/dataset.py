@@ -131,6 +131,14 @@ class Dataset(Sequence[Scene]):
             out += ids if part.rows is None else [ids[r] for r in part.rows]
         return out
 
+    def digests(self) -> list[str]:
+        """The scenes' content digests (`mpbench.data.identity`), read from the stores alone."""
+        out: list[str] = []
+        for part in self._parts:
+            digests = part.store.column("digest")
+            out += digests if part.rows is None else [digests[r] for r in part.rows]
+        return out
+
     def __reduce__(self):
         return (_reopen, ([str(p.store.path) for p in self._parts], [p.rows for p in self._parts]))
 

@@ -71,6 +71,16 @@ def _loader(scheme: str, spec: str) -> Loader:
     return _SOURCES[scheme]
 
 
+def canonical_spec(spec: str) -> str:
+    """`spec` with its path resolved (symlinks followed, `./` and a trailing slash gone), so
+    that two spellings of one file or folder compare equal; a spec that names no existing path
+    (synthetic options, say) is kept as it is."""
+    scheme, sep, arg = spec.partition(":")
+    if not sep or not arg or not Path(arg).exists():
+        return spec
+    return f"{scheme}:{Path(arg).resolve()}"
+
+
 def load_source(spec: str, split: str = "all", options: LoadOptions | None = None) -> LoadResult:
     """Load the scenes of a source spec such as `av1:/data/train.tar.gz`, then select a split."""
     check_split(split)

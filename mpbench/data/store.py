@@ -8,7 +8,8 @@ A store is a folder (`SceneCache.path(key)`):
   n_agents (A), n_steps (T), focal, av, dt. Lists per scene, whose offsets are the per-scene
   offsets into flat arrays: timestamps (T float64 s), track_id, object_type (A str),
   category (A int8), xy (A*T points of [x, y] float64 metres, city frame, agent-major:
-  agent a at step t is point a*T + t; NaN where not valid), valid (A*T bool).
+  agent a at step t is point a*T + t; NaN where not valid), valid (A*T bool); and digest, the
+  scene's content digest (`mpbench.data.identity`), what identifies it whatever its file.
 - `rejected.arrow`: the files the parse skipped (path, kind, reason).
 - `store.json`: format, counts, byte sizes, source and creation time; written last, so a store
   without it is unfinished. A store is built in a temporary folder and renamed into place.
@@ -42,7 +43,7 @@ from mpbench.errors import DataError, MpbenchError
 from mpbench.scene import Scene, Timing
 
 #: Bump when the files' layout or meaning changes: a store of another format is rebuilt.
-STORE_FORMAT = 2  #: 1 was the folder of .npy arrays
+STORE_FORMAT = 3  #: 1 was the folder of .npy arrays; 2 had no digest column
 CHUNK_SCENES = 1024  #: scenes per record batch: what a parse holds before writing
 SCENES, REJECTED, META, USED = "scenes.arrow", "rejected.arrow", "store.json", "used.json"
 ASCII_END = 128
@@ -66,6 +67,7 @@ SCHEMA = pa.schema(
         ("category", pa.list_(pa.int8())),
         ("xy", pa.list_(pa.list_(pa.float64(), 2))),
         ("valid", pa.list_(pa.bool_())),
+        ("digest", pa.string()),
     ],
     metadata={"mpbench_store_format": str(STORE_FORMAT)},
 )
@@ -104,6 +106,7 @@ def encode(scenes: list[Scene]) -> pa.RecordBatch:
         "category": _list(agents, pa.array(cat([s.categories for s in scenes]), pa.int8())),
         "xy": _list(cells, pa.FixedSizeListArray.from_arrays(pa.array(points), 2)),
         "valid": _list(cells, pa.array(cat([s.valid.reshape(-1) for s in scenes]), pa.bool_())),
+        "digest": pa.array([s.digest for s in scenes], pa.string()),
     }
     return pa.RecordBatch.from_arrays(list(columns.values()), schema=SCHEMA)
 
@@ -164,6 +167,7 @@ class Chunk:
         self.xy = col("xy").values.values.to_numpy().reshape(-1, 2)
         self.valid = col("valid").values.to_numpy(zero_copy_only=False)
         self.dt = self.dt.tolist()
+        self.digest = col("digest").to_pylist()
 
     def scene(self, j: int) -> Scene:
         a0, a1 = self.agent_off[j], self.agent_off[j + 1]
@@ -186,6 +190,7 @@ class Chunk:
             map_ref=self.map_ref[j],
         )
         scene.__dict__["timing"] = self.timings[j]  # the cached property, computed per chunk
+        scene.__dict__["digest"] = self.digest[j]  # computed once, when the store was written
         return scene
 
 

@@ -226,6 +226,7 @@ def _train(
     from tqdm import tqdm
 
     import mpbench
+    from mpbench.data.identity import check_disjoint
     from mpbench.log import say
     from mpbench.maps.provider import open_maps
     from mpbench.registry import import_models
@@ -239,6 +240,7 @@ def _train(
     train_scenes, data_hash = _scenes(data, "train", s.max_scenes, load_options, group, task)
     val_scenes, val_hash = _scenes(data, SELECT_SPLIT, s.max_val_scenes, load_options, group, task)
     group.agree((len(train_scenes), data_hash), "the train split (scenes, content hash)")
+    check_disjoint(train_scenes, f"split train of {data}", val_scenes, f"split {SELECT_SPLIT}")
     shards = Shards(len(train_scenes), s.batch, group.world, s.micro_batches)
     held = shards.held(group.rank)
     maps = open_maps(map_spec)

@@ -121,7 +121,7 @@ def test_unicode_ragged_and_fixed_width_ids(tmp_path, ids):
             lambda p: (p / META).write_text(
                 json.dumps({**json.loads((p / META).read_text()), "format": 1})
             ),
-            "of format 1, this mpbench reads format 2",
+            f"of format 1, this mpbench reads format {STORE_FORMAT}",
         ),
     ],
 )
