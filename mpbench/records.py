@@ -34,6 +34,8 @@ no rule for, ONNX parity, the machine's GEMM peak.
 
 The whole file is rewritten atomically (`mpbench.atomic`) after each model, so a run killed midway
 keeps every model that finished; re-running into the same DIR skips models already recorded.
+One process writes a DIR at a time: `RunFile.open` locks it (`mpbench.locks`), and a second
+writer is refused with one line naming the first, whose models it would otherwise drop.
 A DIR holds one run: opening it with a header for another task, other data, another content hash,
 split, map, metric settings or training source is refused rather than mixing numbers that do not
 compare. Each record names the session (the `mpbench` invocation) that wrote it, so a table whose
@@ -53,6 +55,7 @@ from pathlib import Path
 from mpbench import __version__
 from mpbench.atomic import atomic_write_text
 from mpbench.errors import MpbenchError
+from mpbench.locks import Lock, lock_run_folder
 
 SCHEMA_VERSION = 1
 RUN_FILE = "run.json"
@@ -300,6 +303,7 @@ class RunFile:
         self.sessions = list(sessions or [])
         self.details = dict(details or {})
         self.read_only = False  #: a torchrun rank other than 0 (`follow`): saves nothing
+        self.lock: Lock | None = None  #: this process's lock on the folder (`open`)
 
     # --- opening -------------------------------------------------------------------------
     @classmethod
@@ -340,8 +344,11 @@ class RunFile:
         A run file of another data source, content hash, split, map or metric settings is
         refused: numbers that do not compare must not share a table. A setting the file lacks
         (it was written before the setting existed), at any depth of the settings (the cost
-        suites' are a dict of their own), is taken from `header`.
+        suites' are a dict of their own), is taken from `header`. The folder is locked first
+        (`mpbench.locks`, for as long as the RunFile lives): a folder another process writes is
+        refused with one line naming it, since each would rewrite the file from its memory.
         """
+        lock = lock_run_folder(Path(out))
         path = Path(out) / RUN_FILE
         session = {
             "started": header.created,
@@ -351,9 +358,11 @@ class RunFile:
         }
         if not path.exists():
             run = cls(path, header, sessions=[session])
+            run.lock = lock
             run.save()
             return run
         run = cls.load(path)
+        run.lock = lock
         _fill(run.header.settings, header.settings)  # a file older than a setting lacks it
         old, new = run.header.identity(), header.identity()
         diff = [k for k in IDENTITY if old[k] != new[k]]
@@ -369,7 +378,8 @@ class RunFile:
 
     @classmethod
     def follow(cls, out: Path) -> RunFile:
-        """The run file rank 0 opened, read by another torchrun rank, which never writes it."""
+        """The run file rank 0 opened, read by another torchrun rank, which never writes it
+        (so takes no lock: rank 0 holds it)."""
         run = cls.load(Path(out))
         run.read_only = True
         return run

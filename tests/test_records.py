@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import pytest
 
 from baselines.constant_velocity import ConstantVelocity
 from mpbench import atomic
 from mpbench.errors import MpbenchError
+from mpbench.locks import RUN_LOCK
 from mpbench.records import SCHEMA_VERSION, Record, RunError, RunFile, RunHeader
 from mpbench.suites import run_accuracy
 from tests.registry_util import temp_model
@@ -63,7 +68,8 @@ def test_write_is_atomic(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         run.add([rec("b")])
     assert (tmp_path / "run.json").read_text() == before
-    assert [p.name for p in tmp_path.iterdir()] == ["run.json"]  # no temporary left
+    # no temporary left; the lock is there while the run is open
+    assert sorted(p.name for p in tmp_path.iterdir()) == [RUN_LOCK, "run.json"]
 
 
 def test_errors_replaced_when_a_model_is_retried(tmp_path):
@@ -113,6 +119,57 @@ def test_the_same_content_spelled_another_way_resumes(tmp_path):
     assert len(again.records) == 1 and len(again.sessions) == 2
 
 
+SECOND_WRITER = """
+import sys
+from mpbench.errors import MpbenchError
+from mpbench.records import RunFile, RunHeader
+out = sys.argv[1]
+header = RunHeader.new(**{identity!r})
+print("follows", len(RunFile.follow(out).records), flush=True)  # a torchrun rank: no lock
+for attempt in range(2):
+    try:
+        RunFile.open(out, header)
+        print("opened", flush=True)
+    except MpbenchError as e:
+        print("refused", e, flush=True)
+    sys.stdin.readline()
+"""
+
+
+def test_a_second_writer_is_refused_naming_the_first(tmp_path):
+    """Another process opening a run folder this one writes is refused with one line naming
+    this pid (and its command); it opens once this one lets go. Ranks that follow lock nothing."""
+    out = tmp_path / "r"
+    run = RunFile.open(out, RunHeader.new(**IDENTITY))
+    run.add([rec("a")])
+    assert RunFile.open(out, RunHeader.new(**IDENTITY)).lock is run.lock  # this process again
+    code = SECOND_WRITER.format(identity=IDENTITY)
+    root = Path(__file__).resolve().parents[1]
+    with subprocess.Popen(
+        [sys.executable, "-c", code, str(out)], cwd=root, text=True,
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    ) as child:  # fmt: skip
+        assert child.stdout.readline() == "follows 1\n"
+        refused = child.stdout.readline()
+        assert refused.startswith(f"refused --out {out} is being written by pid {os.getpid()} (")
+        assert "pytest" in refused or "python" in refused  # the holder's command
+        del run
+        assert not (out / RUN_LOCK).exists()  # released with the RunFile, the file removed
+        child.stdin.write("\n")
+        child.stdin.flush()
+        assert child.stdout.readline() == "opened\n", child.stderr.read()
+        child.stdin.write("\n")
+        child.stdin.flush()
+    assert child.returncode == 0
+
+
+def test_a_stale_lock_of_a_killed_writer_does_not_block(tmp_path):
+    (tmp_path / RUN_LOCK).write_text('{"pid": 999999, "host": "h", "command": "mpbench run"}')
+    run = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
+    assert json.loads((tmp_path / RUN_LOCK).read_text())["pid"] == os.getpid()
+    del run
+
+
 def test_not_a_run_file(tmp_path):
     (tmp_path / "run.json").write_text("{not json")
     with pytest.raises(MpbenchError, match=r"run\.json: not a readable run file"):
@@ -156,7 +213,8 @@ def test_killed_run_keeps_finished_models_and_resumes(tmp_path, opts):  # noqa: 
             run_accuracy(models, data=DATA, out=tmp_path, load_options=opts, batch=2)
         kept = RunFile.load(tmp_path)
         assert kept.done("test_counting") and not kept.done("test_killed")
-        assert {r.metric for r in kept.records} == {"ADE", "FDE", "MR", "DAC", "predict_s"}
+        want = {"ADE", "FDE", "MR", "DAC", "predict_s", "renormalised_scenes"}
+        assert {r.metric for r in kept.records} == want
         calls = Counting.calls
         Killed.alive = True
         try:
