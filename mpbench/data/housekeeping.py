@@ -2,11 +2,17 @@
 
 Nothing else ever evicts a store. A store's last use is its `used.json` (`store.mark_used`),
 else its creation. Besides stores (`store-<key>/`), a cache folder may hold packs of the
-previous format (`scenes-<key>/`, never read again), unfinished stores left by a killed parse
-(`.tmp-store-...`), manifests and map caches: list shows them all, prune removes the first three
-kinds (never an unfinished store younger than UNFINISHED_GRACE_S, which a parse may be writing).
-A store is removed by renaming it aside first, so an open sees all of it or none; a process
-that has it open keeps reading it (its files are unlinked, not cut).
+previous format (`scenes-<key>/`, never read again), unfinished stores (`.tmp-store-...`),
+stores set aside to be removed (`.old-store-<key>-<pid>`: by a prune, or by a parse replacing a
+store it could not open), manifests and map caches: list shows all but the last two.
+
+An unfinished store is "being written" while its writer holds its lock (`store.WRITER_LOCK`),
+and then never removed; "abandoned" if the lock is free (its parse was killed); plain
+"unfinished" if it has no lock file (a writer of an older mpbench), then kept for
+UNFINISHED_GRACE_S. Abandoned stores and set-aside ones left over by a removal cut short are
+debris, removed by every prune whatever its --older-than and --max-size; the rest go by age and
+size. A store is removed by renaming it aside first, so an open sees all of it or none; a
+process that has it open keeps reading it (its files are unlinked, not cut).
 """
 
 from __future__ import annotations
@@ -24,12 +30,16 @@ from tabulate import tabulate
 
 from mpbench.data.cache import STORE_PREFIX
 from mpbench.data.manifest import MANIFESTS
-from mpbench.data.store import STORE_FORMAT, last_used, read_meta
+from mpbench.data.store import STORE_FORMAT, WRITER_LOCK, last_used, read_meta
 from mpbench.errors import MpbenchError
+from mpbench.locks import Holder, Lock, acquire, holder
 
 OLD_PACK_PREFIX = "scenes-"  #: format 1: a folder of .npy arrays
 UNFINISHED_PREFIX = ".tmp-"
-UNFINISHED_GRACE_S = 3600
+LEFTOVER_PREFIX = ".old-"  #: a store set aside to be removed (`_remove`, `StoreWriter.finish`)
+UNFINISHED_GRACE_S = 3600  #: how long an unfinished store without a lock file is kept
+WRITING, ABANDONED, UNFINISHED, LEFT_OVER = "being written", "abandoned", "unfinished", "left over"
+DEBRIS = (ABANDONED, LEFT_OVER)  #: removed by every prune
 GB = 1e9
 _UNITS = {"s": 1, "m": 60, "h": 3600, "d": 86400, "w": 7 * 86400}
 
@@ -37,14 +47,19 @@ _UNITS = {"s": 1, "m": 60, "h": 3600, "d": 86400, "w": 7 * 86400}
 @dataclass(frozen=True)
 class StoreInfo:
     path: Path
-    state: str  #: "ok", "old format", "unreadable" or "unfinished"
+    #: "ok", "old format", "unreadable", or (not in use) WRITING, ABANDONED, UNFINISHED, LEFT_OVER
+    state: str
     source: str
     bytes: int
     scenes: int | None
     created: float  #: seconds since the epoch
     last_used: float
+    writer: Holder | None = None  #: the process writing it (WRITING)
 
     def row(self) -> list:
+        state = self.state
+        if self.writer is not None and self.writer.pid is not None:
+            state += f" (pid {self.writer.pid})"
         return [
             self.path.name,
             self.source,
@@ -52,7 +67,7 @@ class StoreInfo:
             "-" if self.scenes is None else f"{self.scenes:,}",
             _date(self.created),
             _date(self.last_used),
-            self.state,
+            state,
         ]
 
 
@@ -82,13 +97,19 @@ def _info(path: Path) -> StoreInfo:
     if path.name.startswith(OLD_PACK_PREFIX):
         return StoreInfo(path, "old format", "-", size, None, mtime, mtime)
     if path.name.startswith(UNFINISHED_PREFIX):
-        return StoreInfo(path, "unfinished", "-", size, None, mtime, mtime)
+        lock = path / WRITER_LOCK
+        who = holder(lock)
+        state = WRITING if who is not None else ABANDONED if lock.exists() else UNFINISHED
+        return StoreInfo(path, state, "-", size, None, mtime, mtime, who)
     meta = read_meta(path)
     if isinstance(meta, str):
-        return StoreInfo(path, "unreadable", "-", size, None, mtime, mtime)
+        state = LEFT_OVER if path.name.startswith(LEFTOVER_PREFIX) else "unreadable"
+        return StoreInfo(path, state, "-", size, None, mtime, mtime)
     created = _parse_date(meta.get("created"), mtime)
     used = last_used(path) or meta.get("created")
     state = "ok" if meta.get("format") == STORE_FORMAT else "old format"
+    if path.name.startswith(LEFTOVER_PREFIX):
+        state = LEFT_OVER
     return StoreInfo(
         path,
         state,
@@ -105,9 +126,13 @@ def list_stores(root: Path) -> list[StoreInfo]:
     root = Path(root)
     if not root.is_dir():
         return []
-    prefixes = (STORE_PREFIX, OLD_PACK_PREFIX, UNFINISHED_PREFIX)
+    prefixes = (STORE_PREFIX, OLD_PACK_PREFIX, UNFINISHED_PREFIX, LEFTOVER_PREFIX)
     found = [p for p in root.iterdir() if p.is_dir() and p.name.startswith(prefixes)]
-    return sorted((_info(p) for p in found), key=lambda s: -s.last_used)
+    infos = []
+    for p in found:
+        with contextlib.suppress(FileNotFoundError):  # removed meanwhile (a parse, a prune)
+            infos.append(_info(p))
+    return sorted(infos, key=lambda s: -s.last_used)
 
 
 def _others(root: Path, stores: list[StoreInfo]) -> str:
@@ -144,18 +169,21 @@ def parse_age(text: str) -> float:
 
 
 def _removable(s: StoreInfo, now: float) -> bool:
-    return s.state != "unfinished" or now - s.last_used > UNFINISHED_GRACE_S
+    if s.state == WRITING:
+        return False
+    return s.state != UNFINISHED or now - s.last_used > UNFINISHED_GRACE_S
 
 
 def to_prune(
     stores: list[StoreInfo], older_than_s: float | None, max_bytes: float | None, now: float
 ) -> list[StoreInfo]:
-    """The stores to remove: those unused for longer than `older_than_s`, then the least
-    recently used until the rest fit in `max_bytes`."""
+    """The stores to remove: debris (DEBRIS), those unused for longer than `older_than_s`, then
+    the least recently used until the rest fit in `max_bytes`; never one being written."""
     gone = [
         s
         for s in stores
-        if older_than_s is not None and now - s.last_used > older_than_s and _removable(s, now)
+        if s.state in DEBRIS
+        or (older_than_s is not None and now - s.last_used > older_than_s and _removable(s, now))
     ]
     if max_bytes is not None:
         kept = sorted((s for s in stores if s not in gone), key=lambda s: s.last_used)
@@ -169,10 +197,35 @@ def to_prune(
     return gone
 
 
-def _remove(path: Path) -> None:
-    aside = path.with_name(f".old-{path.name}-{os.getpid()}")
-    path.rename(aside)
+def _remove(s: StoreInfo) -> bool:
+    """Remove store `s`: renamed aside, then deleted. An abandoned store is set aside under
+    its lock, taken here; False if it went meanwhile, or its lock was taken or removed (its
+    writer was alive after all, and is finishing)."""
+    lock = None
+    try:
+        if s.state == ABANDONED:
+            lock = acquire(s.path / WRITER_LOCK, create=False)
+            if not isinstance(lock, Lock):
+                return False
+        aside = s.path
+        if s.state != LEFT_OVER:
+            aside = s.path.with_name(f"{LEFTOVER_PREFIX}{s.path.name}-{os.getpid()}")
+            s.path.rename(aside)
+    except FileNotFoundError:
+        return False
+    except OSError as e:
+        raise MpbenchError(f"cache store {s.path}: cannot remove it ({e.strerror})") from None
+    finally:
+        if isinstance(lock, Lock):
+            lock.release()
+    if not aside.exists():  # a left-over another process finished removing
+        return False
     shutil.rmtree(aside, ignore_errors=True)
+    return True
+
+
+def _what(s: StoreInfo) -> str:
+    return s.source if s.state not in DEBRIS else f"{s.state}, {s.source}"
 
 
 def prune(
@@ -191,17 +244,11 @@ def prune(
     max_bytes = max_size_gb * GB if max_size_gb is not None else None
     gone = to_prune(stores, age, max_bytes, time.time())
     if not dry_run:
-        for s in gone:
-            try:
-                _remove(s.path)
-            except OSError as e:
-                raise MpbenchError(
-                    f"cache store {s.path}: cannot remove it ({e.strerror})"
-                ) from None
+        gone = [s for s in gone if _remove(s)]
     verb = "would remove" if dry_run else "removed"
     freed = sum(s.bytes for s in gone)
     kept = [s for s in stores if s not in gone]
-    lines = [f"{verb} {s.path.name} ({s.source}, {s.bytes / 1e6:,.1f} MB)" for s in gone]
+    lines = [f"{verb} {s.path.name} ({_what(s)}, {s.bytes / 1e6:,.1f} MB)" for s in gone]
     lines.append(
         f"{verb} {len(gone)} store(s), {freed / GB:,.2f} GB; kept {len(kept)}, "
         f"{sum(s.bytes for s in kept) / GB:,.2f} GB, in {root}"

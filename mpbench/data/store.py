@@ -12,7 +12,9 @@ A store is a folder (`SceneCache.path(key)`):
   scene's content digest (`mpbench.data.identity`), what identifies it whatever its file.
 - `rejected.arrow`: the files the parse skipped (path, kind, reason).
 - `store.json`: format, counts, byte sizes, source and creation time; written last, so a store
-  without it is unfinished. A store is built in a temporary folder and renamed into place.
+  without it is unfinished. A store is built in a temporary folder and renamed into place;
+  meanwhile its writer holds the lock WRITER_LOCK in that folder (`mpbench.locks`), which
+  `mpbench cache prune` never removes a folder under.
 - `used.json`: the last open (`mark_used`), rewritten atomically on every open; the only file
   of a store that changes, read by `mpbench cache list|prune`.
 
@@ -40,12 +42,14 @@ import pyarrow as pa
 
 from mpbench.atomic import atomic_write_json, umask_mode
 from mpbench.errors import DataError, MpbenchError
+from mpbench.locks import Lock, acquire
 from mpbench.scene import Scene, Timing
 
 #: Bump when the files' layout or meaning changes: a store of another format is rebuilt.
 STORE_FORMAT = 3  #: 1 was the folder of .npy arrays; 2 had no digest column
 CHUNK_SCENES = 1024  #: scenes per record batch: what a parse holds before writing
 SCENES, REJECTED, META, USED = "scenes.arrow", "rejected.arrow", "store.json", "used.json"
+WRITER_LOCK = ".writer.lock"  #: held in the temporary folder of a store being written
 ASCII_END = 128
 
 _STR_LIST = pa.list_(pa.string())
@@ -249,11 +253,13 @@ class StoreWriter:
         self.n_scenes = 0
         self.tmp: Path | None = None
         self._sink = self._writer = None
+        self._lock = None
         try:  # a disk already full fails here, before any scene
             self.dest.parent.mkdir(parents=True, exist_ok=True)
             prefix = f".tmp-{self.dest.name}-"
             self.tmp = Path(tempfile.mkdtemp(dir=self.dest.parent, prefix=prefix))
             self.tmp.chmod(umask_mode(directory=True))
+            self._lock = acquire(self.tmp / WRITER_LOCK)  # released as it is renamed or removed
             self._sink = pa.OSFile(str(self.tmp / SCENES), "wb")
             self._writer = pa.ipc.new_file(self._sink, SCHEMA)
         except OSError as e:
@@ -314,14 +320,20 @@ class StoreWriter:
         if self.dest.exists():
             old = self.dest.rename(self.dest.parent / f".old-{self.dest.name}-{os.getpid()}")
             shutil.rmtree(old, ignore_errors=True)
+        self._unlock()
         self.tmp.rename(self.dest)
         return self.dest
+
+    def _unlock(self) -> None:
+        if isinstance(self._lock, Lock):
+            self._lock.release()
 
     def abort(self) -> None:
         for closing in (self._writer, self._sink):
             if closing is not None:
                 with contextlib.suppress(OSError, pa.ArrowException):
                     closing.close()
+        self._unlock()
         if self.tmp is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
 

@@ -20,7 +20,7 @@ from mpbench.data.housekeeping import (
     prune,
     render_list,
 )
-from mpbench.data.store import USED
+from mpbench.data.store import USED, WRITER_LOCK
 from mpbench.errors import MpbenchError
 from tests.scenes import make_scene
 
@@ -83,7 +83,7 @@ def test_prune_older_than(cache):
 def test_prune_max_size_least_recently_used_first(cache):
     sizes = {s.path.name: s.bytes for s in list_stores(cache)}
     keep = sizes["store-new"] + sizes["store-mid"] + sizes[".tmp-store-zzz-1"]
-    prune(cache, max_size_gb=keep / 1e9)
+    prune(cache, max_size_gb=(keep + 0.5) / 1e9)  # keep / 1e9 * 1e9 may round below keep
     assert _names(cache) == [".tmp-store-zzz-1", "manifests", "map-1.npz", "store-mid", "store-new"]
     prune(cache, max_size_gb=0)  # all but an unfinished store a parse may still be writing
     assert _names(cache) == [".tmp-store-zzz-1", "manifests", "map-1.npz"]
@@ -94,6 +94,41 @@ def test_unfinished_store_pruned_after_the_grace(cache):
     os.utime(cache / ".tmp-store-zzz-1", (t, t))
     prune(cache, older_than="1h")
     assert ".tmp-store-zzz-1" not in _names(cache)
+
+
+def test_a_store_being_written_is_never_pruned(cache):
+    """A parse's store in the making, old by its folder's time, is listed as being written by
+    this pid and kept by any prune; it finishes into place."""
+    writer = SceneCache(cache).writer("busy", "test:busy")
+    t = time.time() - UNFINISHED_GRACE_S - 10
+    os.utime(writer.tmp, (t, t))
+    (info,) = [s for s in list_stores(cache) if s.path == writer.tmp]
+    assert info.state == "being written" and info.writer.pid == os.getpid()
+    assert f"being written (pid {os.getpid()})" in render_list(cache)
+    out = prune(cache, older_than="1s", max_size_gb=0)
+    assert writer.tmp.name not in out and writer.tmp.is_dir()
+    writer.add(make_scene(2, seed=0, scene_id="0"))
+    assert writer.finish() == SceneCache(cache).path("busy")
+    assert len(SceneCache(cache).load("busy")[0]) == 1
+
+
+def test_debris_is_listed_and_removed_by_every_prune(cache):
+    """A store set aside to be removed (`.old-*`, left by a removal cut short) and one whose
+    writer was killed (its lock file there, free) are listed and removed by any prune."""
+    aside = cache / ".old-store-mid-999999"
+    (cache / "store-mid").rename(aside)
+    dead = cache / ".tmp-store-dead-1"
+    dead.mkdir()
+    (dead / WRITER_LOCK).write_text('{"pid": 999999}')
+    states = {s.path.name: s.state for s in list_stores(cache)}
+    assert states[aside.name] == "left over" and states[dead.name] == "abandoned"
+    assert states[".tmp-store-zzz-1"] == "unfinished"  # no lock file: kept for the grace
+    out = prune(cache, older_than="1000d", dry_run=True)
+    assert "would remove 2 store(s)" in out and "left over, test:mid" in out
+    out = prune(cache, older_than="1000d")
+    assert "removed 2 store(s)" in out
+    assert _names(cache) == [".tmp-store-zzz-1", "manifests", "map-1.npz", "scenes-abc",
+                             "store-new", "store-old"]  # fmt: skip
 
 
 def test_dry_run_removes_nothing(cache):
