@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -392,3 +393,48 @@ def test_profile_on_cuda_without_a_gpu_is_exit_status_2_and_one_line():
     out = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and out.stdout == ""
     assert_one_line_error(out.stderr, "--device cuda: CUDA is not available")
+
+
+# --- --out: a file where a folder is wanted (or the reverse), another writer -----------------
+OUT_ARGV = {  # command: (arguments before --out, whether --out is a folder)
+    "run": (["run", "--model", "constant_velocity", "--data", SYN], True),
+    "score": (["score", "--data", SYN, "--pred", "p.npz"], True),
+    "data export": (["data", "export", SYN], True),
+    "predict": (["predict", "constant_velocity", "--data", SYN], False),
+    "train": (["train", "set_transformer", "--epochs", "1"], False),
+}
+
+
+@pytest.mark.parametrize("under", [False, True], ids=["the-wrong-kind", "under-a-file"])
+@pytest.mark.parametrize("command", sorted(OUT_ARGV))
+def test_out_naming_a_file_is_one_line_before_any_work(capsys, tmp_path, command, under):
+    argv, folder = OUT_ARGV[command]
+    (tmp_path / "f.npz").write_text("a file")
+    (tmp_path / "d.npz").mkdir()
+    out = tmp_path / "f.npz" / "x.npz" if under else tmp_path / ("f.npz" if folder else "d.npz")
+    code, _, err = run(capsys, *argv, "--out", str(out), "--cache-dir", str(tmp_path / "c"))
+    assert code == 2
+    if under:
+        assert_one_line_error(err, f"--out {out}: {tmp_path / 'f.npz'} is a file, not a folder")
+    else:
+        kind = "is a file, not a folder" if folder else "is a folder, not a file"
+        assert_one_line_error(err, f"--out {out}: {kind}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "f.npz"]  # nothing made
+
+
+@pytest.mark.parametrize("command", ["run", "score", "train"])
+def test_out_another_process_writes_is_refused_naming_it(capsys, tmp_path, command):
+    """The lock taken here as another process would (a lock of its own, not this process's
+    registered one): `run` and `score` refuse before loading the data, `train` before training."""
+    from mpbench.locks import RUN_LOCK, acquire
+
+    out = tmp_path / ("m.pt" if command == "train" else "r")
+    lock_file = tmp_path / ".m.pt.lock" if command == "train" else out / RUN_LOCK
+    lock_file.parent.mkdir(exist_ok=True)
+    other = acquire(lock_file)
+    argv = [*OUT_ARGV[command][0], "--out", str(out), "--cache-dir", str(tmp_path / "c")]
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert_one_line_error(err, f"--out {out} is being written by pid {os.getpid()} (")
+    other.release()
+    assert not lock_file.exists()

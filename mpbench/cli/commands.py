@@ -31,6 +31,36 @@ def _source_task(args: argparse.Namespace):
     return resolve_task(_task(args), args.data)
 
 
+def _check_out(path: Path, folder: bool) -> Path:
+    """`--out` checked before any work: a folder (`run`, `score`, `data export`) must not be a
+    file, a file (`predict`, `train`) not a folder, and nothing above it a file; else one line
+    naming it (rather than a FileExistsError once the work is done)."""
+    above = next((p for p in path.parents if p.exists()), None)
+    if above is not None and not above.is_dir():
+        raise MpbenchError(f"--out {path}: {above} is a file, not a folder")
+    if folder and path.exists() and not path.is_dir():
+        raise MpbenchError(f"--out {path}: is a file, not a folder")
+    if not folder and path.is_dir():
+        raise MpbenchError(f"--out {path}: is a folder, not a file")
+    return path
+
+
+def _run_folder(path: Path) -> Path:
+    """`--out` of `run` and `score`: a folder, that no other process is writing (refused here,
+    before the data loads; `RunFile.open` takes the lock). Torchrun ranks but 0 only read it."""
+    from mpbench.locks import check_run_folder_free
+
+    _check_out(path, folder=True)
+    if _rank_zero():
+        check_run_folder_free(path)
+    return path
+
+
+def _rank_zero() -> bool:
+    """Whether this is the process that writes (rank 0 under torchrun, else the only one)."""
+    return os.environ.get("RANK", "0") == "0"
+
+
 def _load_options(args: argparse.Namespace):
     from mpbench.data.bulk import LoadOptions
 
@@ -55,7 +85,8 @@ def cmd_data_info(args: argparse.Namespace) -> int:
 def cmd_data_export(args: argparse.Namespace) -> int:
     from mpbench.data.synthetic.exports import export_scenes
 
-    print(export_scenes(args.source, args.split, _load_options(args), args.out, args.format))
+    out = _check_out(args.out, folder=True)
+    print(export_scenes(args.source, args.split, _load_options(args), out, args.format))
     return 0
 
 
@@ -107,7 +138,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from mpbench.suites import run_suites
 
     device = _device(args)
-    out = args.out or (QUICK_OUT if args.quick else DEFAULT_OUT)
+    out = _run_folder(args.out or (QUICK_OUT if args.quick else DEFAULT_OUT))
     if args.family:
         from mpbench.registry import import_models
 
@@ -169,12 +200,13 @@ def cmd_score(args: argparse.Namespace) -> int:
     from mpbench.predictions import score_predictions
     from mpbench.report.outputs import write_accuracy_tables
 
+    out = _run_folder(args.out or DEFAULT_OUT)
     run = score_predictions(
         args.data,
         args.pred,
         split=args.split,
         map_spec=args.map,
-        out=args.out or DEFAULT_OUT,
+        out=out,
         settings=_metric_settings(args),
         name=args.name,
         load_options=_load_options(args),
@@ -191,7 +223,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
     result = predict_split(
         args.model,
         args.data,
-        args.out,
+        _check_out(args.out, folder=False),
         split=args.split,
         map_spec=args.map,
         checkpoint=args.checkpoint,
@@ -242,6 +274,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         micro_batches=args.micro_batches,
         augment=not args.no_augment,
     )
+    _held = _lock_checkpoint(_check_out(args.out, folder=False))  # until this returns
     info = train(
         args.model,
         data=args.data,
@@ -264,6 +297,17 @@ def cmd_train(args: argparse.Namespace) -> int:
         )
         _record_regression(info, _load_options(args))
     return 0
+
+
+def _lock_checkpoint(ckpt: Path):
+    """A lock on checkpoint `ckpt` (`.CKPT.lock` beside it) for rank 0, which writes it, its
+    sidecar and its resume state: two trainings of one CKPT would interleave them. None on
+    the other torchrun ranks."""
+    from mpbench.locks import hold
+
+    if not _rank_zero():
+        return None
+    return hold(ckpt.with_name(f".{ckpt.name}.lock"), f"--out {ckpt}")
 
 
 def _model_args(items: list[str]) -> dict:
