@@ -6,9 +6,9 @@
 scene order, so the records are the same however the chunks were shared out:
 
 - one worker (the default): in this process, with a progress bar;
-- N workers: N processes (`mpbench.data.bulk.process_context`: forked unless torch is loaded,
-  whose threads do not survive a fork), each given the model, the maps and its share of the
-  cores once, then chunks as it frees up. A chunk of a
+- N workers: N processes (`mpbench.workers.process_pool`: forked unless torch is loaded,
+  whose threads do not survive a fork; they end with this process), each given the model,
+  the maps and its share of the cores once, then chunks as it frees up. A chunk of a
   Dataset pickles as its store's path and rows, so no scene is copied. A worker that dies is
   the model's RunError naming the chunk it was on; the run goes on with the next model;
 - under torchrun (`mpbench.distributed.Group`, WORLD_SIZE > 1): rank r scores chunks r, r + W,
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import pickle
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
@@ -153,8 +152,8 @@ def _work(i: int, scenes: Sequence[Scene]) -> Outcome:
 def _in_workers(model, scenes, maps, job: Job, workers: int):
     from tqdm import tqdm
 
-    from mpbench.data.bulk import process_context
     from mpbench.env import usable_cores
+    from mpbench.workers import process_context, process_pool
 
     try:
         payload = pickle.dumps((model, maps, job))
@@ -168,7 +167,7 @@ def _in_workers(model, scenes, maps, job: Job, workers: int):
     outcomes: list[Outcome] = []
     broken = None
     with (
-        ProcessPoolExecutor(workers, ctx, _start, init) as pool,
+        process_pool(workers, _start, init, ctx) as pool,
         tqdm(total=len(scenes), desc=job.name, unit="scene", disable=None, leave=False) as bar,
     ):
         futures = [pool.submit(_work, i, scenes[s]) for i, s in enumerate(parts)]

@@ -10,12 +10,10 @@ and writes the scenes, as they come, into a store keyed by content (`mpbench.dat
 from __future__ import annotations
 
 import functools
-import multiprocessing as mp
-import sys
 import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +27,7 @@ from mpbench.data.manifest import Manifest, Snapshot, changed_file, digests_of
 from mpbench.env import usable_cores
 from mpbench.errors import DataError, MpbenchError
 from mpbench.scene import Scene
+from mpbench.workers import process_pool
 
 Parser = Callable[[str, bytes], Scene]
 Outcome = Scene | DataError
@@ -113,14 +112,6 @@ def _parse_batch(parse: BatchParser, batch: list[Item]) -> list[Outcome]:
     return [next(it) if isinstance(data, bytes) else data for _, data in read]
 
 
-def process_context() -> mp.context.BaseContext:
-    """fork where it is safe: fast, and a user's script needs no `__main__` guard. A process that
-    has imported torch may hold its thread pools, which a forked child can hang on: forkserver."""
-    if "fork" in mp.get_all_start_methods() and "torch" not in sys.modules:
-        return mp.get_context("fork")
-    return mp.get_context("forkserver")
-
-
 def _batches(items: Iterable[Item]) -> Iterator[list[Item]]:
     batch: list[Item] = []
     for item in items:
@@ -175,7 +166,7 @@ def iter_outcomes(
             for batch in _batches(items):
                 yield from checked(_parse_batch(parse, batch))
             return
-        with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
+        with process_pool(workers) as pool:
             queue: deque[tuple[Future, list[Item]]] = deque()  # in item order
             try:
                 for batch in _batches(items):

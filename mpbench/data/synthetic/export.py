@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import io
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +21,10 @@ import pyarrow.csv as pacsv
 from tqdm import tqdm
 
 from mpbench.data.av1 import HEADER
-from mpbench.data.bulk import process_context
 from mpbench.data.synthetic.world import build_world
 from mpbench.env import usable_cores
 from mpbench.scene import Scene
+from mpbench.workers import process_pool
 
 #: The synthetic city's number in Argoverse 1 map file names (the real ones are 10314 and 10316).
 SYN_CITY_ID = 10000
@@ -100,7 +99,7 @@ def write_in_parts(
                 out += write(part, folder)
                 bar.update(len(part))
         else:
-            with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
+            with process_pool(workers) as pool:
                 for paths in pool.map(write, parts, [folder] * len(parts)):
                     out += paths
                     bar.update(len(paths))

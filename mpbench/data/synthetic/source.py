@@ -24,12 +24,12 @@ import itertools
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass
 
 from tqdm import tqdm
 
-from mpbench.data.bulk import MAX_IN_FLIGHT_PER_WORKER, LoadOptions, LoadResult, process_context
+from mpbench.data.bulk import MAX_IN_FLIGHT_PER_WORKER, LoadOptions, LoadResult
 from mpbench.data.cache import SceneCache, cache_key, content_key
 from mpbench.data.dataset import concat
 from mpbench.data.sources import register_source
@@ -41,6 +41,7 @@ from mpbench.env import usable_cores
 from mpbench.errors import MpbenchError
 from mpbench.scene import Scene
 from mpbench.task import Task, resolve_task
+from mpbench.workers import process_pool
 
 #: Bump when generation changes what a seed turns into (settings changes are keyed already).
 GENERATOR_VERSION = 1
@@ -150,7 +151,7 @@ def iter_generated(
                 yield from _batch(opts.world, b, st)
                 bar.update(len(b))
             return
-        with ProcessPoolExecutor(workers, mp_context=process_context()) as pool:
+        with process_pool(workers) as pool:
             queue: deque[Future] = deque()
             todo = iter(batches)
             for b in itertools.islice(todo, workers * MAX_IN_FLIGHT_PER_WORKER):
