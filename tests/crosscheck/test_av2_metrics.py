@@ -17,6 +17,7 @@ import pytest
 from mpbench.metrics import BRIER_MIN_FDE, MIN_ADE, MIN_FDE, MR, MetricSettings, score
 from mpbench.task import AV2
 from tests.crosscheck.official import SUBMISSION, official, official_terms, read_submission
+from tests.test_metrics import _reference_av2
 
 N_SCENES = 200
 STEPS = AV2.horizon  #: 60: what av2-api's ChallengeSubmission accepts
@@ -82,3 +83,18 @@ def test_terms_equal_av2_api(submission, k):
         _assert_terms(
             ours, official_terms(t_back, p_back, truth, k, miss_m=miss_m, normalize=False)
         )
+
+
+def test_the_suites_reference_loop_is_av2_apis(submission):
+    """tests/test_metrics.py checks mpbench against `_reference_av2`, a plain-Python loop written
+    from av2-api's definitions: on 50 random scenes it gives av2-api's own terms."""
+    t, p, truth, t_back, p_back = (x[:50] for x in submission)
+    for k in (1, 6):
+        ref = _reference_av2(t, p, truth, k, AV2.miss_threshold_m)
+        theirs = official_terms(
+            t_back, p_back, truth, k, miss_m=AV2.miss_threshold_m, normalize=True
+        )
+        for term in TERMS:
+            np.testing.assert_allclose(
+                ref[term], theirs[term], rtol=1e-12, atol=1e-12, err_msg=term
+            )
