@@ -14,6 +14,7 @@ from mpbench.data.bulk import BATCH, LoadOptions, LoadResult, load_files, per_fi
 from mpbench.data.sources import load_source
 from mpbench.errors import DataError, MpbenchError
 from mpbench.scene import Scene
+from mpbench.workers import process_pool
 from tests.data.av1_files import av1_csv, av1_rows, render, write_files, write_tar
 from tests.scenes import assert_same_scenes
 
@@ -141,12 +142,11 @@ def test_a_parser_process_that_dies_is_one_line_naming_its_files(tmp_path):
 def test_workers_2_equals_workers_1(tmp_path, monkeypatch):
     pools = []
 
-    class Pool(bulk.ProcessPoolExecutor):
-        def __init__(self, *args, **kwargs):
-            pools.append(args)
-            super().__init__(*args, **kwargs)
+    def pool(*args, **kwargs):
+        pools.append(args)
+        return process_pool(*args, **kwargs)
 
-    monkeypatch.setattr(bulk, "ProcessPoolExecutor", Pool)
+    monkeypatch.setattr(bulk, "process_pool", pool)
     n = 2 * BATCH + 7  # three batches, the last one short: sent to worker processes
     files = {f"{i:03d}.csv": av1_csv(seed=i % 7, n_steps=50 if i % 5 else 20) for i in range(n)}
     files["050.csv"] = b""
