@@ -12,7 +12,10 @@ in `--workers` processes or across torchrun ranks (`RunContext.score`, `mpbench.
 - the same ADE / FDE / MR per trajectory class of the focal agent and per agent-count bucket,
   records of kind "breakdown" (`mpbench.breakdown`);
 - `mode_top1` for models of several modes: the share of scenes whose most probable mode is the
-  one of least FDE (`mpbench.metrics.mode_top1`), how well the model ranks its modes.
+  one of least FDE (`mpbench.metrics.mode_top1`), how well the model ranks its modes;
+- `renormalised_scenes`: how many scenes' probabilities summed off 1 (by more than
+  `mpbench.contract.PROBABILITY_SUM_TOL`) and were scored renormalised, also said on stderr and
+  in the accuracy table's caption.
 
 A model that raises (or returns NaN, inf, a wrong shape, the wrong horizon or negative
 probabilities) is predicted again scene by scene to find the scene it fails on
@@ -36,7 +39,7 @@ from mpbench.log import say
 from mpbench.predicting import BATCH
 from mpbench.records import Record, RunError
 from mpbench.run_context import RunContext, model_meta
-from mpbench.scoring import Terms, chunk_terms, terms_records
+from mpbench.scoring import Terms, chunk_terms, renormalised_note, terms_records
 
 
 def prediction_terms(pred: Prediction, ev: EvalSet, settings, maps, batch: int = BATCH) -> Terms:
@@ -78,6 +81,9 @@ def _score(ctx: RunContext, name: str, model, meta: dict, batch: int) -> list[Re
     if done is None:
         return None
     terms, predict_s = done
+    note = renormalised_note(name, terms, [s.scene_id for s in ev.scenes])
+    if note:
+        say(note)
     records += terms_records(name, terms, ev.split, ctx.settings)
     return [*records, Record(name, "predict_s", predict_s, None, ev.split, len(ev.scenes))]
 

@@ -16,6 +16,11 @@ import numpy as np
 from mpbench.scene import Scene
 from mpbench.task import Task
 
+#: How far a scene's probabilities may sum from 1 and still count as normalised. The metrics
+#: renormalise any sum; the runs count and say the scenes off by more (`off_one`), and a module
+#: declared to return probabilities must stay within it (`mpbench.models.base`).
+PROBABILITY_SUM_TOL = 1e-3
+
 
 class MapLookup(Protocol):
     """What models get for maps: `lookup(scene).map` is a DrivableMap or None."""
@@ -28,7 +33,9 @@ class Prediction:
     """K trajectories per scene, most probable first or not: metrics sort by probability.
 
     trajectories: (S, K, H, 2) float64, metres, city frame; H = the task's horizon.
-    probabilities: (S, K) float64, non-negative; metrics renormalise them.
+    probabilities: (S, K) float64, non-negative, finite; they should sum to 1 per scene: the
+    metrics renormalise them, and a run counts and says the scenes whose sum is off 1 by more
+    than PROBABILITY_SUM_TOL (`off_one`).
     """
 
     trajectories: np.ndarray
@@ -78,6 +85,13 @@ class TorchPredictor(Predictor, Protocol):
     def module(self) -> Any: ...
 
     def example_inputs(self, n_agents: int) -> tuple: ...
+
+
+def off_one(probabilities: np.ndarray) -> np.ndarray:
+    """(S,) bool: the scenes whose probabilities (S, K) sum off 1 by more than
+    PROBABILITY_SUM_TOL, which the metrics renormalise."""
+    total = np.asarray(probabilities, np.float64).sum(axis=1)
+    return np.abs(total - 1.0) > PROBABILITY_SUM_TOL
 
 
 def focal_truth(scenes: list[Scene], horizon: int) -> np.ndarray:

@@ -5,7 +5,8 @@ result (`PredictionFile`). City frame, metres, H = the task's horizon (AV1: 30, 
 - **npz** (`numpy.savez`), three arrays (what `mpbench predict` writes, `mpbench.submission`):
   `scene_id` (S,) str (integers are read as their decimal strings),
   `trajectories` (S, K, H, 2) float, x then y,
-  `probabilities` (S, K) float, non-negative (normalised by the metrics; all zero: uniform).
+  `probabilities` (S, K) float, non-negative (normalised by the metrics, all zero: uniform;
+  scenes off 1 are counted and said, `mpbench.scoring.renormalised_note`).
 - **mpbench parquet**, one row per scene and mode (long format), columns:
   `scene_id` string, `mode` int (unique per scene; orders the modes), `probability` double,
   `x_0` ... `x_{H-1}` and `y_0` ... `y_{H-1}` double. Every scene has the same number of modes K.

@@ -7,7 +7,9 @@ av2-api's challenge parquet: `mpbench.prediction_files`) for the scenes of a sou
 The file must name every evaluated scene of the split exactly once (scenes the run excludes, such
 as those without a future, are ignored), and no scene outside the split; in av2-api's format each
 scenario's track must be its focal track. Every problem is an error naming the file, the problem
-and the first scene ids.
+and the first scene ids. Probabilities that do not sum to 1 (npz and mpbench's parquet allow any
+scale) are scored renormalised, as `run` scores them: the scenes are counted in a record, said on
+stderr and in the table's caption (`mpbench.scoring.renormalised_note`).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from mpbench.log import say, show_ids
 from mpbench.prediction_files import PredictionFile, read_predictions
 from mpbench.records import RunFile
 from mpbench.run_context import DEFAULT_OUT, DEFAULT_SPLIT, run_header
-from mpbench.scoring import terms_records
+from mpbench.scoring import renormalised_note, terms_records
 from mpbench.task import Task, resolve_task
 
 
@@ -115,5 +117,8 @@ def score_predictions(
         "format": pf.fmt,
         "sha1": digest,
     }
+    note = renormalised_note(name, terms, pred.scene_ids)
+    if note:
+        say(note)
     run.add(terms_records(name, terms, ev.split, settings), {name: meta})
     return run

@@ -2,13 +2,17 @@
 
 `chunk_terms` turns one chunk's predictions into its per-scene terms (`mpbench.metrics.Scores`
 at each K the prediction has modes for, each scene's breakdown groups, whether its most
-probable mode is its best, whether it had a map); `Terms.concat` joins chunks in scene order
-and `terms_records` makes the records of the accuracy suite. The terms are a few numbers per
-scene and a chunk's maps and predictions are dropped once it is scored, so a split of 200,000
-scenes scores in bounded memory; and because every term is computed per scene and every mean
-is taken over the joined arrays in scene order, scoring in chunks - in one process, in worker
-processes or in torchrun ranks (`mpbench.shards`) - gives exactly the records of scoring the
-split at once.
+probable mode is its best, whether it had a map, whether its probabilities were renormalised);
+`Terms.concat` joins chunks in scene order and `terms_records` makes the records of the accuracy
+suite. Scenes whose probabilities sum off 1 by more than `PROBABILITY_SUM_TOL` are scored
+renormalised, never silently: their count is a record (RENORMALISED, k null, read by the
+accuracy table's caption) and `renormalised_note` says it on stderr, in `run` and `score`.
+
+The terms are a few numbers per scene and a chunk's maps and predictions are dropped once it is
+scored, so a split of 200,000 scenes scores in bounded memory; and because every term is
+computed per scene and every mean is taken over the joined arrays in scene order, scoring in
+chunks - in one process, in worker processes or in torchrun ranks (`mpbench.shards`) - gives
+exactly the records of scoring the split at once.
 """
 
 from __future__ import annotations
@@ -18,8 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpbench.contract import Prediction, focal_truth
+from mpbench.contract import PROBABILITY_SUM_TOL, Prediction, focal_truth, off_one
 from mpbench.evalset import maps_of
+from mpbench.log import show_ids
 from mpbench.metrics import MetricSettings, Scores
 from mpbench.records import Record
 from mpbench.scene import Scene
@@ -27,6 +32,8 @@ from mpbench.task import Task
 
 #: Metrics of k > 1 whose value depends on how the best mode is chosen (all but DAC).
 MIN_METRICS = ("minADE", "minFDE", "MR", "p-minADE", "p-minFDE", "p-MR", "brier-minFDE")
+#: The record of how many scored scenes had their probabilities renormalised (`off_one`).
+RENORMALISED = "renormalised_scenes"
 
 
 @dataclass
@@ -35,13 +42,15 @@ class Terms:
 
     scores: K -> per-scene Scores; groups: per scene, its (class, agents) breakdown groups;
     top1: (S,) bool, whether the most probable mode is the best one (None for one mode);
-    with_map: scenes that had a map.
+    with_map: scenes that had a map; renormalised: (S,) bool, whether the scene's probabilities
+    sum off 1 by more than PROBABILITY_SUM_TOL (the metrics renormalised them).
     """
 
     scores: dict[int, Scores]
     groups: list[tuple[str, str]]
     top1: np.ndarray | None
     with_map: int
+    renormalised: np.ndarray
 
     def __len__(self) -> int:
         return len(self.groups)
@@ -57,6 +66,7 @@ class Terms:
             groups=[g for p in parts for g in p.groups],
             top1=None if tops[0] is None else np.concatenate(tops),
             with_map=sum(p.with_map for p in parts),
+            renormalised=np.concatenate([p.renormalised for p in parts]),
         )
 
 
@@ -78,12 +88,13 @@ def chunk_terms(
         groups=scene_groups(scenes, task.horizon),
         top1=mode_hits(t, p, truth) if modes > 1 else None,
         with_map=0 if scene_maps is None else sum(m is not None for m in scene_maps),
+        renormalised=off_one(p),
     )
 
 
 def terms_records(name: str, terms: Terms, split: str, settings: MetricSettings) -> list[Record]:
     """The accuracy records of scored scenes: each K's metrics, their breakdown by group of
-    scenes, and `mode_top1` for several modes."""
+    scenes, `mode_top1` for several modes, and RENORMALISED (the scenes renormalised)."""
     from mpbench.breakdown import breakdown_records
 
     n, out = len(terms), []
@@ -94,4 +105,18 @@ def terms_records(name: str, terms: Terms, split: str, settings: MetricSettings)
         out += breakdown_records(name, s, terms.groups, split, settings.min_criterion)
     if terms.top1 is not None:
         out.append(Record(name, "mode_top1", float(np.mean(terms.top1)), None, split, n))
+    out.append(Record(name, RENORMALISED, float(terms.renormalised.sum()), None, split, n))
     return out
+
+
+def renormalised_note(name: str, terms: Terms, scene_ids) -> str | None:
+    """One line saying how many of the scored scenes (`scene_ids`, in the terms' order) had
+    their probabilities renormalised, and the first ones; None if none had."""
+    bad = np.flatnonzero(terms.renormalised)
+    if not len(bad):
+        return None
+    ids = [str(scene_ids[i]) for i in bad]
+    return (
+        f"{name}: the probabilities of {len(bad)} of {len(terms)} scenes do not sum to 1 (off by "
+        f"more than {PROBABILITY_SUM_TOL:g}), scored renormalised: {show_ids(ids)}"
+    )

@@ -78,7 +78,7 @@ def test_npz_scores_as_run(tmp_path, opts):  # noqa: F811
                 DATA, out, out=tmp_path / "run", name=f"file_{model}", load_options=opts
             )
             if model == "constant_velocity":
-                assert {r.k for r in run.records if r.model == f"file_{model}"} == {1}
+                assert {r.k for r in run.records if r.model == f"file_{model}"} == {1, None}
                 assert metrics(run, "file_constant_velocity") == pytest.approx(
                     metrics(ran, "constant_velocity"), rel=1e-12, nan_ok=True
                 )

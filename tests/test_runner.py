@@ -101,7 +101,8 @@ def test_run_scores_and_records_a_failing_model(tmp_path, opts, test_ids):
     assert set(cv) == K1 and 0 < cv["ADE"] < cv["FDE"]
     assert all(r.n == 4 and r.split == "test" for r in run.select() if r.k is not None)
     timing = by(run, "constant_velocity", None)
-    assert set(timing) == {"predict_s"}  # constant velocity's fit does nothing: not run
+    # constant velocity's fit does nothing: not run
+    assert set(timing) == {"predict_s", "renormalised_scenes"}
     assert not run.done("test_fails") and run.done("constant_velocity")
     on_disk = RunFile.load(tmp_path / "run.json")
     assert on_disk.records == run.records and on_disk.errors == run.errors
@@ -115,7 +116,8 @@ def test_fit_on_train_and_k6(tmp_path, opts, test_ids):
     assert len(SixModes.fitted_on) == 32
     assert all("-train-" in i for i in SixModes.fitted_on)
     assert set(by(run, "test_six", 6)) == K6
-    assert set(by(run, "test_six", None)) == {"fit_s", "predict_s", "mode_top1"}
+    timed = {"fit_s", "predict_s", "mode_top1", "renormalised_scenes"}
+    assert set(by(run, "test_six", None)) == timed
     k6 = by(run, "test_six", 6)
     assert k6["minFDE"] <= by(run, "test_six")["FDE"]
     crit = {r.metric: r.min_criterion for r in run.select() if r.k == 6}

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
@@ -13,6 +14,7 @@ import pytest
 
 from baselines.constant_velocity import ConstantVelocity
 from mpbench.cli import main
+from mpbench.contract import Prediction
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
 from mpbench.errors import MpbenchError
@@ -22,7 +24,8 @@ from mpbench.records import RunFile
 from mpbench.suites import run_accuracy
 from mpbench.task import AV2
 from tests.av2_scenarios import av2_submission, write_scenarios
-from tests.test_runner import DATA, opts  # noqa: F401 (a fixture)
+from tests.registry_util import temp_model
+from tests.test_runner import DATA, SixModes, opts  # noqa: F401 (a fixture)
 
 REAL_AV2 = (
     Path(__file__).resolve().parents[1].parent / "shared" / "data" / "argoverse2" / "scenarios"
@@ -83,6 +86,46 @@ def test_npz_and_parquet_match_the_runner(tmp_path, opts, cv):  # noqa: F811
     write_npz(tmp_path / "other.npz", ids, t + 1, p)
     with pytest.raises(MpbenchError, match="already has a model 'cv_npz' from another file"):
         score_predictions(DATA, tmp_path / "other.npz", out=out, name="cv_npz", load_options=opts)
+
+
+class Heavy(SixModes):
+    """SixModes with the probabilities of the scenes in SCALE multiplied by their factor."""
+
+    SCALE: ClassVar[dict[str, float]] = {}
+
+    def predict(self, scenes, maps=None):
+        p = super().predict(scenes, maps)
+        scale = np.array([self.SCALE.get(s.scene_id, 1.0) for s in scenes])[:, None]
+        return Prediction(p.trajectories, p.probabilities * scale, p.scene_ids)
+
+
+def test_renormalised_scenes_are_counted(tmp_path, opts, capsys):  # noqa: F811
+    """Of the four test scenes, two sum to 3 and one to 1.0005 (within PROBABILITY_SUM_TOL):
+    `run` and `score` of the same predictions both count the two, in a record, on stderr and in
+    the table's caption; a file that sums to 1 (what `predict` writes) counts none."""
+    from mpbench.report.accuracy import accuracy_table
+
+    scenes = load_eval_set(DATA, "test", opts).scenes
+    ids = [s.scene_id for s in scenes]
+    Heavy.SCALE = {ids[1]: 3.0, ids[3]: 3.0, ids[2]: 1.0005}
+    with temp_model("test_heavy", Heavy, modes=6):
+        run = run_accuracy(["test_heavy"], data=DATA, out=tmp_path / "run", load_options=opts)
+        pred = Heavy().predict(scenes)
+    want = "of 2 of 4 scenes do not sum to 1 (off by more than 0.001), scored renormalised: "
+    assert f"test_heavy: the probabilities {want}{ids[1]}, {ids[3]}" in capsys.readouterr().err
+    ids_a = np.array(ids)
+    npz = write_npz(tmp_path / "heavy.npz", ids_a, pred.trajectories, pred.probabilities)
+    run = score_predictions(DATA, npz, out=tmp_path / "run", load_options=opts)
+    assert f"heavy: the probabilities {want}{ids[1]}, {ids[3]}" in capsys.readouterr().err
+    normal = pred.probabilities / pred.probabilities.sum(axis=1, keepdims=True)
+    ok = write_npz(tmp_path / "ok.npz", ids_a, pred.trajectories, normal)
+    run = score_predictions(DATA, ok, out=tmp_path / "run", load_options=opts)
+    assert "do not sum to 1" not in capsys.readouterr().err
+    counts = {r.model: r.value for r in run.records if r.metric == "renormalised_scenes"}
+    assert counts == {"test_heavy": 2.0, "heavy": 2.0, "ok": 0.0}
+    caption = accuracy_table(RunFile.load(tmp_path / "run" / "run.json")).splitlines()[0]
+    assert "Probabilities summing off 1 by more than 0.001 were scored renormalised: " in caption
+    assert "test_heavy 2 of 4 scenes, heavy 2 of 4 scenes." in caption and " ok " not in caption
 
 
 def test_six_modes_give_k6(tmp_path, opts, cv):  # noqa: F811

@@ -10,8 +10,9 @@ The paper's published rows (`mpbench.report.paper`) are added with `reported=Tru
 separate block labelled REPORTED_LABEL: never bolded, never compared with measured rows.
 
 The caption says what was measured (`measured`: task, scored split and its kind, what was fitted
-and selected on); rows written by different invocations carry their git sha, and notes their
-commands (`sessions`).
+and selected on) and, from their `renormalised_scenes` records, the models whose probabilities
+were scored renormalised, in how many scenes; rows written by different invocations carry their
+git sha, and notes their commands (`sessions`).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from mpbench.errors import MpbenchError
 from mpbench.records import Record, RunFile
 from mpbench.report import sessions
 from mpbench.report.layout import FORMATS, md_escape, tex_escape, tex_notes
-from mpbench.report.lookup import pick, run_errors
+from mpbench.report.lookup import find, pick, run_errors
 from mpbench.report.measured import measured_text
 
 OFFICIAL_CRITERION = "fde"
@@ -186,9 +187,39 @@ def caption(run: RunFile | None, records: list[Record]) -> str:
     rules = run.header.settings.get("rules", "av1") if run is not None else "av1"
     top = RULES_TEXT.get(rules, RULES_TEXT["av1"])
     return (
-        f"{head} K=6: {top}, best mode: {rule}{miss}. "
+        f"{head} K=6: {top}, best mode: {rule}{miss}.{renormalised_text(records)} "
         "Lower is better; best measured value per column in bold."
     )
+
+
+def renormalised_text(records: list[Record]) -> str:
+    """The caption's sentence on the models whose `renormalised_scenes` record (written by `run`
+    or `score`) counts any scene ("MODEL N of n scenes"), with a leading space; "" if none."""
+    from mpbench.contract import PROBABILITY_SUM_TOL
+
+    parts = []
+    for model in dict.fromkeys(r.model for r in records):
+        count = _renormalised(records, model)
+        if count:
+            parts.append(f"{model} {count}")
+    if not parts:
+        return ""
+    return (
+        f" Probabilities summing off 1 by more than {PROBABILITY_SUM_TOL:g} were scored "
+        f"renormalised: {', '.join(parts)}."
+    )
+
+
+def _renormalised(records: list[Record], model: str) -> str:
+    """`model`'s `renormalised_scenes` record as "N of n scenes" (with the seeds of a mean);
+    "" if it has none or it counts none."""
+    from mpbench.scoring import RENORMALISED
+
+    r = find(records, model, RENORMALISED)
+    if r is None or not r.value > 0:
+        return ""
+    seeds = "" if r.n_seeds is None else f" (mean of {r.n_seeds} seeds)"
+    return f"{r.value:.4g}{seeds} of {r.n} scenes"
 
 
 # --- formats --------------------------------------------------------------------------------
@@ -319,6 +350,9 @@ def _csv(rows: list[Row], report: list[Row], run: RunFile | None, records: list[
         if r.seeds:
             spread = ", ".join(f"{k} ± {v!r}" for k, v in r.spread.items())
             note = "; ".join(filter(None, [note, f"mean of {r.seeds} seeds ({spread})"]))
+        renormalised = _renormalised(records, r.model)
+        if renormalised:
+            note = "; ".join(filter(None, [note, f"scored renormalised: {renormalised}"]))
         n = "/".join(map(str, sorted(ns)))
         measured = ["measured", r.model, r.input_kind or "", *vals, split, n, note]
         w.writerow([*measured, *sessions.csv_cells(run, r.sessions)])

@@ -140,6 +140,26 @@ def test_csv(tmp_path):
     assert len(measured) + len(rep) == len(rows)
 
 
+def test_renormalised_scenes_in_caption(tmp_path):
+    """The caption counts the renormalised scenes from the `renormalised_scenes` records alone
+    (a model counting none, or without the record, is not named), the mean over seeds marked;
+    Markdown, LaTeX and the CSV's note; no record counting any: no sentence."""
+    run = make_run(tmp_path)
+    assert "renormalised:" not in accuracy_table(run, "md").splitlines()[0]
+    run.add([Record("cv", "renormalised_scenes", 3.0, None, "val", 40)])
+    run.add([Record("third", "renormalised_scenes", 0.0, None, "val", 40)])
+    seeds = Record(ODD, "renormalised_scenes", 2.5, None, "val", 40, std=0.7, n_seeds=2)
+    run.add([seeds])
+    caption = accuracy_table(run, "md").splitlines()[0]
+    tail = "by more than 0.001 were scored renormalised: cv 3 of 40 scenes, "
+    assert tail in caption and "(mean of 2 seeds) of 40 scenes." in caption
+    assert "third" not in caption
+    assert "cv 3 of 40 scenes" in accuracy_table(run, "tex")
+    rows = {r["model"]: r for r in csv.DictReader(io.StringIO(accuracy_table(run, "csv")))}
+    assert rows["cv"]["note"] == "scored renormalised: 3 of 40 scenes"
+    assert rows["third"]["note"] == ""
+
+
 def test_unofficial_criterion_in_header(tmp_path):
     run = make_run(tmp_path, crit="ade")
     header = md_rows(accuracy_table(run, "md"))[0]
