@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from mpbench.data.files import digest_file
-from mpbench.data.identity import check_disjoint
+from mpbench.data.identity import check_disjoint, digests_of, ids_of, overlap
 from mpbench.distributed import Group
 from mpbench.errors import MpbenchError
 from mpbench.evalset import EvalSet, load_eval_set
@@ -375,6 +375,10 @@ class RunContext:
         the error - or on a torchrun rank other than 0, which gets no terms."""
         from mpbench.shards import Job, score_split
 
+        seen = self.seen_by_weights(model, name)
+        if seen is not None:
+            self.fail(RunError(name, None, seen))
+            return None
         job = Job(name, self.task, self.settings, modes, batch)
         n = self.workers if workers is None else workers
         terms, err, seconds = score_split(model, self.ev.scenes, self.maps, job, n, self.group)
@@ -385,6 +389,27 @@ class RunContext:
             return None
         self.run.header.n_with_map = terms.with_map
         return terms, seconds
+
+    def seen_by_weights(self, model, name: str) -> str | None:
+        """Why `model`'s checkpoint may not be scored on the evaluated split (it was trained
+        or selected on some of its scenes, by content: the digests `mpbench train` keeps), or
+        None. A checkpoint that keeps no digests is not checked."""
+        from mpbench.train.checkpoint import seen_scenes
+
+        path = getattr(model, "weights", {}).get("path")
+        if not path:
+            return None
+        ids, digests = ids_of(self.ev.scenes), digests_of(self.ev.scenes)
+        for split, seen in seen_scenes(Path(path)).items():
+            shared = overlap(ids, digests, [""] * len(seen), seen)
+            if shared:
+                return (
+                    f"{shared.n:,} of the {len(ids):,} scenes scored (split {self.ev.split} of "
+                    f"{self.ev.data}; e.g. {shared.example}) are among the {split} scenes of its "
+                    f"checkpoint {path}, by content: score it on scenes it was neither trained "
+                    "nor selected on"
+                )
+        return None
 
     def fail(self, error: RunError) -> None:
         say(str(error))

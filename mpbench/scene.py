@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+import xxhash
 
 #: Track categories, as Argoverse 2 numbers them; -1 where a source gives none (Argoverse 1).
 TRACK_FRAGMENT, UNSCORED_TRACK, SCORED_TRACK, FOCAL_TRACK = 0, 1, 2, 3
@@ -125,10 +126,8 @@ class Scene:
 
     @cached_property
     def digest(self) -> str:
-        """The scene's content digest (`mpbench.data.identity.scene_digest`): what identifies
-        it whatever its id or file; a store's scenes carry the one stored."""
-        from mpbench.data.identity import scene_digest
-
+        """The scene's content digest (`scene_digest`): what identifies it whatever its id or
+        file (`mpbench.data.identity`); a store's scenes carry the one stored."""
         return scene_digest(self)
 
     @property
@@ -170,6 +169,30 @@ class Scene:
             f"Scene({self.source}:{self.scene_id}, {self.city}, agents={self.n_agents}, "
             f"steps={self.t_obs}+{self.t_fut}, dt={self.dt:g}s)"
         )
+
+
+_SEP = b"\x00"
+
+
+def scene_digest(scene: Scene) -> str:
+    """The content digest of one scene (hex, XXH3-128; not for security): it hashes what a
+    model sees and is scored on (positions where valid, validity, time stamps, categories,
+    track ids, object types, focal agent, AV, city, observed steps), not the id, source, map
+    reference or file, so one recording read from a folder, a link or an archive, or copied
+    under another id, has one digest. Invalid positions count as zero, however parsed."""
+    h = xxhash.xxh3_128()
+    head = f"{scene.city};{scene.t_obs};{scene.focal};{scene.av};{scene.xy.shape}"
+    h.update(head.encode())
+    valid = np.ascontiguousarray(scene.valid, dtype=np.bool_)
+    xy = np.where(valid[..., None], scene.xy, 0.0).astype("<f8", copy=False)
+    h.update(valid.tobytes())
+    h.update(np.ascontiguousarray(xy).tobytes())
+    h.update(np.ascontiguousarray(scene.timestamps, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(scene.categories, dtype=np.int8).tobytes())
+    for strings in (scene.track_ids, scene.object_types):
+        h.update(_SEP.join(str(s).encode() for s in strings))
+        h.update(_SEP)
+    return h.hexdigest()
 
 
 @dataclass(frozen=True)

@@ -486,3 +486,23 @@ def test_model_args_shape_the_model_and_are_recorded(tmp_path, cache):
     with pytest.raises(MpbenchError, match="bad option"):
         train("vectornet", DATA, "auto", out, settings, model_args={"nope": 1},
               load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
+
+
+def test_a_checkpoint_is_refused_on_the_scenes_it_was_trained_or_selected_on(tmp_path, cache):
+    from mpbench.suites import run_accuracy
+    from mpbench.train.checkpoint import seen_scenes
+
+    ckpt = tmp_path / "ck" / "standin_train.pt"
+    train_standin(ckpt, cache, max_scenes=16)
+    seen = seen_scenes(ckpt)
+    assert [len(seen["train"]), len(seen["val"])] == [16, 8]
+    assert "scenes_seen" not in json.loads(ckpt.with_suffix(".json").read_text())
+    opts = LoadOptions(cache_dir=cache, progress=False)
+    for split, why in (("train", "train scenes"), ("val", "val scenes"), ("test", None)):
+        run = run_accuracy(["standin_train"], data=DATA, split=split, checkpoints=ckpt.parent,
+                           out=tmp_path / split, load_options=opts)  # fmt: skip
+        errors = [e.message for e in run.errors if e.model == "standin_train"]
+        if why is None:
+            assert not errors and run.select()
+        else:
+            assert len(errors) == 1 and f"are among the {why} of its checkpoint" in errors[0]

@@ -1,10 +1,8 @@
 """What a scene and a set of scenes are, by content: digests no path spelling can change.
 
-A scene's digest (`scene_digest`) hashes what a model sees and is scored on: the positions
-where valid, the validity, the time stamps, the track ids, object types and categories, the
-focal agent, the AV, the city and the observed steps. Not its id, source scheme, map reference
-or the file it came from: the same recording read from a folder, a symlink, an archive or an
-unpacked copy of it has one digest, and a copy under another id is caught too. Stores keep each
+A scene's digest (`Scene.digest`, `mpbench.scene.scene_digest`) hashes what a model sees and
+is scored on, not its id or file: the same recording read from a folder, a symlink, an archive
+or an unpacked copy has one digest, and a copy under another id is caught too. Stores keep each
 scene's digest as a column (`mpbench.data.store`), so a cached dataset's digests are read, not
 recomputed.
 
@@ -24,26 +22,7 @@ import xxhash
 from mpbench.errors import MpbenchError
 from mpbench.scene import Scene
 
-DIGEST = "xxh3_128"  #: the hash of a scene's content (hex); not for security
 _SEP = b"\x00"
-
-
-def scene_digest(scene: Scene) -> str:
-    """The content digest of one scene (hex): equal for equal recordings, whatever their id or
-    file. Invalid positions count as zero, so how a parser fills them does not matter."""
-    h = xxhash.xxh3_128()
-    head = f"{scene.city};{scene.t_obs};{scene.focal};{scene.av};{scene.xy.shape}"
-    h.update(head.encode())
-    valid = np.ascontiguousarray(scene.valid, dtype=np.bool_)
-    xy = np.where(valid[..., None], scene.xy, 0.0).astype("<f8", copy=False)
-    h.update(valid.tobytes())
-    h.update(np.ascontiguousarray(xy).tobytes())
-    h.update(np.ascontiguousarray(scene.timestamps, dtype="<f8").tobytes())
-    h.update(np.ascontiguousarray(scene.categories, dtype=np.int8).tobytes())
-    for strings in (scene.track_ids, scene.object_types):
-        h.update(_SEP.join(str(s).encode() for s in strings))
-        h.update(_SEP)
-    return h.hexdigest()
 
 
 def digests_of(scenes: Sequence[Scene]) -> list[str]:
@@ -63,6 +42,20 @@ def set_digest(digests: Iterable[str]) -> str:
         h.update(d.encode())
         h.update(_SEP)
     return h.hexdigest()
+
+
+DIGEST_BYTES = 16  #: of a scene digest
+
+
+def pack(digests: Sequence[str]) -> np.ndarray:
+    """Scene digests as an (N, 16) uint8 array: compact, for a checkpoint to keep."""
+    raw = b"".join(bytes.fromhex(d) for d in digests)
+    return np.frombuffer(raw, np.uint8).reshape(len(digests), DIGEST_BYTES).copy()
+
+
+def unpack(packed: np.ndarray) -> list[str]:
+    """The hex digests of `pack`'s array."""
+    return [bytes(row).hex() for row in np.asarray(packed, np.uint8).reshape(-1, DIGEST_BYTES)]
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,9 @@ load): "model" (registry name), "config" (the model's JSON-able config, its task
 "state_dict", and what `mpbench train` adds: "task" (`Task.to_json()`), "selected_on" (the split
 that chose the epoch: "val"), "data" (source spec), "data_hash" (the train split's content
 hash), "val" (the best epoch's validation metrics), "epoch", "settings" (`asdict(TrainSettings)`),
-"mpbench_version", "torch_version", "history" (one row per epoch). A JSON sidecar
-(`CKPT.json`) holds the same without the weights.
+"mpbench_version", "torch_version", "history" (one row per epoch), "scenes_seen" (the digests
+of the train and val scenes, `SEEN`). A JSON sidecar (`CKPT.json`) holds the same without the
+weights and the digests.
 
 Every failure is an MpbenchError naming the file: a missing file, a truncated or corrupt one
 (torch's own error, first line, in brackets), a file that is not an mpbench checkpoint. Loading
@@ -75,8 +76,24 @@ def sidecar_path(path: Path) -> Path:
     return Path(path).with_suffix(".json")
 
 
+#: The checkpoint key of the scenes training saw: {split: (N, 16) uint8 tensor of digests}
+#: (`mpbench.data.identity.pack`), for runs to refuse scoring them. Not in the sidecar.
+SEEN = "scenes_seen"
+
+
 def without_weights(ckpt: dict) -> dict:
-    return {k: v for k, v in ckpt.items() if k != "state_dict"}
+    return {k: v for k, v in ckpt.items() if k not in ("state_dict", SEEN)}
+
+
+def seen_scenes(path: Path) -> dict[str, list[str]]:
+    """The digests of the scenes a checkpoint was trained and selected on, by split ("train",
+    "val"); empty for a checkpoint that does not say (saved before they were kept)."""
+    from mpbench.data.identity import unpack
+
+    seen = read_checkpoint(path).get(SEEN)
+    if not isinstance(seen, dict):
+        return {}
+    return {split: unpack(t.numpy()) for split, t in seen.items()}
 
 
 def write_sidecar(path: Path, info: dict) -> Path:

@@ -51,6 +51,7 @@ from mpbench.task import Task, resolve_task
 from mpbench.train import augment as aug
 from mpbench.train import resume
 from mpbench.train.checkpoint import (
+    SEEN,
     jsonable,
     save_with_model,
     without_weights,
@@ -154,10 +155,22 @@ def _check_output(out, b: int, modes: int, name: str):
     return trajs, logits
 
 
-def _save(model, out: Path, extra: dict) -> None:
+def _save(model, out: Path, extra: dict, seen: dict) -> None:
+    """Write the checkpoint with `extra` and `seen` (the digests of the scenes trained and
+    selected on, `SEEN`), and its sidecar."""
     extra = jsonable(extra)  # plain types only: the file must load with weights_only=True
-    save_with_model(model, out, extra)
+    save_with_model(model, out, {**extra, SEEN: seen})
     write_sidecar(out, {"model": model.name, "config": model.config, **without_weights(extra)})
+
+
+def _seen(train_scenes, val_scenes) -> dict:
+    """The digests of the scenes a training saw, by split, as tensors (`identity.pack`)."""
+    from mpbench.data.identity import digests_of, pack
+
+    return {
+        split: torch.from_numpy(pack(digests_of(scenes)))
+        for split, scenes in (("train", train_scenes), (SELECT_SPLIT, val_scenes))
+    }
 
 
 def train(
@@ -241,6 +254,7 @@ def _train(
     val_scenes, val_hash = _scenes(data, SELECT_SPLIT, s.max_val_scenes, load_options, group, task)
     group.agree((len(train_scenes), data_hash), "the train split (scenes, content hash)")
     check_disjoint(train_scenes, f"split train of {data}", val_scenes, f"split {SELECT_SPLIT}")
+    seen = _seen(train_scenes, val_scenes)
     shards = Shards(len(train_scenes), s.batch, group.world, s.micro_batches)
     held = shards.held(group.rank)
     maps = open_maps(map_spec)
@@ -355,7 +369,7 @@ def _train(
             best = {"epoch": epoch, "val": val}
             best_state = copy.deepcopy(module.state_dict())
             if lead:
-                _save(model, out, {**meta, **best, "history": history})
+                _save(model, out, {**meta, **best, "history": history}, seen)
         if lead:
             mark = " (best)" if improved else ""
             say(
@@ -379,7 +393,7 @@ def _train(
     module.load_state_dict(best_state)
     info = {"model": name, "config": model.config, **meta, **best, "history": history}
     if lead:  # the best weights again, now with the whole history
-        _save(model, out, {**meta, **best, "history": history})
+        _save(model, out, {**meta, **best, "history": history}, seen)
         resume.state_path(out).unlink(missing_ok=True)
     info["seconds"] = time.perf_counter() - start
     info["out"] = str(out)

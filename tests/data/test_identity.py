@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from mpbench.data.cache import SceneCache
-from mpbench.data.identity import check_disjoint, overlap, scene_digest, set_digest
+from mpbench.data.identity import check_disjoint, overlap, set_digest
 from mpbench.errors import MpbenchError
+from mpbench.scene import scene_digest
 from tests.scenes import make_scene
 
 
