@@ -1,8 +1,9 @@
 """The official av2 package (av2-api 0.3.6) as the reference: its modules, imported or the test
 skipped with the reason, and the comparisons the cross-check tests share.
 
-CI (`.ci/run`) sets MPBENCH_REQUIRE_AV2=1: there a missing or broken av2 fails the tests instead of
-skipping them, so "the cross-check passed" cannot mean "it was skipped".
+CI (`.ci/run`) checks that av2's modules import before it runs the tests, so there "the
+cross-check passed" cannot mean "it was skipped"; MPBENCH_REQUIRE_AV2=1 makes a missing or
+broken av2 fail the tests instead of skipping them anywhere.
 """
 
 from __future__ import annotations
