@@ -6,11 +6,14 @@
 - `engine(*inputs)`: `(traj, logits)` as CPU torch tensors, what accuracy rows predict through;
 - `memory(inputs)`: a stand-in call measured for peak memory instead of the timed one, or None;
 - `prepare_s`: seconds spent preparing (export, compile, quantise), reported apart from latency;
-- `details`: a JSON-able account of the preparation (export, parity, warnings, compile times).
+- `details`: a JSON-able account of the preparation (export, parity, warnings, compile times);
+- `timed(inputs, threads)` and `account()`: what the runtime did during the timed calls and
+  over all calls (torch-compile: dynamo's graphs, graph breaks and fallbacks to eager).
 """
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from dataclasses import asdict
 from typing import TYPE_CHECKING
@@ -44,6 +47,16 @@ class Engine:
         """A stand-in for `bind(inputs, 1)` measured for peak memory instead; None: the timed
         call itself."""
         return None
+
+    def timed(self, inputs: tuple, threads: int) -> contextlib.AbstractContextManager[dict]:
+        """Around the timed calls of `bind(inputs, threads)`: yields a dict that, on leaving,
+        holds what the runtime did meanwhile (a compiler: `fell_back`, `recompiles`); {} for
+        a runtime with nothing to say."""
+        return contextlib.nullcontext({})
+
+    def account(self) -> dict:
+        """What the runtime did over all its calls so far, as details ({}: nothing to say)."""
+        return {}
 
 
 class TorchEngine(Engine):

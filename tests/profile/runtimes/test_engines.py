@@ -69,8 +69,11 @@ def test_engine_reports_its_preparation(engine):
     if engine.runtime == "torch-compile":
         first = details["first_call_s"]
         assert len(first) >= len(PARITY_AGENTS) and engine.prepare_s > 0
-        after = sum(v for k, v in first.items() if k != details["compile_shape"])
+        assert [k.split(":")[0] for k in details["compile_shapes"]] == ["1 threads", "2 threads"]
+        after = sum(v for k, v in first.items() if k not in details["compile_shapes"])
         assert details["recompile_s"] == pytest.approx(after)
+        assert not engine.fell_back(1) and not engine.fell_back(2)
+        assert json.loads(json.dumps(engine.account()))["skipped_at"] is None
     if engine.runtime == "onnxruntime-int8":
         assert details["quantisation"]["weight_type"] == "QInt8"
         assert details["export"]["n_agents_export"] > 0

@@ -1,6 +1,8 @@
 """Tiny torch models for the runtime tests: `TinyModel` (two Linear layers over the focal agent
-and a masked mean of all agents; the trajectory models' inputs, so `predict` works on scenes)
-and `NoLinear` (one scale parameter: nothing for int8 to quantise)."""
+and a masked mean of all agents; the trajectory models' inputs, so `predict` works on scenes),
+`NoLinear` (one scale parameter: nothing for int8 to quantise), `TinyLstm` (an LSTM dynamo
+cannot trace), `IgnoresModule` (a `predict` that never calls `self.module`) and `UnusedLinear`
+(a Linear layer for int8 to quantise that the forward never uses)."""
 
 from __future__ import annotations
 
@@ -68,3 +70,60 @@ class NoLinear(TinyModel):
 
     def build(self) -> nn.Module:
         return ScaleNet(self.task.horizon)
+
+
+class LstmNet(nn.Module):
+    """An LSTM over the focal agent's history, then TinyNet's heads: dynamo cannot trace the
+    LSTM, so torch.compile runs that frame in eager."""
+
+    def __init__(self, modes: int, horizon: int):
+        super().__init__()
+        self.modes, self.horizon = modes, horizon
+        self.lstm = nn.LSTM(6, HIDDEN, batch_first=True)
+        self.traj = nn.Linear(HIDDEN, modes * horizon * 2)
+        self.logits = nn.Linear(HIDDEN, modes)
+
+    def forward(self, traj, agent_mask):
+        _, (h, _) = self.lstm(traj[:, 0])
+        out = self.traj(h[-1]).reshape(-1, self.modes, self.horizon, 2)
+        return out.cumsum(dim=2), self.logits(h[-1])
+
+
+class TinyLstm(TinyModel):
+    name = "tiny_lstm"
+
+    def build(self) -> nn.Module:
+        return LstmNet(self.modes, self.task.horizon)
+
+
+class IgnoresModule(TinyModel):
+    """A `predict` that runs a module of its own, never `self.module`: a runtime swapped into
+    `module` changes nothing."""
+
+    name = "ignores_module"
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.own = self.module
+
+    def predict(self, scenes, maps=None):
+        swapped, self.module = self.module, self.own
+        try:
+            return super().predict(scenes, maps)
+        finally:
+            self.module = swapped
+
+
+class UnusedNet(ScaleNet):
+    """ScaleNet with a Linear layer its forward never uses: int8 quantises it, to no effect."""
+
+    def __init__(self, horizon: int):
+        super().__init__(horizon)
+        self.unused = nn.Linear(4, 4)
+
+
+class UnusedLinear(NoLinear):
+    name = "unused_linear"
+
+    def build(self) -> nn.Module:
+        return UnusedNet(self.task.horizon)
