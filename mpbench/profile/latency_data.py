@@ -12,7 +12,9 @@ A scene's systems are interleaved (`time_interleaved`, `SCENE_TIMING`: a few cal
 its p50 recorded with `source`, `scene_id`, `n_agents` (the scene's agents) and `n_polylines`
 (map polylines the model's encoding of the scene holds, for models that read map polylines).
 Per model and runtime, summary records without a scene: p50 / p90 / p99 / max over the scenes'
-p50s (numpy's linear percentiles), `n` the scenes; the details keep the `WORST_SCENES` slowest.
+p50s (numpy's linear percentiles), `n` the scenes, and `latency_remeasured_scenes`, the scenes
+whose systems were measured again together (one was unstable: `time_interleaved`); the details
+keep the `WORST_SCENES` slowest and every attempt of each re-measured scene.
 
 `runtimes` maps a runtime name to `factory(model) -> bind(inputs) -> zero-argument call`, so a
 runtime registry plugs in as `lambda m: partial(prepare_runtime(name, m, dir).bind, threads=1)`;
@@ -42,6 +44,8 @@ THREADS = 1
 WORST_SCENES = 5
 #: Percentiles of the summary records: metric -> numpy percentile (100: the maximum).
 SUMMARY = {"latency_p50_ms": 50, "latency_p90_ms": 90, "latency_p99_ms": 99, "latency_max_ms": 100}
+#: The summary record of the scenes measured more than once.
+REMEASURED = "latency_remeasured_scenes"
 #: Calls per scene and system: a scene's p50 over a few, interleaved with the scene's others
 #: (no memory calls: the latency suite measures memory).
 SCENE_TIMING = TimingSettings(
@@ -90,7 +94,7 @@ def _binds(model, runtimes: Mapping[str, RuntimeFactory]) -> tuple[dict[str, Bin
 
 
 def _scene_stats(model, scene: Scene, maps, binds: dict[str, Bind], timing) -> tuple[dict, int]:
-    """p50 ms per runtime of one scene, and the map polylines of its encoding (None: none)."""
+    """Stats per runtime of one scene, and the map polylines of its encoding (None: none)."""
     from mpbench.profile.inputs import encoded_polylines
     from mpbench.profile.timing import time_interleaved
 
@@ -100,8 +104,7 @@ def _scene_stats(model, scene: Scene, maps, binds: dict[str, Bind], timing) -> t
         inputs = tuple(model.encode([scene], maps).inputs)
         polylines = encoded_polylines(model, inputs)
         systems.update({name: bind(inputs) for name, bind in binds.items()})
-    stats = time_interleaved(systems, timing)
-    return {name: s.p50_ms for name, s in stats.items()}, polylines
+    return time_interleaved(systems, timing), polylines
 
 
 def _records(name: str, ctx: RunContext, rows: list[dict]) -> tuple[list[Record], dict]:
@@ -122,6 +125,8 @@ def _records(name: str, ctx: RunContext, rows: list[dict]) -> tuple[list[Record]
         for metric, q in SUMMARY.items():
             value = float(np.percentile(ms, q))
             records.append(Record(name, metric, value, n=len(ms), runtime=runtime, **common))
+        again = float(sum(row["attempts"] > 1 for row in timed))
+        records.append(Record(name, REMEASURED, again, n=len(ms), runtime=runtime, **common))
         slow = sorted(timed, key=lambda row: -row["ms"][runtime])[:WORST_SCENES]
         worst[runtime] = [
             {k: row[k] for k in ("scene_id", "n_agents", "n_polylines")}
@@ -138,16 +143,20 @@ def _time_model(ctx: RunContext, name: str, sample: list[Scene], runtimes, timin
     model = ctx.create(name)
     ctx.fit(model, name, KIND)
     binds, skipped = _binds(model, runtimes)
-    rows = []
+    rows, remeasured = [], []
     with thread_limit(THREADS):
         for scene in sample:
-            ms, polylines = _scene_stats(model, scene, ctx.maps, binds, timing)
+            stats, polylines = _scene_stats(model, scene, ctx.maps, binds, timing)
+            attempts = max(s.attempts for s in stats.values())
             rows.append(
                 {"scene_id": scene.scene_id, "n_agents": scene.n_agents, "n_polylines": polylines}
-                | {"ms": ms}
+                | {"ms": {rt: s.p50_ms for rt, s in stats.items()}, "attempts": attempts}
             )
+            if attempts > 1:
+                systems = {rt: [*s.earlier, s.summary()] for rt, s in stats.items()}
+                remeasured.append({"scene_id": scene.scene_id, "systems": systems})
     records, worst = _records(name, ctx, rows)
-    return model, records, {"worst": worst, "skipped": skipped}
+    return model, records, {"worst": worst, "skipped": skipped, "remeasured": remeasured}
 
 
 def latency_data_suite(

@@ -12,8 +12,10 @@ Records (their own metrics, so that the agent sweep's readers never pick a grid 
 sweep point; `n_agents` and `n_polylines` set):
 - kind "complexity": `map_macs` and `map_coverage` per counter of `MAP_COUNTERS` (fvcore, the
   reference, and the analytic closed form, which must agree);
-- kind "latency": `map_latency_p50_ms` and `map_latency_p90_ms` per runtime, 1 thread, the
-  runtimes of a grid point interleaved (`time_interleaved`). `runtimes` maps a runtime name to
+- kind "latency": `map_latency_p50_ms`, `map_latency_p90_ms` and `map_latency_attempts` (the
+  measurements of the grid point, all its runtimes each time: more than 1 where one was
+  unstable) per runtime, 1 thread, the runtimes of a grid point interleaved
+  (`time_interleaved`). `runtimes` maps a runtime name to
   `factory(model) -> bind(inputs) -> zero-argument call` (default `MAP_RUNTIMES`: torch eager,
   and ONNX Runtime exported with its polyline axis dynamic and checked against torch at two
   map sizes); a factory that raises MpbenchError costs that runtime only.
@@ -36,7 +38,7 @@ from mpbench.records import Record
 MAP_COUNTERS = ("fvcore", "analytic")
 #: Metrics of the grid's records.
 MACS, COVERAGE = "map_macs", "map_coverage"
-P50, P90 = "map_latency_p50_ms", "map_latency_p90_ms"
+P50, P90, ATTEMPTS = "map_latency_p50_ms", "map_latency_p90_ms", "map_latency_attempts"
 THREADS = 1
 #: Map polylines at which an ONNX export is checked against torch (its polyline axis moves).
 PARITY_POLYLINES = (0, 128)
@@ -141,4 +143,5 @@ def map_latency_records(
                     common |= dict(threads=THREADS, batch=1, n_agents=n, n_polylines=p)
                     out.append(Record(name, P50, st.p50_ms, **common))
                     out.append(Record(name, P90, st.p90_ms, **common))
+                    out.append(Record(name, ATTEMPTS, float(st.attempts), **common))
     return out

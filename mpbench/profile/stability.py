@@ -5,8 +5,9 @@ and the multi-thread collapse.
 - `drift` = (largest - smallest median of one interleaved round) / median of all samples: how
   much the machine changed while it was measured (NaN with one round).
 
-`time_interleaved` re-measures a system above either threshold (`TimingSettings.max_spread`,
-`max_drift`) and marks it unstable if it still is. A cell timed with several threads whose p50
+Where a system of a cell is above either threshold (`TimingSettings.max_spread`, `max_drift`),
+`time_interleaved` re-measures every system of the cell together (the earlier attempts kept)
+and marks a system unstable if it still is. A cell timed with several threads whose p50
 is `thread_collapse_ratio` times its 1-thread p50 or more is marked as well
 (`mark_thread_collapse`, run on the records of a suite, where both cells are known): more threads
 can add synchronisation, a few microseconds, never 50 %; what does is threads waiting for a core

@@ -8,8 +8,11 @@ a synchronisation, `mpbench.profile.device_timing`).
 
 Stability, in the style of pyperf (`mpbench.profile.stability`): each system's samples are kept
 in round order, so that its `spread` (IQR / median) and `drift` (range of the per-round medians /
-median) are known. Systems above `max_spread` or `max_drift` are measured again, all of them
-interleaved with each other, up to `remeasure` times; one still above is marked `unstable`. The
+median) are known. Where one system of the cell (the systems measured together) is above
+`max_spread` or `max_drift`, every system of the cell is measured again, together, up to
+`remeasure` times, so that the numbers kept (the last attempt's, all of one measurement) are
+of the same minutes whatever their ratio; each system's earlier attempts are kept in
+`LatencyStats.earlier`, `attempts` counts them all, and a system still above is `unstable`. The
 thresholds come from this machine (2 cores, shared): steady runs (idle, or one steady busy
 neighbour, OMP_WAIT_POLICY=PASSIVE) gave spreads of 0.07-0.20 and drifts of 0.10-0.15 for
 set_transformer and lstm_mhsa at N = 1 and 10, 1 and 2 threads; runs while other people's jobs
@@ -65,7 +68,7 @@ class TimingSettings:
     seed: int = 0  #: of the shuffled order of the systems in each round
     max_spread: float = 0.25  #: IQR / median above which a system is re-measured (docstring)
     max_drift: float = 0.25  #: range of per-round medians / median above which, likewise
-    remeasure: int = 2  #: further measurements of the unstable systems, at most
+    remeasure: int = 2  #: further measurements of a cell with an unstable system, at most
     #: a multi-thread p50 this many times the 1-thread p50 or more is a collapse (`stability`)
     thread_collapse_ratio: float = 1.5
 
@@ -100,8 +103,9 @@ class LatencyStats:
     percentiles), and the peak resident memory one call adds, MiB (`mem_method` says how it was
     measured: "vmhwm", "tracemalloc", "cuda" (`torch.cuda.max_memory_allocated`) or "none").
     `spread` and `drift` are those of the samples kept (`mpbench.profile.stability`),
-    `attempts` how many measurements were made, `unstable` whether the last one was still above
-    a threshold."""
+    `attempts` how many measurements of its cell were made (the samples kept are the last's),
+    `earlier` a summary of each earlier one (`summary`), `unstable` whether the last one was
+    still above a threshold."""
 
     reps: int
     p50_ms: float
@@ -116,6 +120,12 @@ class LatencyStats:
     drift: float = math.nan  #: (largest - smallest per-round median) / median
     attempts: int = 1
     unstable: bool = False
+    earlier: tuple[dict, ...] = ()  #: `summary()` of each earlier attempt, in order
+
+    def summary(self) -> dict:
+        """One attempt in brief, for the run's details: its p50, p90, spread, drift, calls."""
+        keys = ("p50_ms", "p90_ms", "spread", "drift", "reps")
+        return {k: getattr(self, k) for k in keys}
 
     @classmethod
     def of(
@@ -208,17 +218,7 @@ def time_interleaved(
         warm_ns = [timed(fn) for _ in range(settings.warmup_calls)]
         warm_s[name] = float(np.median(warm_ns)) * 1e-9
     blocks = {n: settings.reps_for(s) // settings.rounds for n, s in warm_s.items()}
-    samples = _measure(systems, blocks, settings, settings.seed, timed)
-    stats = {n: LatencyStats.of(v, rounds=settings.rounds) for n, v in samples.items()}
-    attempts = dict.fromkeys(systems, 1)
-    for attempt in range(1, settings.remeasure + 1):
-        redo = {n: systems[n] for n, st in stats.items() if st.above(settings)}
-        if not redo:
-            break
-        again = _measure(redo, blocks, settings, settings.seed + attempt, timed)
-        for n, v in again.items():
-            stats[n] = LatencyStats.of(v, rounds=settings.rounds)
-            attempts[n] += 1
+    stats, earlier = _attempts(systems, blocks, settings, timed)
     stand_ins = memory_systems or {}
     out = {}
     for name, fn in systems.items():
@@ -228,10 +228,35 @@ def time_interleaved(
             st,
             peak_mem_mb=mem,
             mem_method=method,
-            attempts=attempts[name],
+            attempts=1 + len(earlier),
             unstable=st.above(settings),
+            earlier=tuple(e[name] for e in earlier),
         )
     return out
+
+
+def _attempts(
+    systems: dict[str, Callable[[], object]],
+    blocks: dict[str, int],
+    settings: TimingSettings,
+    timed: Callable[[Callable[[], object]], int],
+) -> tuple[dict[str, LatencyStats], list[dict[str, dict]]]:
+    """The cell measured until no system is above a threshold, at most 1 + `remeasure` times,
+    every system each time: the last attempt's stats, and the summaries of the earlier ones."""
+
+    def measured(attempt: int) -> dict[str, LatencyStats]:
+        samples = _measure(systems, blocks, settings, settings.seed + attempt, timed)
+        return {n: LatencyStats.of(v, rounds=settings.rounds) for n, v in samples.items()}
+
+    stats, earlier = measured(0), []
+    for attempt in range(1, settings.remeasure + 1):
+        if not any(s.above(settings) for s in stats.values()):
+            break
+        earlier.append(
+            {n: {**s.summary(), "unstable": s.above(settings)} for n, s in stats.items()}
+        )
+        stats = measured(attempt)
+    return stats, earlier
 
 
 def _peak_of(

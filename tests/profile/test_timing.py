@@ -188,40 +188,59 @@ def test_steady_systems_are_measured_once(monkeypatch):
         assert (s.attempts, s.unstable, s.reps) == (1, False, 8)
 
 
-def test_a_drifting_system_is_remeasured_then_marked(monkeypatch):
-    """`b` doubles after its first round (drift 2/3 > 0.25): measured 1 + 2 times, all of them
-    drifting, so marked; `c` drifts in its first measurement only, so is kept unmarked."""
-    clock = FakeClock()
-    monkeypatch.setattr(timing, "_clock_ns", clock)
-    # warm-up 1 call, then each measurement is 2 rounds of 4 calls
-    drifting = [1.0] + ([1.0] * 4 + [2.0] * 4) * 3
-    settles = [1.0] + [1.0] * 4 + [3.0] * 4 + [1.0] * 100
-    log = []
-    systems = {
-        "a": stepping(clock, [1.0]),
-        "b": stepping(clock, drifting),
-        "c": stepping(clock, settles),
-    }
-    calls = {n: 0 for n in systems}
+def _counted(systems: dict, calls: dict, log: list) -> dict:
+    """`systems` whose calls are counted in `calls` and logged in order in `log`."""
 
     def counted(n):
         def call():
-            calls[n] += 1
+            calls[n] = calls.get(n, 0) + 1
             log.append(n)
             systems[n]()
 
         return call
 
-    stats = time_interleaved({n: counted(n) for n in systems}, STEADY)
-    assert calls == {"a": 1 + 8, "b": 1 + 3 * 8, "c": 1 + 2 * 8}
-    assert (stats["a"].attempts, stats["a"].unstable) == (1, False)
+    return {n: counted(n) for n in systems}
+
+
+#: warm-up 1 call, then each measurement of STEADY is 2 rounds of 4 calls a system
+DRIFTING = [1.0] + ([1.0] * 4 + [2.0] * 4) * 3  #: doubles after each first round: drift 2/3
+SETTLES = [1.0] + [1.0] * 4 + [3.0] * 4 + [1.0] * 100  #: drifts in its first measurement only
+
+
+def test_an_unstable_system_has_its_whole_cell_remeasured(monkeypatch):
+    """`c` drifts in the first measurement: `a` and `c` are both measured again, together, and
+    both keep the second measurement's numbers, the first kept in brief."""
+    clock = FakeClock()
+    monkeypatch.setattr(timing, "_clock_ns", clock)
+    calls, log = {}, []
+    systems = {"a": stepping(clock, [1.0]), "c": stepping(clock, SETTLES)}
+    stats = time_interleaved(_counted(systems, calls, log), STEADY)
+    assert calls == {"a": 1 + 2 * 8, "c": 1 + 2 * 8}
+    second = log[2 + 16 :]
+    assert sorted(second) == ["a"] * 8 + ["c"] * 8  # interleaved together again
+    for name in ("a", "c"):
+        s = stats[name]
+        assert (s.attempts, s.unstable, len(s.earlier)) == (2, False, 1)
+        assert s.p50_ms == pytest.approx(1.0)  # the second measurement's
+    assert stats["c"].earlier[0]["unstable"] and stats["c"].earlier[0]["drift"] > 0.25
+    assert not stats["a"].earlier[0]["unstable"]
+    assert stats["a"].earlier[0]["p50_ms"] == pytest.approx(1.0)
+
+
+def test_a_drifting_cell_is_measured_up_to_the_limit_then_marked(monkeypatch):
+    """`b` drifts in every measurement: the cell is measured 1 + 2 times, every system each
+    time; `b` is marked, `a` (steady) not, and both keep every attempt."""
+    clock = FakeClock()
+    monkeypatch.setattr(timing, "_clock_ns", clock)
+    calls, log = {}, []
+    systems = {"a": stepping(clock, [1.0]), "b": stepping(clock, DRIFTING)}
+    stats = time_interleaved(_counted(systems, calls, log), STEADY)
+    assert calls == {"a": 1 + 3 * 8, "b": 1 + 3 * 8}
+    assert (stats["a"].attempts, stats["a"].unstable) == (3, False)
     assert (stats["b"].attempts, stats["b"].unstable) == (3, True)
     assert stats["b"].drift == pytest.approx(2 / 3)  # (2 - 1) / median 1.5
-    assert (stats["c"].attempts, stats["c"].unstable) == (2, False)
-    assert stats["c"].p50_ms == pytest.approx(1.0)  # the samples kept are the second ones
-    # the re-measurement interleaves the unstable systems only
-    second = log[3 + 24 : 3 + 24 + 16]
-    assert sorted(set(second)) == ["b", "c"]
+    assert [e["unstable"] for e in stats["b"].earlier] == [True, True]
+    assert len(stats["a"].earlier) == 2
 
 
 def test_a_wide_system_is_marked_by_its_spread(monkeypatch):
