@@ -3,7 +3,9 @@
 A model sees scenes and, if it wants them, maps; it returns K trajectories per scene in the city
 frame with their probabilities. Torch models also expose the `torch.nn.Module` that predicts and
 example inputs for one scene of N agents, so that the profilers count and time exactly what
-predicts, not a wrapper around it.
+predicts, not a wrapper around it, and say what the module's scores are (`module_outputs`:
+LOGITS, the default, or PROBABILITIES), which `check_module_scores` checks before they become
+the prediction's probabilities.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from mpbench.errors import MpbenchError
+from mpbench.log import show_ids
 from mpbench.scene import Scene
 from mpbench.task import Task
 
@@ -20,6 +24,10 @@ from mpbench.task import Task
 #: renormalise any sum; the runs count and say the scenes off by more (`off_one`), and a module
 #: declared to return probabilities must stay within it (`mpbench.models.base`).
 PROBABILITY_SUM_TOL = 1e-3
+#: What a torch module's second output is (`TorchPredictor`, `module_outputs`): per-mode logits,
+#: which softmax turns into probabilities, or the probabilities themselves.
+LOGITS, PROBABILITIES = "logits", "probabilities"
+MODULE_OUTPUTS = (LOGITS, PROBABILITIES)
 
 
 class MapLookup(Protocol):
@@ -79,12 +87,54 @@ class Predictor(Protocol):
 @runtime_checkable
 class TorchPredictor(Predictor, Protocol):
     """A torch model: `module` is the nn.Module that predicts, and `example_inputs(n_agents)` a
-    tuple of tensors for one scene of `n_agents` agents, exactly as `predict` feeds `module`."""
+    tuple of tensors for one scene of `n_agents` agents, exactly as `predict` feeds `module`.
+
+    The module returns (trajectories, scores), scores (B, K) one per mode; the model's
+    `module_outputs` attribute says what they are: LOGITS (the default, `module_outputs_of`:
+    `predict` takes their softmax) or PROBABILITIES (taken as they are). Either way
+    `check_module_scores` refuses non-finite scores, and probabilities outside [0, 1] or not
+    summing to 1 per scene (within PROBABILITY_SUM_TOL), in one line naming the model and the
+    scene, rather than scoring them quietly.
+    """
 
     @property
     def module(self) -> Any: ...
 
     def example_inputs(self, n_agents: int) -> tuple: ...
+
+
+def module_outputs_of(model: Any) -> str:
+    """What `model`'s module returns as scores: its `module_outputs`, LOGITS if it says none."""
+    return getattr(model, "module_outputs", LOGITS)
+
+
+def check_module_scores(scores: np.ndarray, kind: str, model: str, scene_ids) -> None:
+    """MpbenchError of one line naming `model` and the first scene at fault unless the module's
+    scores (B, K), one row per scene of `scene_ids`, are finite and, if `kind` is PROBABILITIES,
+    each in [0, 1] and summing to 1 per scene within PROBABILITY_SUM_TOL."""
+    if kind not in MODULE_OUTPUTS:
+        allowed = " or ".join(repr(k) for k in MODULE_OUTPUTS)
+        raise MpbenchError(f"{model}: module_outputs must be {allowed}, got {kind!r}")
+    x = np.asarray(scores, np.float64)
+    faults = [(~np.isfinite(x).all(axis=1), f"NaN or inf {kind}")]
+    if kind == PROBABILITIES:
+        with np.errstate(invalid="ignore"):
+            total = x.sum(axis=1)
+            faults += [
+                ((x < 0).any(axis=1), "negative probabilities"),
+                ((x > 1).any(axis=1), "probabilities above 1"),
+                (np.abs(total - 1.0) > PROBABILITY_SUM_TOL, "probabilities not summing to 1"),
+            ]
+    for bad, what in faults:
+        if bad.any():
+            rows = np.flatnonzero(bad)
+            at = [str(scene_ids[i]) for i in rows]
+            shown = np.array2string(x[rows[0]], max_line_width=10**6, precision=4, separator=", ")
+            raise MpbenchError(
+                f"{model}: its module returned {what} for scene {at[0]} (scores {shown}; "
+                f"declared module_outputs = {kind!r}); {len(at)} scene(s) of the batch: "
+                f"{show_ids(at)}"
+            )
 
 
 def off_one(probabilities: np.ndarray) -> np.ndarray:

@@ -6,7 +6,10 @@ its `nn.Module` in `build()` and turns scenes into the module's inputs in `encod
 gives it the rest of the contract:
 
 - `predict(scenes, maps)`: eval mode, `torch.inference_mode()`, batches of `PREDICT_BATCH` scenes,
-  the softmax of the logits as probabilities (in float64), trajectories decoded from each focal
+  the module's scores as probabilities (in float64): their softmax if the class declares
+  `module_outputs = LOGITS` (the default), else as they are (PROBABILITIES); either way checked
+  first (`mpbench.contract.check_module_scores`: finite; probabilities in [0, 1] summing to 1),
+  an MpbenchError naming the model and the scene otherwise; trajectories decoded from each focal
   agent's frame to the city frame in float64; on `self.device` (the CPU unless `to(device)`
   moved the module: each batch is moved there and the outputs back);
 - `example_inputs(n_agents)`: one made-up scene of n agents (B = 1), shaped like `encode`'s;
@@ -47,7 +50,13 @@ import torch
 from torch import Tensor, nn
 
 from mpbench.atomic import atomic_write
-from mpbench.contract import MapLookup, Prediction
+from mpbench.contract import (
+    LOGITS,
+    MODULE_OUTPUTS,
+    MapLookup,
+    Prediction,
+    check_module_scores,
+)
 from mpbench.data.files import digest_file
 from mpbench.errors import MpbenchError
 from mpbench.scene import Scene
@@ -98,6 +107,9 @@ def _canonical(config: dict) -> dict:
 class TorchModel:
     name: ClassVar[str] = ""
     modes: ClassVar[int] = 1
+    #: What the module's second output is, per mode: LOGITS (`predict` takes their softmax) or
+    #: PROBABILITIES (taken as they are); checked either way (`check_module_scores`).
+    module_outputs: ClassVar[str] = LOGITS
     #: Config keys that do not shape the weights (initialisation, example sizes): a checkpoint
     #: that differs in them still loads.
     loose_keys: ClassVar[tuple[str, ...]] = ("seed",)
@@ -106,6 +118,11 @@ class TorchModel:
     legacy_config: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, task: Task = DEFAULT_TASK, **config: Any):
+        if self.module_outputs not in MODULE_OUTPUTS:
+            allowed = " or ".join(repr(k) for k in MODULE_OUTPUTS)
+            raise MpbenchError(
+                f"{self.name}: module_outputs must be {allowed}, got {self.module_outputs!r}"
+            )
         self.task = task
         #: where the weights came from, as runs record it: {"source": "random"} until `create`
         #: or `load_checkpoint` says otherwise ("shipped" or "checkpoint", with path, task,
@@ -144,14 +161,23 @@ class TorchModel:
             with torch.inference_mode():
                 for lo in range(0, len(scenes), PREDICT_BATCH):
                     batch = self.encode(scenes[lo : lo + PREDICT_BATCH], maps)
-                    traj, logits = self.module(*(x.to(self.device) for x in batch.inputs))
-                    p = torch.softmax(logits.to(torch.float64), dim=-1).cpu().numpy()
+                    traj, scores = self.module(*(x.to(self.device) for x in batch.inputs))
+                    p = self.probabilities(scores, batch.scene_ids)
                     local = traj.to(torch.float64).cpu().numpy()
                     trajs.append(to_city(local, batch.origin, batch.heading))
                     probs.append(p)
         finally:
             self.module.train(was_training)
         return Prediction(np.concatenate(trajs), np.concatenate(probs), ids)
+
+    def probabilities(self, scores: Tensor, scene_ids: tuple[str, ...]) -> np.ndarray:
+        """The module's scores (B, K) for `scene_ids` as probabilities, float64: checked
+        (`check_module_scores`), then their softmax if they are LOGITS, else as they are."""
+        x = scores.to(torch.float64).cpu()
+        check_module_scores(x.numpy(), self.module_outputs, self.name, scene_ids)
+        if self.module_outputs == LOGITS:
+            x = torch.softmax(x, dim=-1)
+        return x.numpy()
 
     def to(self, device) -> TorchModel:
         """Move the module to `device` (a torch.device or its name, resolved by
