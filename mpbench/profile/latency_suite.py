@@ -13,8 +13,14 @@ quantise) is timed apart: a `prepare_s` record per runtime, and its account in
 `details["latency"][model]["runtimes"][runtime]` (exactness, parity, compile times by shape).
 
 The systems of one thread setting are interleaved in one measurement (`time_interleaved`), so
-their ratios come from the same minutes of the machine. Per (runtime, threads, N): p50 / p90 /
-p99 / IQR / mean / min (ms) and the peak resident memory one call adds (MB). Per model and
+their ratios come from the same minutes of the machine; a cell with an unstable system is
+measured again whole (`latency_attempts` > 1, every attempt in
+`details["latency"][model]["remeasured"]`). Per (runtime, threads, N): p50 / p90 /
+p99 / IQR / mean / min (ms) and the peak resident memory one call adds (MB); for torch-compile,
+`latency_fell_back` (1 where a frame of the compiled module has run in eager: never quoted as
+compiled) and `latency_recompiles` (graphs compiled while timed: the cell is then unstable), and
+per thread count dynamo's `compile_graphs`, `compile_graph_breaks`, `compile_failed_frames`
+and `compile_limit_hits` (their reasons and torch's warnings in the details). Per model and
 runtime: batched throughput (`throughput_sps`, scenes per second at `THROUGHPUT_BATCH` scenes of
 `TABLE_AGENTS` agents, fewer for a slow module: `throughput_batch`), the fit of p50 against N
 (c0 + c1 N + c2 N^2) and, for torch models, against FLOPs (overhead + FLOPs / rate), and per N
@@ -25,10 +31,11 @@ suite) and the ratio of p50 to it; per checked runtime, its largest difference f
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tempfile
 from collections.abc import Callable, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 from mpbench.contract import TorchPredictor
@@ -53,6 +60,17 @@ STATS = ("p50_ms", "p90_ms", "p99_ms", "iqr_ms", "mean_ms", "min_ms", "peak_mem_
          "drift")  # fmt: skip
 #: Counts and flags of a cell, recorded as floats (`latency_unstable` 0 or 1).
 COUNTS = ("reps", "attempts", "unstable")
+#: What a compiler did in a cell (`Engine.timed`): `latency_fell_back` 1 where a frame of the
+#: compiled module has run in eager (never quoted as compiled), `latency_recompiles` graphs
+#: compiled during the timed calls.
+CELL_ACCOUNT = {"latency_fell_back": "fell_back", "latency_recompiles": "recompiles"}
+#: Per compiled runtime and thread count, dynamo's counts over all its calls: record -> key.
+COMPILE_COUNTS = {
+    "compile_graphs": "graphs",
+    "compile_graph_breaks": "graph_breaks",
+    "compile_failed_frames": "failed_frames",
+    "compile_limit_hits": "limit_hits",
+}
 
 
 def _why(e: Exception) -> str:
@@ -71,6 +89,7 @@ class _Model:
         ctx.fit(self.model, name, KIND)
         self.torch = isinstance(self.model, TorchPredictor)
         self.engines: dict = {}
+        self.remeasured: list[dict] = []  #: cells measured more than once (`_note_attempts`)
         self.errors: dict[str, str] = {}  #: runtime -> why it was not timed
         self.unavailable: dict[str, str] = {}  #: of those, runtimes that do not apply
         device = resolve_device(settings.device)
@@ -88,11 +107,10 @@ class _Model:
                     self.unavailable[runtime] = why
         place(self.model, self.device, name)  # `predict` too, after the exports (on the CPU)
 
-    def systems(self, n_agents: int, threads: int, scene) -> tuple[dict, dict]:
+    def systems(self, inputs: tuple, threads: int, scene) -> tuple[dict, dict]:
         """The calls timed together at `threads` threads, and their memory stand-ins."""
         calls: dict[str, Callable] = {}
         memory: dict[str, Callable] = {}
-        inputs = self.model.example_inputs(n_agents) if self.torch else ()
         for runtime, engine in self.engines.items():
             calls[runtime] = engine.bind(inputs, threads)
             stand_in = engine.memory(inputs)
@@ -129,17 +147,50 @@ class _Model:
                     out.append(Record(self.name, metric, p[key], runtime=runtime, **common))
         return out
 
+    def cell(self, systems: dict, memory: dict, inputs: tuple, threads: int, timing) -> tuple:
+        """One cell: `systems` timed together at `threads` threads (`time_interleaved`), and
+        per runtime what it did meanwhile (`Engine.timed`, where it says something): a cell in
+        which torch.compile compiled is marked unstable (its calls timed a compile)."""
+        from mpbench.profile.timing import thread_limit, time_interleaved
+
+        with thread_limit(threads), contextlib.ExitStack() as stack:
+            said = {
+                rt: stack.enter_context(e.timed(inputs, threads))
+                for rt, e in self.engines.items()
+                if rt in systems
+            }
+            stats = time_interleaved(systems, timing, memory or None, device=self.device)
+        said = {rt: a for rt, a in said.items() if a}
+        for rt, a in said.items():
+            if a.get("recompiles"):
+                stats[rt] = replace(stats[rt], unstable=True)
+        return stats, said
+
+    def compile_records(self) -> list:
+        """Per compiled runtime and thread count, what dynamo did over all its calls."""
+        out = []
+        for runtime, engine in self.engines.items():
+            for threads, region in engine.account().get("regions", {}).items():
+                common = dict(k=None, split="", n=1, kind=KIND, runtime=runtime)
+                for metric, key in COMPILE_COUNTS.items():
+                    value = float(region["counts"][key])
+                    out.append(Record(self.name, metric, value, threads=int(threads), **common))
+        return out
+
     def details(self) -> dict:
-        """Per runtime: its exactness and preparation, or why it was not timed."""
+        """Per runtime: its exactness and preparation (and what a compiler did), or why it was
+        not timed; the cells measured more than once, every attempt."""
         from mpbench.profile.runtimes import get_runtime
 
         out = {}
         for runtime, engine in self.engines.items():
             out[runtime] = {"exact": engine.exact, "prepare_s": engine.prepare_s, **engine.details}
+            if engine.account():
+                out[runtime]["dynamo"] = engine.account()
         for runtime, why in self.errors.items():
             key = "unavailable" if runtime in self.unavailable else "error"
             out[runtime] = {"exact": get_runtime(runtime).exact, key: why}
-        return {"runtimes": out}
+        return {"runtimes": out, "remeasured": self.remeasured}
 
 
 def _threads() -> tuple[int, ...]:
@@ -148,16 +199,26 @@ def _threads() -> tuple[int, ...]:
 
 
 def _stat_records(
-    name: str, runtime: str, threads: int, n: int, batch: int, stats, device=None
+    name: str, runtime: str, threads: int, n: int, batch: int, stats, device=None, said=None
 ) -> list:
-    """A cell's `latency_*` records: its STATS and COUNTS (`device`: where it ran)."""
+    """A cell's `latency_*` records: its STATS and COUNTS, and what the runtime `said` of it
+    (CELL_ACCOUNT; `device`: where it ran)."""
     common = dict(k=None, split="", n=1, kind=KIND, n_agents=n, runtime=runtime, threads=threads)
-    values = asdict(stats)
-    return [
-        Record(name, f"latency_{s}", float(values[s]), batch=batch, device=device_label(device),
-               **common)
-        for s in (*STATS, *COUNTS)
-    ]  # fmt: skip
+    common |= dict(batch=batch, device=device_label(device))
+    found = asdict(stats)
+    values = {f"latency_{s}": float(found[s]) for s in (*STATS, *COUNTS)}
+    values |= {m: float(said[k]) for m, k in CELL_ACCOUNT.items() if said and k in said}
+    return [Record(name, metric, value, **common) for metric, value in values.items()]
+
+
+def _note_attempts(m: _Model, stats: dict, **cell) -> None:
+    """A cell measured more than once: every system's attempts (each in brief), in the
+    model's details (`remeasured`)."""
+    first = next(iter(stats.values()), None)
+    if first is None or first.attempts < 2:
+        return
+    systems = {rt: [*st.earlier, st.summary()] for rt, st in stats.items()}
+    m.remeasured.append({**cell, "attempts": first.attempts, "systems": systems})
 
 
 def _fit_records(name: str, per_n: dict, flops: dict[int, float]) -> list:
@@ -233,7 +294,6 @@ def _throughput(m: _Model, settings, timing, per_n: dict) -> list:
     """Scenes per second at `throughput_batch` scenes of TABLE_AGENTS agents: the module on
     each runtime (the scene repeated), `predict` on that many synthetic scenes."""
     from mpbench.profile.inputs import batched, scenes_of
-    from mpbench.profile.timing import thread_limit, time_interleaved
 
     out = []
     n = settings.table_agents
@@ -245,42 +305,43 @@ def _throughput(m: _Model, settings, timing, per_n: dict) -> list:
         systems = {r: e.bind(inputs, threads) for r, e in m.engines.items()}
         if threads == 1:
             systems[PREDICT] = lambda: m.model.predict(scenes, m.ctx.maps)
-        with thread_limit(threads):
-            stats = time_interleaved(systems, timing, device=m.device)
+        stats, said = m.cell(systems, {}, inputs, threads, timing)
+        _note_attempts(m, stats, threads=threads, n_agents=n, batch=batch)
         for runtime, st in stats.items():
-            sps = batch / (st.p50_ms / 1e3)
-            out.append(
-                Record(
-                    m.name, "throughput_sps", sps, None, "", batch, KIND,
-                    n_agents=n, runtime=runtime, threads=threads, batch=batch,
-                    device=device_label(m.device),
-                )
-            )  # fmt: skip
+            common = dict(n_agents=n, runtime=runtime, threads=threads, batch=batch)
+            common |= dict(device=device_label(m.device))
+            values = {"throughput_sps": batch / (st.p50_ms / 1e3)}
+            values |= {"throughput_attempts": float(st.attempts)}
+            if runtime in said:
+                values["throughput_fell_back"] = float(said[runtime]["fell_back"])
+            for metric, value in values.items():
+                out.append(Record(m.name, metric, value, None, "", batch, KIND, **common))
     return out
 
 
 def _time_model(m: _Model, sweep, scenes: dict, settings, timing, peak) -> list:
     """Every record of one prepared model: the sweep per runtime and threads, the fits, the
     floor ratios, throughput, preparation times and parity."""
-    from mpbench.profile.timing import thread_limit, time_interleaved
-
     per_n: dict = {}
     records = []
     for n in sweep:
+        inputs = m.model.example_inputs(n) if m.torch else ()
         for threads in _threads():
-            systems, memory = m.systems(n, threads, scenes[n])
+            systems, memory = m.systems(inputs, threads, scenes[n])
             if not systems:
                 continue
-            with thread_limit(threads):
-                stats = time_interleaved(systems, timing, memory, device=m.device)
+            stats, said = m.cell(systems, memory, inputs, threads, timing)
+            _note_attempts(m, stats, threads=threads, n_agents=n, batch=1)
             for runtime, st in stats.items():
                 per_n.setdefault((runtime, threads), {})[n] = st
-                records += _stat_records(m.name, runtime, threads, n, 1, st, m.device)
+                records += _stat_records(
+                    m.name, runtime, threads, n, 1, st, m.device, said.get(runtime)
+                )
     flops = _flops(m, sweep) if m.torch else {}
     records += _fit_records(m.name, per_n, flops)
     records += _floor_records(m.name, per_n, flops, peak)
     records += _throughput(m, settings, timing, per_n)
-    return records + m.prepare_records() + m.parity_records()
+    return records + m.prepare_records() + m.parity_records() + m.compile_records()
 
 
 def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings) -> None:

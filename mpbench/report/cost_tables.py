@@ -19,7 +19,9 @@ from mpbench.records import Record, RunFile
 from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
+    FELL_BACK_MARK,
     MISSING,
+    REMEASURED_MARK,
     find,
     fmt,
     latency_cell,
@@ -41,9 +43,15 @@ EFFICIENCY_KINDS = ("accuracy", "complexity", "latency")
 
 
 def _throughput(recs, model: str, fields: dict) -> str:
-    """Batched scenes per second and the batch they were timed at."""
+    """Batched scenes per second and the batch they were timed at, marked where re-measured
+    or where torch.compile fell back to eager."""
     r = find(recs, model, "throughput_sps", **fields)
-    return fmt(None, "") if r is None else f"{fmt(r.value, '.4g')} ({r.batch})"
+    if r is None:
+        return fmt(None, "")
+    again = (pick(recs, model, "throughput_attempts", batch=r.batch, **fields) or 1) > 1
+    eager = pick(recs, model, "throughput_fell_back", batch=r.batch, **fields)
+    marks = (REMEASURED_MARK if again else "") + (FELL_BACK_MARK if eager else "")
+    return f"{fmt(r.value, '.4g')}{marks} ({r.batch})"
 
 
 def _raw_cell(recs: list[Record], model: str, counter: str, n: int) -> tuple[str, list]:
@@ -152,7 +160,7 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
 
 def latency_table(run: RunFile) -> Table:
     """p50 ms per model (rows) and agent count (columns), a row per runtime and threads."""
-    cell_metrics = ("latency_p50_ms", "latency_unstable")
+    cell_metrics = ("latency_p50_ms", "latency_unstable", "latency_attempts", "latency_fell_back")
     recs = [r for r in run.records if r.kind == "latency" and r.metric in cell_metrics]
     outliers = sweep_outliers(recs)
     ns = sorted({r.n_agents for r in recs if r.batch == 1 and r.metric == "latency_p50_ms"})
@@ -272,4 +280,5 @@ def latency_terms_table(run: RunFile) -> Table:
         "p50 / floor is how far a call is from the hardware limit (per-operator overhead "
         "dominates where it is large). " + _models_text(run)
     )
-    return sessions.attach(Table(caption, headers, rows), run, origin)
+    notes = unstable_notes(run, (c for row in rows for c in row))
+    return sessions.attach(Table(caption, headers, rows, notes=notes), run, origin)

@@ -71,6 +71,10 @@ def run_errors(
 
 
 UNSTABLE_MARK = "~"  #: after a latency cell the suite marked unstable (`latency_unstable` 1)
+#: after a cell measured more than once (`latency_attempts` > 1: all its systems together)
+REMEASURED_MARK = "°"
+#: after a torch.compile cell one of whose frames ran in eager (`latency_fell_back` 1)
+FELL_BACK_MARK = "‡"
 
 
 #: A cell of the agent sweep this many times slower than the same system on a larger scene is
@@ -97,23 +101,63 @@ def sweep_outliers(records: list[Record], ratio: float = OUT_OF_LINE_RATIO) -> s
     return out
 
 
+def fell_back(records: list[Record], model: str, **fields) -> bool:
+    """Whether the cell of `fields` ran a frame of torch.compile's module in eager."""
+    return bool(pick(records, model, "latency_fell_back", **fields))
+
+
 def latency_cell(
     records: list[Record], model: str, spec: str, outliers: set | None = None, **fields
 ) -> str:
     """A p50 cell: `latency_p50_ms` formatted by `spec`, with UNSTABLE_MARK where the same
-    fields' `latency_unstable` record is 1 or the cell is in `outliers` (`sweep_outliers`)."""
+    fields' `latency_unstable` record is 1 or the cell is in `outliers` (`sweep_outliers`),
+    REMEASURED_MARK where it was measured more than once, FELL_BACK_MARK where torch.compile
+    fell back to eager in it."""
     text = fmt(pick(records, model, "latency_p50_ms", **fields), spec)
+    if text == MISSING:
+        return text
     unstable = pick(records, model, "latency_unstable", **fields)
     key = (model, *(fields.get(f) for f in ("runtime", "threads", "batch", "n_agents")))
     batchless = (*key[:3], 1, key[4])  # a sweep cell asked for without its batch of one
     off = outliers is not None and (key in outliers or batchless in outliers)
-    return text + UNSTABLE_MARK if text != MISSING and (unstable or off) else text
+    again = (pick(records, model, "latency_attempts", **fields) or 1) > 1
+    marks = (
+        (UNSTABLE_MARK, unstable or off),
+        (REMEASURED_MARK, again),
+        (FELL_BACK_MARK, fell_back(records, model, **fields)),
+    )
+    return text + "".join(mark for mark, on in marks if on)
+
+
+def has_mark(cell: str, mark: str) -> bool:
+    """Whether a formatted cell carries `mark` (marks follow the number)."""
+    return mark in str(cell)
 
 
 def unstable_notes(run: RunFile, cells) -> list[str]:
-    """The footnote explaining UNSTABLE_MARK, if one of `cells` (strings) carries it."""
-    if not any(str(c).endswith(UNSTABLE_MARK) for c in cells):
-        return []
+    """The footnotes explaining the marks `cells` (strings) carry."""
+    cells = [str(c) for c in cells]
+    out = [] if not any(has_mark(c, UNSTABLE_MARK) for c in cells) else _unstable_note(run)
+    if any(has_mark(c, REMEASURED_MARK) for c in cells):
+        out.append(
+            f"{REMEASURED_MARK}: re-measured: a system of the cell was unstable, so every system "
+            "of the cell (the runtimes timed together) was measured again, together; the "
+            "numbers are all of the last attempt, the earlier ones are in run.json "
+            "(latency_attempts, details latency.MODEL.remeasured)"
+        )
+    if any(has_mark(c, FELL_BACK_MARK) for c in cells):
+        out.append(
+            f"{FELL_BACK_MARK}: torch.compile fell back to eager: a frame of the compiled module "
+            "(an untraceable call such as an LSTM, or one past dynamo's recompile limit) ran in "
+            "eager, in this call or an earlier one of the same compiled module; not a compiled "
+            "time, and no speed-up is quoted for it (run.json: latency_fell_back, "
+            "compile_failed_frames, details latency.MODEL.runtimes.torch-compile.dynamo)"
+        )
+    return out
+
+
+def _unstable_note(run: RunFile) -> list[str]:
+    """The footnote explaining UNSTABLE_MARK."""
     timing = run.details.get("latency", {}).get("machine", {}).get("timing", {})
     from mpbench.profile.timing import FULL
 
@@ -127,6 +171,7 @@ def unstable_notes(run: RunFile, cells) -> list[str]:
         f"above {drift:g} over {tries} measurement(s), or with more threads it took {ratio:g} "
         "times its 1-thread p50 or more (threads waiting for cores held by another process), or "
         f"it took {OUT_OF_LINE_RATIO:g} times as long as the same system on a larger scene of "
-        "the agent sweep (the machine slowed during that cell); run.json has latency_spread, "
-        "latency_drift, latency_thread_ratio and the load average"
+        "the agent sweep (the machine slowed during that cell), or torch.compile compiled "
+        "during its timed calls; run.json has latency_spread, latency_drift, "
+        "latency_thread_ratio, latency_recompiles and the load average"
     ]

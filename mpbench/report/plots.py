@@ -88,8 +88,10 @@ def latency_plot(run: RunFile, path: Path) -> Path | None:
             if not pts:
                 continue
             x, p50, p90 = zip(*((n, a, a if b is None else b) for n, a, b in pts), strict=True)
+            eager = any(pick(recs, m, "latency_fell_back", n_agents=n, **f) for n in x)
             (line,) = ax.plot(
-                x, p50, marker=".", label=f"{runtime}, {threads} thr",
+                x, p50, marker=".",
+                label=f"{runtime}{' (fell back to eager)' if eager else ''}, {threads} thr",
                 color=colours(runtimes.index(runtime) % colours.N),
                 linestyle="-" if threads == 1 else "--",
             )  # fmt: skip

@@ -6,6 +6,11 @@ Per (model, runtime) timed by the latency suite, one scene of N = the run's tabl
 whether the runtime is exact, and for a non-exact one the accuracy it costs: `MODEL@RUNTIME`
 minus `MODEL` (the accuracy suite's rows), minFDE at K = 6 for models of six modes or more, FDE
 at K = 1 otherwise, metres (positive: worse).
+
+A torch-compile cell one of whose frames ran in eager (`latency_fell_back`) is marked and its
+speed-up reads "fell back to eager": it is never quoted as compiled. The notes give, per model,
+what dynamo did (graphs, graph breaks, frames in eager and why) and the variants that could not
+be scored (a module never called, outputs bit-identical to eager).
 """
 
 from __future__ import annotations
@@ -15,7 +20,9 @@ from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
     MISSING,
+    REMEASURED_MARK,
     UNSTABLE_MARK,
+    fell_back,
     fmt,
     latency_cell,
     models_of,
@@ -30,6 +37,9 @@ EAGER, PREDICT = "torch-eager", "predict"
 SIX = 6  #: modes from which the accuracy change is minFDE@6, not FDE@1
 #: Formats of p50, speed-up, prepare, recompiles and accuracy change.
 SPECS = (".3f", ".2f", ".1f", ".1f", "+.3f")
+#: The speed-up cell of a compiled cell that ran a frame in eager.
+FELL_BACK = "fell back to eager"
+COMPILE = "torch-compile"
 
 
 def accuracy_metric(run: RunFile, model: str) -> tuple[str, int]:
@@ -85,7 +95,8 @@ def runtimes_table(run: RunFile) -> Table:
             exact = _exact(run, m, rt)
             variant = pick(recs, variant_name(m, rt), metric, kind="accuracy", k=k)
             change = None if exact or variant is None or base is None else variant - base
-            speedup = None if eager is None or p50 <= 0 else eager / p50
+            eager_ran = fell_back(recs, m, runtime=rt, **lat)
+            speedup = None if eager is None or p50 <= 0 or eager_ran else eager / p50
             values = [
                 p50,
                 speedup,
@@ -97,13 +108,11 @@ def runtimes_table(run: RunFile) -> Table:
             shown = f"{metric}@{k}" if exact is False else MISSING
             cells = [fmt(v, s) for v, s in zip(values, SPECS, strict=True)]
             cells[0] = latency_cell(recs, m, SPECS[0], outliers, runtime=rt, **lat)
-            speed_unstable = any(
-                pick(recs, m, "latency_unstable", runtime=r, **lat) or (m, r, 1, 1, n) in outliers
-                for r in (rt, EAGER)
-            )
-            if speedup is not None and speed_unstable:
-                cells[1] += UNSTABLE_MARK
+            if speedup is not None:
+                cells[1] += _speed_marks(recs, m, rt, outliers, lat)
+            cells[1] = FELL_BACK if eager_ran else cells[1]
             full = ["" if v is None else repr(v) for v in values]
+            full[1] = FELL_BACK if eager_ran else full[1]
             rows.append([m, rt, label, *cells[:4], shown, cells[4]])
             raw.append([m, rt, label, *full[:4], shown, full[4]])
             origin.append(sessions.row_sessions(recs, m, ("latency",), runtime=rt))
@@ -111,12 +120,56 @@ def runtimes_table(run: RunFile) -> Table:
         f"Runtimes: the module of each model on each runtime, one scene of {n} agents, 1 "
         "thread. Speed-up = torch eager p50 / p50. Prepare: export, compile or quantise "
         "seconds, apart from latency; Recompiles: torch.compile's compiles of later input "
-        "shapes (other agent counts, batches). Exact runtimes match torch eager within the "
-        "parity tolerance; for the others, the accuracy change is MODEL@RUNTIME minus MODEL on "
-        "the accuracy split (minFDE@6 for six-mode models, FDE@1 otherwise; metres, positive = "
-        "worse)."
+        "shapes (other agent counts, batches); a torch.compile row one of whose frames ran in "
+        f"eager reads '{FELL_BACK}' instead of a speed-up. Exact runtimes match torch eager "
+        "within the parity tolerance; for the others, the accuracy change is MODEL@RUNTIME "
+        "minus MODEL on the accuracy split (minFDE@6 for six-mode models, FDE@1 otherwise; "
+        "metres, positive = worse)."
     )
     align = ["left"] * 3 + ["right"] * 4 + ["left", "right"]
-    notes = unstable_notes(run, [c for r in rows for c in r])
+    notes = unstable_notes(run, [c for r in rows for c in r]) + compile_notes(run)
+    notes += variant_errors(run)
     table = Table(caption, headers, rows, align=align, raw=raw, notes=notes)
     return sessions.attach(table, run, origin)
+
+
+def _speed_marks(recs, m: str, rt: str, outliers: set, lat: dict) -> str:
+    """The marks of a speed-up: UNSTABLE_MARK if its cell or eager's is unstable or out of
+    line, REMEASURED_MARK if the cell (both, measured together) was measured again."""
+    n = lat["n_agents"]
+    unstable = any(
+        pick(recs, m, "latency_unstable", runtime=r, **lat) or (m, r, 1, 1, n) in outliers
+        for r in (rt, EAGER)
+    )
+    again = (pick(recs, m, "latency_attempts", runtime=rt, **lat) or 1) > 1
+    return (UNSTABLE_MARK if unstable else "") + (REMEASURED_MARK if again else "")
+
+
+def compile_notes(run: RunFile) -> list[str]:
+    """Per model and thread count timed on torch-compile, what dynamo did over its calls:
+    graphs, graph breaks, frames in eager (and limit hits), and the most frequent reasons."""
+    out = []
+    for m in models_of(run, "latency"):
+        found = run.details.get("latency", {}).get(m, {})
+        entry = (
+            ((found.get("runtimes") or {}).get(COMPILE) or {}) if isinstance(found, dict) else {}
+        )
+        for threads, region in (entry.get("dynamo") or {}).get("regions", {}).items():
+            c = region.get("counts", {})
+            eager = c.get("failed_frames", 0)
+            limit = f" ({c['limit_hits']} past the recompile limit)" if c.get("limit_hits") else ""
+            why = "; ".join(f"{k} (x{v})" for k, v in list(c.get("reasons", {}).items())[:3])
+            out.append(
+                f"{m}: {COMPILE} at {threads} thread(s): {c.get('graphs', 0)} graph(s), "
+                f"{c.get('graph_breaks', 0)} graph break(s), {eager} frame(s) in eager{limit}"
+                + (f"; {why}" if why else "")
+            )
+    return out
+
+
+def variant_errors(run: RunFile) -> list[str]:
+    """The MODEL@RUNTIME rows that failed (a module never called, outputs bit-identical to
+    eager, a runtime that would not prepare)."""
+    from mpbench.runtime_accuracy import SEPARATOR
+
+    return [f"not scored: {e}" for e in run.errors if SEPARATOR in e.model]

@@ -71,8 +71,24 @@ def latency_data_table(run: RunFile) -> Table:
         + measured_text(run, models=models_of(run, DATA_KIND), scored="Models of the run scored on")
     )
     headers = ["Model", "Runtime", "Scenes", *(h for _, h in DATA_COLUMNS), "worst scene"]
-    notes = run_errors(run, (DATA_KIND,), "not measured")
+    notes = _remeasured_notes(recs, models_of(run, DATA_KIND))
+    notes += run_errors(run, (DATA_KIND,), "not measured")
     return sessions.attach(Table(caption, headers, rows, notes=notes), run, origin)
+
+
+def _remeasured_notes(recs, models: list[str]) -> list[str]:
+    """Per model, the scenes whose systems were measured more than once, all together."""
+    out = []
+    for m in models:
+        r = next(
+            (r for r in recs if r.model == m and r.metric == "latency_remeasured_scenes"), None
+        )
+        if r is not None and r.value > 0:
+            out.append(
+                f"{m}: {r.value:.0f} of {r.n} scenes re-measured (a system unstable: every system "
+                "of the scene measured again, together; every attempt in run.json)"
+            )
+    return out
 
 
 def map_grid(run: RunFile, model: str) -> tuple[list[int], list[int]]:

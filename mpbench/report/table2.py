@@ -23,6 +23,7 @@ from mpbench.report.lookup import (
     runtime_settings,
     sweep_outliers,
     table_agents,
+    unstable_notes,
 )
 
 #: Published row -> the registered models of that architecture, the first the one ranked.
@@ -142,6 +143,7 @@ def table2(run: RunFile) -> Table:
               for s in flagged]  # fmt: skip
     if not timed:
         notes.append("Latency not measured in this run (complexity suite only).")
+    notes += unstable_notes(run, [c for row in rows for c in row[8:]])  # the latency cells
     table = Table(
         caption=f"The paper's Table 2, measured (N = {n} agents)",
         headers=headers,

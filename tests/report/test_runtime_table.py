@@ -90,3 +90,51 @@ def test_unstable_cells_are_marked_with_their_speed_up(tmp_path):
     assert rows[("six", "onnxruntime")]["Speed-up over eager"].endswith("~")
     assert not rows[("six", "torch-compile")]["p50 (ms), N=10"].endswith("~")
     assert any(n.startswith("~: unstable") for n in t.notes)
+
+
+def test_a_compile_cell_that_fell_back_is_never_quoted_as_compiled(tmp_path):
+    from mpbench.report.lookup import FELL_BACK_MARK
+    from mpbench.report.runtime_table import FELL_BACK
+
+    run = make_run(tmp_path)
+    for n in (1, 10, 100):
+        f = dict(runtime="torch-compile", threads=1, batch=1, n_agents=n)
+        run.records.append(_rec("six", "latency_fell_back", 1.0, **f))
+        run.records.append(_rec("one", "latency_fell_back", 0.0, **f))
+    t = runtimes_table(run)
+    rows = _rows(t)
+    six, one = rows[("six", "torch-compile")], rows[("one", "torch-compile")]
+    assert six["Speed-up over eager"] == FELL_BACK
+    assert six["p50 (ms), N=10"] == "1.100" + FELL_BACK_MARK
+    assert one["Speed-up over eager"] == "2.00"  # compiled: quoted
+    assert any(n.startswith(f"{FELL_BACK_MARK}: torch.compile fell back") for n in t.notes)
+    cells = {r[1]: r[3:] for r in latency_table(run).rows if r[0] == "six"}
+    assert all(c.endswith(FELL_BACK_MARK) for c in cells["torch-compile"])
+    assert not any(c.endswith(FELL_BACK_MARK) for c in cells["torch-eager"])
+
+
+def test_remeasured_cells_are_marked_with_their_speed_up(tmp_path):
+    from mpbench.report.lookup import REMEASURED_MARK
+
+    run = make_run(tmp_path)
+    for rt in ("torch-eager", "onnxruntime"):  # one cell: all its systems measured again
+        f = dict(runtime=rt, threads=1, batch=1, n_agents=10)
+        run.records.append(_rec("six", "latency_attempts", 2.0, **f))
+    t = runtimes_table(run)
+    rows = _rows(t)
+    assert rows[("six", "onnxruntime")]["p50 (ms), N=10"].endswith(REMEASURED_MARK)
+    assert rows[("six", "onnxruntime")]["Speed-up over eager"] == "4.00" + REMEASURED_MARK
+    assert not rows[("one", "onnxruntime")]["p50 (ms), N=10"].endswith(REMEASURED_MARK)
+    assert any(n.startswith(f"{REMEASURED_MARK}: re-measured") for n in t.notes)
+
+
+def test_a_refused_variant_is_noted_not_given_a_change(tmp_path):
+    from mpbench.records import RunError
+
+    run = make_run(tmp_path)
+    run.records = [r for r in run.records if r.model != "six@torch-int8"]
+    why = "torch-int8 not scored: predict never called the module swapped for torch-int8"
+    run.errors.append(RunError("six@torch-int8", None, why))
+    t = runtimes_table(run)
+    assert _rows(t)[("six", "torch-int8")]["Accuracy change (m)"] == "—"
+    assert f"not scored: six@torch-int8 failed: {why}" in t.notes
