@@ -9,7 +9,10 @@ is the base model's with `base_model`, `runtime` and `exact`. A model with sever
 (seeds) gets each prepared and scored, and the variant's row is their mean and std, as the
 model's own row is. Like every model, a variant
 already in the run is skipped, so a killed run resumes; a runtime that does not apply (nothing
-to quantise) is said and skipped, one that fails is a RunError of the variant.
+to quantise) is said and skipped, one that fails is a RunError of the variant. So is one whose
+rows would be the model's own under another name (`unchanged`): a `predict` that never called
+the module swapped in, or a runtime whose outputs were bit-identical to eager's at its parity
+points and on the first batch of the split - never an "accuracy change 0.000".
 """
 
 from __future__ import annotations
@@ -63,13 +66,43 @@ def _variant(ctx: RunContext, name: str, model, runtime: str, workdir: Path):
         return None
     meta = {**model_meta(name, model), "base_model": name, "runtime": runtime, "exact": False}
     # an engine (an ONNX Runtime session) does not pickle: scored in this process
-    done = ctx.score(through_engine(model, engine), vname, meta["modes"], BATCH, workers=1)
+    proxy = through_engine(model, engine)
+    done = ctx.score(proxy, vname, meta["modes"], BATCH, workers=1)
     if done is None:
+        return None
+    why = unchanged(proxy.module, engine.details, runtime)
+    if why is not None:
+        ctx.fail(RunError(vname, None, why))
         return None
     terms, predict_s = done
     records = terms_records(vname, terms, ev.split, ctx.settings)
     records.append(Record(vname, "predict_s", predict_s, None, ev.split, len(ev.scenes)))
     return records, meta, {"prepare_s": engine.prepare_s, **engine.details}
+
+
+def _bit_identical(details: dict) -> bool:
+    """Whether the preparation's comparison with eager (`vs_eager`) found no difference at
+    any of its points."""
+    points = (details.get("vs_eager") or {}).get("points") or []
+    keys = ("traj_max_abs_m", "logits_max_abs")
+    return bool(points) and all(p.get(k) == 0.0 for p in points for k in keys)
+
+
+def unchanged(module, details: dict, runtime: str) -> str | None:
+    """Why a variant's rows would be its model's own (one line), or None: the swapped-in
+    `module` (`as_module.EngineModule`) never called, or outputs bit-identical to eager."""
+    if module.calls == 0:
+        return (
+            f"{runtime} not scored: predict never called the module swapped for {runtime} "
+            "(the rows would be the fp32 model's)"
+        )
+    if _bit_identical(details) or module.identical:
+        where = "at every parity point" if _bit_identical(details) else "on the first batch"
+        return (
+            f"{runtime} not scored: its outputs are bit-identical to torch eager {where} "
+            "(the rows would be the fp32 model's)"
+        )
+    return None
 
 
 def _score_variant(ctx: RunContext, name: str, runtime: str, workdir: Path) -> None:

@@ -10,7 +10,7 @@ from mpbench.cli import main
 from mpbench.data.bulk import LoadOptions
 from mpbench.runtime_accuracy import scored_runtimes, variant_name
 from mpbench.suites import run_suites
-from tests.profile.runtimes.tiny import NoLinear, TinyModel
+from tests.profile.runtimes.tiny import IgnoresModule, NoLinear, TinyModel, UnusedLinear
 from tests.registry_util import temp_model
 
 DATA = "synthetic:scenes=40,seed=4"
@@ -80,3 +80,40 @@ def test_unknown_runtime_on_the_command_line(tmp_path, capsys):
                  str(tmp_path)])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and "unknown runtime 'tensorrt'" in err and err.count("\n") == 1
+
+
+@pytest.fixture(scope="module")
+def refused(tmp_path_factory):
+    """A run of models whose int8 rows would be the fp32 model's: one whose `predict` never
+    calls `self.module`, one whose only quantised layer its forward never uses."""
+    out = tmp_path_factory.mktemp("refused")
+    opts = LoadOptions(cache_dir=out / "cache", progress=False)
+    with (
+        temp_model("ignores_module", IgnoresModule, modes=2),
+        temp_model("unused_linear", UnusedLinear),
+    ):
+        yield run_suites(
+            ["ignores_module", "unused_linear"], ("accuracy",), data="synthetic:scenes=20,seed=4",
+            out=out, load_options=opts, runtimes=RUNTIMES,
+        )  # fmt: skip
+
+
+def test_a_variant_whose_module_is_never_called_is_an_error(refused):
+    errors = {e.model: e.message for e in refused.errors}
+    for runtime in INT8:
+        name = variant_name("ignores_module", runtime)
+        assert errors[name] == (
+            f"{runtime} not scored: predict never called the module swapped for {runtime} "
+            "(the rows would be the fp32 model's)"
+        )
+        assert not any(r.model == name for r in refused.records)
+    assert any(r.model == "ignores_module" for r in refused.records)  # its own rows stand
+
+
+def test_a_variant_bit_identical_to_eager_is_an_error(refused):
+    name = variant_name("unused_linear", "torch-int8")
+    errors = {e.model: e.message for e in refused.errors}
+    assert errors[name].startswith("torch-int8 not scored: its outputs are bit-identical")
+    assert "\n" not in errors[name]
+    assert not any(r.model == name for r in refused.records)
+    assert variant_name("unused_linear", "onnxruntime-int8") not in errors  # does not apply
