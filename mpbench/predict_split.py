@@ -6,7 +6,9 @@ in the last `task.t_obs` of them, the rule scoring applies (`mpbench.evalset.exc
 with `need_future=False`); no future is needed, so a test split works. Others are counted and
 named. A model that learns by fitting (the nearest-neighbour baselines) is fitted on the train
 split of the same source first, as `mpbench run` does, so the file scores (`mpbench score`) to
-the numbers `run` gives the model on a split with futures.
+the numbers `run` gives the model on a split with futures. Scenes whose probabilities do not
+sum to 1 (by more than `mpbench.contract.PROBABILITY_SUM_TOL`) are written renormalised, as a
+submission must sum to 1, and said on stderr.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+
+import numpy as np
 
 from mpbench.errors import MpbenchError
 from mpbench.evalset import load_eval_set, select_scenes
@@ -92,6 +96,20 @@ def _fit(model, name: str, data: str, split: str, options, task: Task, maps, sco
     return len(train)
 
 
+def _say_renormalised(name: str, pred) -> None:
+    """Say which scenes' probabilities sum off 1: the file holds them renormalised."""
+    from mpbench.contract import PROBABILITY_SUM_TOL, off_one
+
+    bad = np.flatnonzero(off_one(pred.probabilities))
+    if len(bad):
+        ids = [pred.scene_ids[i] for i in bad]
+        say(
+            f"{name}: the probabilities of {len(bad)} of {len(pred.scene_ids)} scenes do not sum "
+            f"to 1 (off by more than {PROBABILITY_SUM_TOL:g}), written renormalised: "
+            f"{show_ids(ids)}"
+        )
+
+
 def predict_split(
     model: str,
     data: str,
@@ -143,6 +161,7 @@ def predict_split(
     )
     if err is not None:
         raise MpbenchError(str(err))
+    _say_renormalised(model, pred)
     focal = [str(s.track_ids[s.focal]) for s in sel.scenes]
     write_submission(out, pred, focal, task)
     return PredictResult(

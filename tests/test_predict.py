@@ -195,6 +195,26 @@ def test_excluded_scenes_are_counted_and_named(tmp_path, capsys):
         predict_split("constant_velocity", "predtest:x", out, split="all")
 
 
+class _Doubled(ConstantVelocity):
+    """Constant velocity with scene 201's probability 2: not summing to 1."""
+
+    def predict(self, scenes, maps=None):
+        p = super().predict(scenes, maps)
+        scale = np.array([2.0 if s.scene_id == "201" else 1.0 for s in scenes])[:, None]
+        return Prediction(p.trajectories, p.probabilities * scale, p.scene_ids)
+
+
+def test_renormalised_scenes_are_said(tmp_path, capsys):
+    """By hand: of two scenes, 201's probability is 2: written renormalised (1), and said."""
+    _SCENES[:] = [make_scene(scene_id="200"), make_scene(scene_id="201", seed=1)]
+    with temp_model("test_doubled", _Doubled):
+        predict_split("test_doubled", "predtest:x", tmp_path / "d.npz", split="all")
+    err = capsys.readouterr().err
+    assert "test_doubled: the probabilities of 1 of 2 scenes do not sum to 1 (off by more " in err
+    assert "written renormalised: 201" in err
+    np.testing.assert_array_equal(np.load(tmp_path / "d.npz")["probabilities"], [[1.0], [1.0]])
+
+
 def test_h5_when_h5py_is_installed(tmp_path):
     """argoverse-api's h5 for integer-named AV1 scenes (skipped without h5py)."""
     h5py = pytest.importorskip("h5py")
