@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from tabulate import tabulate
 
+from mpbench.data.synthetic import libm
 from mpbench.scene import Scene
 
 #: The real Argoverse 1 sample beside a checkout (the project's ../shared), the default reference.
@@ -55,7 +56,7 @@ def heading_change_deg(xy: np.ndarray) -> float:
     d0, d1 = xy[w] - xy[0], xy[-1] - xy[-1 - w]
     if min(np.hypot(*d0), np.hypot(*d1)) < HEADING_MIN_M:
         return float("nan")
-    a = np.arctan2(d1[1], d1[0]) - np.arctan2(d0[1], d0[0])
+    a = libm.arctan2(d1[1], d1[0]) - libm.arctan2(d0[1], d0[0])
     return float(abs(np.degrees((a + np.pi) % (2 * np.pi) - np.pi)))
 
 

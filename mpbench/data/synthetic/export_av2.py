@@ -25,6 +25,7 @@ import pyarrow.parquet as pq
 
 from mpbench.atomic import atomic_write, atomic_write_text
 from mpbench.data.splits import ALL, SPLITS
+from mpbench.data.synthetic import libm
 from mpbench.data.synthetic.av2_map import archive_box, drivable_area, map_archive_json
 from mpbench.data.synthetic.export import write_in_parts
 from mpbench.data.synthetic.world import build_world
@@ -81,7 +82,7 @@ def motion(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     vel = np.where((i1 > i0)[..., None], (xy[rows, i1] - xy[rows, i0]) / span[..., None], 0.0)
     vel[~v] = 0.0
     moving = v & (np.hypot(vel[..., 0], vel[..., 1]) >= HEADING_MIN_SPEED_MS)
-    raw = np.arctan2(vel[..., 1], vel[..., 0])
+    raw = libm.arctan2(vel[..., 1], vel[..., 0])
     # The nearest moving step at or before each step, else the nearest after it.
     before = np.maximum.accumulate(np.where(moving, steps, -1), axis=1)
     after = np.minimum.accumulate(np.where(moving, steps, t_n)[:, ::-1], axis=1)[:, ::-1]

@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mpbench.data.synthetic import libm
 from mpbench.data.synthetic.traffic import (
     DEFAULT_DRIVERS,
     DriverSettings,
@@ -177,7 +178,7 @@ def _sensor_steps(rng, st: SceneSettings) -> np.ndarray:
     dts = st.dt_s + st.jitter_s * np.clip(rng.standard_normal(n), -3, 3)
     if rng.random() < st.irregular_share:
         k0, m = rng.integers(0, n), rng.integers(5, n + 1)
-        slow = 1.45 + 0.3 * min(np.exp(0.7 * rng.standard_normal()), 5.0)  # 1.5x to 3x
+        slow = 1.45 + 0.3 * min(libm.exp(0.7 * rng.standard_normal()), 5.0)  # 1.5x to 3x
         dts[k0 : k0 + m] = st.dt_s * slow * (1 + 0.08 * rng.standard_normal(len(dts[k0 : k0 + m])))
     return dts
 
@@ -185,7 +186,7 @@ def _sensor_steps(rng, st: SceneSettings) -> np.ndarray:
 def _plan(world: World, scene_id: str, seed, n_agents, st: SceneSettings, d: DriverSettings):
     rng = np.random.default_rng(seed)
     if n_agents is None:
-        n = st.agents_median * np.exp(st.agents_sigma * rng.standard_normal())
+        n = st.agents_median * libm.exp(st.agents_sigma * rng.standard_normal())
         n_agents = int(np.clip(round(n), *st.agents_range))
     n_others = max(n_agents - 2, 0)
     n_park = round(st.parked_share * n_others)
@@ -240,7 +241,7 @@ def _observe(rng, true_xy: np.ndarray, av_xy: np.ndarray, st: SceneSettings) -> 
     dist = np.hypot(*(true_xy - av_xy[None]).transpose(2, 0, 1))
     valid = dist < rng.uniform(*st.sensor_range_m, a)[:, None]
     length = np.clip(
-        np.rint(st.window_median_steps * np.exp(st.window_sigma * rng.standard_normal(a))), 1, t
+        np.rint(st.window_median_steps * libm.exp(st.window_sigma * rng.standard_normal(a))), 1, t
     )
     start = rng.integers(-length + 1, t)
     steps = np.arange(t)
@@ -287,7 +288,7 @@ def _compose(world: World, p: _Plan, xy_v: np.ndarray, v_v: np.ndarray, st: Scen
     parked = np.broadcast_to(parked, (len(spots), len(t), 2))
     tracks = [xy_v[focal][None]]
     if p.n_agents >= 2:
-        target = st.av_distance_m * np.exp(0.5 * rng.standard_normal())
+        target = st.av_distance_m * libm.exp(0.5 * rng.standard_normal())
         if p.av_parked:  # the spot nearest the target distance from the focal agent
             d_sp = np.hypot(*(parked[:, last] - xy_v[focal, last]).T)
             pick = int(np.abs(d_sp - target).argmin())
@@ -316,9 +317,8 @@ def _compose(world: World, p: _Plan, xy_v: np.ndarray, v_v: np.ndarray, st: Scen
         order = np.r_[0, 1, np.argsort(valid[2:].argmax(axis=1), kind="stable") + 2]
         true_xy, valid, walking = true_xy[order], valid[order], walking[order]
     dist = np.median(np.hypot(*(true_xy - sensor[None]).transpose(2, 0, 1)), axis=1)
-    sigma = (
-        st.noise_m * np.exp(st.noise_sigma * rng.standard_normal(a)) * (1 + dist / st.noise_range_m)
-    )
+    spread = libm.exp(st.noise_sigma * rng.standard_normal(a))
+    sigma = st.noise_m * spread * (1 + dist / st.noise_range_m)
     if p.n_agents >= 2:
         sigma[0] = st.av_noise_m
     noise = sigma[:, None, None] * rng.standard_normal(true_xy.shape)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpbench.data.synthetic import libm
 from mpbench.data.synthetic.world import ROAD, World
 
 
@@ -79,7 +80,7 @@ def draw_routes(world: World, lanes: np.ndarray, u: np.ndarray) -> np.ndarray:
 def draw_drivers(rng: np.random.Generator, n: int, steps: int, d: DriverSettings) -> dict:
     """Driver parameters of n vehicles and their desired-speed drift draws (n, steps)."""
     return {
-        "pace": d.pace_median * np.exp(d.pace_sigma * rng.standard_normal(n)),
+        "pace": d.pace_median * libm.exp(d.pace_sigma * rng.standard_normal(n)),
         "headway": rng.uniform(*d.headway_s, n),
         "accel": rng.uniform(*d.accel_ms2, n),
         "decel": rng.uniform(*d.decel_ms2, n),
@@ -215,20 +216,20 @@ def simulate(
         vlead = np.where(use_stop, 0.0, vlead)
         s_star = d.min_gap_m + np.maximum(0, v * veh.headway + v * (v - vlead) / (2 * sqrt_ab))
         inter = np.where(np.isfinite(gap), (s_star / np.maximum(gap, 0.1)) ** 2, 0.0)
-        acc = veh.accel * (1 - (v / v_des) ** 4 - inter)
+        acc = veh.accel * (1 - libm.power(v / v_des, 4) - inter)
         acc = np.clip(acc, -d.decel_max_ms2 * 1.3, veh.accel)
         v_new = np.maximum(v + acc * dt, 0.0)
         # Kinematic bicycle, steered at the look-ahead point (pure pursuit).
         la = pts[:, -1]
-        alpha = np.arctan2(la[:, 1] - y, la[:, 0] - x) - th
+        alpha = libm.arctan2(la[:, 1] - y, la[:, 0] - x) - th
         steer = np.clip(
-            np.arctan2(2 * d.wheelbase_m * np.sin(alpha), ld), -d.max_steer_rad, d.max_steer_rad
+            libm.arctan2(2 * d.wheelbase_m * np.sin(alpha), ld), -d.max_steer_rad, d.max_steer_rad
         )
         v_mid = 0.5 * (v + v_new)
-        th_mid = th + 0.5 * v_mid / d.wheelbase_m * np.tan(steer) * dt
+        th_mid = th + 0.5 * v_mid / d.wheelbase_m * libm.tan(steer) * dt
         x = x + v_mid * np.cos(th_mid) * dt
         y = y + v_mid * np.sin(th_mid) * dt
-        th = th + v_mid / d.wheelbase_m * np.tan(steer) * dt
+        th = th + v_mid / d.wheelbase_m * libm.tan(steer) * dt
         v = v_new
         t_scene = t_scene + dt
         # Progress along the route: advance, then project onto the lane.

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpbench.data.synthetic import libm
 from mpbench.maps.cities import SYNTHETIC
 from mpbench.maps.raster import DrivableMap
 from mpbench.maps.rasterize import burn_segments, polyline_segments
@@ -154,13 +155,14 @@ def _hermite(p0, t0, p1, t1, n: int = 40) -> np.ndarray:
     """A cubic from p0 (unit tangent t0) to p1 (tangent t1), (n, 2): a connector's centre line."""
     k = 0.55 * np.hypot(*(p1 - p0))
     u = np.linspace(0.0, 1.0, n)[:, None]
-    h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
-    h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+    u3 = libm.power(u, 3)
+    h00, h10 = 2 * u3 - 3 * u**2 + 1, u3 - 2 * u**2 + u
+    h01, h11 = -2 * u3 + 3 * u**2, u3 - u**2
     return h00 * p0 + h10 * k * t0 + h01 * p1 + h11 * k * t1
 
 
 def _angle(v: np.ndarray) -> float:
-    return float(np.arctan2(v[1], v[0]))
+    return float(libm.arctan2(v[1], v[0]))
 
 
 def _wrap(a: float) -> float:
@@ -171,7 +173,7 @@ def _speed_limit(line: np.ndarray, a_lat: float, v_max: float) -> np.ndarray:
     """(N,) m/s: sqrt(a_lat / curvature), the curvature taken over ~4 m of a polyline (N, 2)."""
     if len(line) < 3:
         return np.full(len(line), v_max)
-    h = np.unwrap(np.arctan2(*np.diff(line, axis=0).T[::-1]))
+    h = np.unwrap(libm.arctan2(*np.diff(line, axis=0).T[::-1]))
     seg = np.hypot(*np.diff(line, axis=0).T)
     w = min(4, len(h) - 1)
     dh = np.abs(h[w:] - h[:-w]) / np.maximum(seg[w:] * w, 1e-6)
@@ -250,11 +252,11 @@ def build_world(seed: int = 0, settings: WorldSettings = DEFAULT_WORLD) -> World
                 strip = resample(line - (kerb + s.parking_width_m / 2) * nrm, s.parking_spacing_m)
                 strips.append(strip)
                 park_xy.append(strip[1:-1])
-                park_h.append(np.arctan2(*np.gradient(strip, axis=0).T[::-1])[1:-1])
+                park_h.append(libm.arctan2(*np.gradient(strip, axis=0).T[::-1])[1:-1])
                 kerb += s.parking_width_m
             walk = resample(line - (kerb + s.sidewalk_m) * nrm, 4.0)
             walk_xy.append(walk)
-            walk_h.append(np.arctan2(*np.gradient(walk, axis=0).T[::-1]))
+            walk_h.append(libm.arctan2(*np.gradient(walk, axis=0).T[::-1]))
     n_road_lanes = len(lanes)
 
     # Connectors at each intersection: from every arriving lane to the leaving roads it may take.
@@ -301,7 +303,7 @@ def build_world(seed: int = 0, settings: WorldSettings = DEFAULT_WORLD) -> World
     off = np.concatenate([[0], np.cumsum(n)[:-1]])
     pts = np.concatenate(lanes)
     seg = np.array([np.hypot(*np.diff(ln, axis=0).T).sum() for ln in lanes])
-    heading = np.concatenate([np.arctan2(*np.gradient(ln, axis=0).T[::-1]) for ln in lanes])
+    heading = np.concatenate([libm.arctan2(*np.gradient(ln, axis=0).T[::-1]) for ln in lanes])
     vlim = np.concatenate([_speed_limit(ln, s.a_lat_ms2, s.v_max_ms) for ln in lanes])
     kind_a, turn_a = np.array(kind, np.int8), np.array(turn, np.int8)
     succ_a, succ_p = _successor_table(succ, turn_a, s.turn_weights)
