@@ -79,9 +79,12 @@ def test_the_evaluated_split_is_a_dataset_on_disk(av1, single):
 
 
 def test_chunks_give_the_records_of_the_split_scored_at_once(av1, single, tmp_path):
-    """The baselines predict each scene alone: their records are exact. A torch model's
-    prediction of a scene depends on the batch it is padded with at float32 rounding, so a
-    run's records are those of its chunk size (the same in every worker and rank)."""
+    """Constant velocity predicts each scene alone: its records are exact. Nearest neighbour's
+    feature distances come from BLAS (scikit-learn's brute search), whose rounding depends on
+    the number of queries with some kernels (OpenBLAS's SkylakeX one: 1 ulp in p-minADE), so
+    its records agree to 1e-12. A torch model's prediction of a scene depends on the batch it is
+    padded with at float32 rounding, so a run's records are those of its chunk size (the same
+    in every worker and rank)."""
     whole = _run(av1, tmp_path / "whole", batch=1000)
     assert whole.header.n_scenes < 1000  # one chunk
     for a, b in zip(single.records, whole.records, strict=True):
@@ -90,6 +93,8 @@ def test_chunks_give_the_records_of_the_split_scored_at_once(av1, single, tmp_pa
             continue
         if a.model == "lstm_mhsa":
             assert a.value == pytest.approx(b.value, rel=1e-6, nan_ok=True)
+        elif a.model == "nearest_neighbour":
+            assert a.value == pytest.approx(b.value, rel=1e-12, nan_ok=True)
         else:
             assert a.value == b.value or (a.value != a.value and b.value != b.value)
 
