@@ -506,3 +506,13 @@ def test_a_checkpoint_is_refused_on_the_scenes_it_was_trained_or_selected_on(tmp
             assert not errors and run.select()
         else:
             assert len(errors) == 1 and f"are among the {why} of its checkpoint" in errors[0]
+
+
+def test_a_module_that_returns_probabilities_is_refused_before_training(tmp_path, monkeypatch):
+    from mpbench.contract import PROBABILITIES
+
+    monkeypatch.setattr(StandIn, "module_outputs", PROBABILITIES)
+    s = TrainSettings(epochs=1, batch=8, max_scenes=8)
+    with pytest.raises(MpbenchError, match="returns probabilities.*return logits"):
+        train("standin_train", DATA, "none", tmp_path / "m.pt", s, progress=False)
+    assert not (tmp_path / "m.pt").exists()

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from mpbench.contract import LOGITS, module_outputs_of
 from mpbench.device import place
 from mpbench.distributed import Group
 from mpbench.errors import MpbenchError
@@ -82,6 +83,11 @@ def _make(name: str, task: Task, model_args: dict):
     if missing:
         raise MpbenchError(
             f"model {name!r} is not a torch model (no {', '.join(missing)}): nothing to train"
+        )
+    if module_outputs_of(model) != LOGITS:
+        raise MpbenchError(
+            f"model {name!r}: its module returns {module_outputs_of(model)}, and training "
+            f"minimises a loss over mode {LOGITS} (the ranking's cross-entropy): return logits"
         )
     return model
 
