@@ -36,10 +36,12 @@ The whole file is rewritten atomically (`mpbench.atomic`) after each model, so a
 keeps every model that finished; re-running into the same DIR skips models already recorded.
 One process writes a DIR at a time: `RunFile.open` locks it (`mpbench.locks`), and a second
 writer is refused with one line naming the first, whose models it would otherwise drop.
-A DIR holds one run: opening it with a header for another task, other data, another content hash,
-split, map, metric settings or training source is refused rather than mixing numbers that do not
-compare. Each record names the session (the `mpbench` invocation) that wrote it, so a table whose
-rows come from several invocations can show each row's own command and git sha.
+A DIR holds one run: opening it with a header for another task, other scenes (by content hash,
+however their path is spelled), split, map or metric settings is refused rather than mixing
+numbers that do not compare, and fitting on other scenes than an earlier session did is refused
+when they are loaded (`train_content_hash`, `mpbench.run_context`). Each record names the
+session (the `mpbench` invocation) that wrote it, so a table whose rows come from several
+invocations can show each row's own command and git sha.
 """
 
 from __future__ import annotations
@@ -74,6 +76,9 @@ OPTIONAL_FIELDS = (*COST_FIELDS, *SCENE_FIELDS, *GROUP_FIELDS, *SEED_FIELDS, "se
 #: The data are named by content (`content_hash`; the scenes models fitted on are checked by
 #: `train_content_hash` when they are loaded), never by how their path is spelled.
 IDENTITY = ("task", "split", "content_hash", "map", "settings")
+#: The length of a content hash before it digested the scenes themselves (SHA-1 of file names
+#: and digests; now `mpbench.data.identity.set_digest`, XXH3-128): such a run cannot resume.
+OLD_CONTENT_HASH_LEN = 40
 #: Split kinds: a source's own folders, mpbench's hash split, or generated per split (synthetic).
 SPLIT_KINDS = ("official", "hash", "generated")
 
@@ -125,7 +130,7 @@ class RunHeader:
 
     data: str  #: the data source spec, e.g. "synthetic" or "av1:/data/sample.tar.xz"
     split: str  #: the evaluated split
-    content_hash: str  #: digest of the evaluated data (the source's cache key)
+    content_hash: str  #: digest of the evaluated scenes (`identity.set_digest` of their digests)
     map: str  #: the --map spec
     settings: dict  #: the metric settings (mpbench.metrics.MetricSettings as a dict)
     task: dict | None = None  #: `mpbench.task.Task.to_json()`; None in files before tasks: av1
@@ -368,6 +373,8 @@ class RunFile:
         diff = [k for k in IDENTITY if old[k] != new[k]]
         if diff:
             what = "; ".join(f"{k} {old[k]!r} there, {new[k]!r} now" for k in diff)
+            if "content_hash" in diff and len(str(old["content_hash"])) == OLD_CONTENT_HASH_LEN:
+                what += " - a hash of its files' names, written before the scenes were hashed"
             raise MpbenchError(
                 f"{path} holds another run ({what}): choose another --out "
                 "(runs of different data, split, map or settings are never mixed)"

@@ -273,3 +273,10 @@ def test_the_run_file_holds_one_record_a_line_and_reads_back_the_same():
     assert '    {"model": "m", "metric": "ADE", "value": 1.5},' in lines
     assert '    {"model": "m", "value": null}' in lines
     assert json.loads(dumps_run({**doc, "records": []})) == {**doc, "records": []}
+
+
+def test_a_run_of_the_old_file_name_content_hash_says_why_it_cannot_resume(tmp_path):
+    old = {**IDENTITY, "content_hash": "9819e3ec7284c87a1d8958ba01f7c40137e8286c"}  # SHA-1
+    RunFile.open(tmp_path / "r", RunHeader.new(**old)).add([rec("a")])
+    with pytest.raises(MpbenchError, match="written before the scenes were hashed"):
+        RunFile.open(tmp_path / "r", RunHeader.new(**IDENTITY))

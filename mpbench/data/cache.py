@@ -59,9 +59,9 @@ def cache_key(*parts: str) -> str:
 
 def content_key(*parts: str) -> str:
     """The digest of a source's contents alone (`parts`: its files' names and digests, or a
-    generator's version and settings): a run's `content_hash`, which an edit of mpbench's
-    code leaves as it is, so that a run folder resumes across code changes that do not change
-    the data (its store is rebuilt meanwhile: `cache_key`)."""
+    generator's version and settings), which an edit of mpbench's code leaves as it is (its
+    store is rebuilt meanwhile: `cache_key`): `LoadResult.content_hash`, shown by `data info`.
+    A run's `content_hash` is of the scenes themselves (`mpbench.data.identity`)."""
     return _digest("mpbench content 1", parts)
 
 
