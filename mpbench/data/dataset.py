@@ -125,18 +125,18 @@ class Dataset(Sequence[Scene]):
         return self.select([i for i, sid in enumerate(ids) if keep(sid)])
 
     def scene_ids(self) -> list[str]:
-        out: list[str] = []
-        for part in self._parts:
-            ids = part.store.column("scene_id")
-            out += ids if part.rows is None else [ids[r] for r in part.rows]
-        return out
+        return self._column("scene_id")
 
     def digests(self) -> list[str]:
         """The scenes' content digests (`mpbench.data.identity`), read from the stores alone."""
-        out: list[str] = []
+        return self._column("digest")
+
+    def _column(self, name: str) -> list:
+        """One scalar column of the scenes held, in order, read from the stores alone."""
+        out: list = []
         for part in self._parts:
-            digests = part.store.column("digest")
-            out += digests if part.rows is None else [digests[r] for r in part.rows]
+            values = part.store.column(name)
+            out += values if part.rows is None else [values[r] for r in part.rows]
         return out
 
     def __reduce__(self):
