@@ -54,8 +54,11 @@ def skipping_padding():
 
 def skips_padding(module: nn.Module) -> bool:
     """Whether `module` may compute its real rows (agents, polylines, vectors) only: in training,
-    or within `skipping_padding`."""
-    return module.training or _SKIP_PADDING.get()
+    or within `skipping_padding`. A graph being compiled in eval mode never does (it keeps the
+    static graph, and dynamo cannot trace `ContextVar.get`: each call was a graph break)."""
+    if module.training:
+        return True
+    return not torch.compiler.is_compiling() and _SKIP_PADDING.get()
 
 
 def per_real_row(fn, rows: tuple[Tensor, ...], mask: Tensor, skip: bool) -> Tensor:

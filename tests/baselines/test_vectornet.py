@@ -40,3 +40,12 @@ def test_training_on_real_vectors_only_gives_the_padded_path_values_and_gradient
         torch.testing.assert_close(l1, l0, atol=1e-5, rtol=1e-5)
         for a, b in zip(g1, g0, strict=True):  # float sums in another order: to the largest
             torch.testing.assert_close(a, b, atol=1e-4 * float(b.abs().max()), rtol=1e-3)
+
+
+def test_the_eval_graph_compiles_without_a_graph_break():
+    """`blocks.skips_padding` is a constant while dynamo traces (it used to read a ContextVar,
+    which dynamo cannot trace: 6 graph breaks, 6 graphs), so torch-compile gets one graph."""
+    model = create_model("vectornet")
+    with torch.no_grad():
+        explained = torch._dynamo.explain(model.module.eval())(*model.example_inputs(4))
+    assert (explained.graph_count, explained.graph_break_count) == (1, 0)
