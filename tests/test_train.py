@@ -513,6 +513,6 @@ def test_a_module_that_returns_probabilities_is_refused_before_training(tmp_path
 
     monkeypatch.setattr(StandIn, "module_outputs", PROBABILITIES)
     s = TrainSettings(epochs=1, batch=8, max_scenes=8)
-    with pytest.raises(MpbenchError, match="returns probabilities.*return logits"):
+    with pytest.raises(MpbenchError, match=r"returns probabilities.*return logits"):
         train("standin_train", DATA, "none", tmp_path / "m.pt", s, progress=False)
     assert not (tmp_path / "m.pt").exists()
