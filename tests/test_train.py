@@ -470,7 +470,7 @@ def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, ca
 
 
 def test_model_args_shape_the_model_and_are_recorded(tmp_path, cache):
-    from mpbench.cli.commands import _model_args
+    from mpbench.cli.train import _model_args
 
     assert _model_args(["velocity=true", "hidden=32", "name=abc"]) == {
         "velocity": True, "hidden": 32, "name": "abc",

@@ -1,4 +1,7 @@
-"""The `mpbench` command line: `parser` reads the arguments, `commands` does one call each."""
+"""The `mpbench` command line: one module per command (`run`, `score`, `predict`, `train`,
+`profile`, `goals`, `list`, `table`, `data`, `cache`), each with its arguments
+(`add_arguments`) and its one call of the package (`main`); `options` holds the options several
+share, `parser` assembles them."""
 
 from __future__ import annotations
 

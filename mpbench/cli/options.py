@@ -1,0 +1,195 @@
+"""Options several commands share, each defined once: how it is added to a parser and how its
+value is read (`--task`, `--device`, `--map`, `--import`, loading and cache, metric settings,
+`--out`).
+
+Readers import the package's modules inside the function, so that `--help` stays fast and
+commands that need no model never import torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from mpbench.errors import MpbenchError
+
+DEFAULT_OUT = Path("runs/latest")
+
+CACHE_DIR_HELP = (
+    "cache folder (default: $MPBENCH_CACHE_DIR, else $XDG_CACHE_HOME/mpbench, else "
+    "~/.cache/mpbench)"
+)
+
+MAP_HELP = (
+    "maps: auto (each scene's own map; default), none, osm:DIR, av1:DIR or av2:PATH, several "
+    "joined by + (the first that covers a scene serves it)"
+)
+
+
+# --- adding options ---------------------------------------------------------------------------
+def add_import_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import a module that registers models; repeatable",
+    )
+
+
+def add_device_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--device",
+        default="cpu",
+        metavar="DEVICE",
+        help=f"cpu (default), cuda or cuda:N: where {what} (never yet run on a GPU; CUDA where "
+        "absent is an error)",
+    )
+
+
+def add_task_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--task",
+        metavar="TASK",
+        help="av1 (2 s observed, 3 s predicted), av2 (5 s, 6 s) or obs=N,horizon=M in steps "
+        "of 0.1 s (default: the source's own: av1: and synthetic -> av1, av2: -> av2)",
+    )
+
+
+def add_map_option(p: argparse.ArgumentParser) -> None:
+    """`--map SPEC`, default auto (`data info` has its own: no default, map coverage)."""
+    p.add_argument("--map", default="auto", metavar="SPEC", help=MAP_HELP)
+
+
+def add_cache_dir_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cache-dir", type=Path, help=CACHE_DIR_HELP)
+
+
+def add_load_options(p: argparse.ArgumentParser) -> None:
+    """How a source is loaded: `--task`, `--split`, `--strict`, cache and parser processes."""
+    add_task_option(p)
+    p.add_argument(
+        "--split",
+        default="all",
+        help="train, val, test or all: the source's own split folders where it has them "
+        "(train/ val/ test/ or test_obs/), else 80/10/10 by a hash of the scene id",
+    )
+    p.add_argument("--strict", action="store_true", help="stop at the first bad file")
+    p.add_argument("--no-cache", action="store_true", help="parse again; neither read nor write")
+    add_cache_dir_option(p)
+    p.add_argument(
+        "--workers",
+        type=int,
+        help="processes that parse files (default: all cores) and, for run, that predict and "
+        "score (default: 1, this process)",
+    )
+
+
+def add_eval_options(p: argparse.ArgumentParser) -> None:
+    """Options `run` and `score` share: maps, output, metric settings, loading."""
+    add_map_option(p)
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="folder for run.json and its tables (default: runs/latest; runs/quick with "
+        "--quick); models already recorded there are skipped",
+    )
+    p.add_argument(
+        "--min-criterion",
+        choices=("fde", "independent", "ade"),
+        help="how the best of K=6 modes is chosen (default: the task's, fde): fde (official "
+        "Argoverse 1 and 2: the mode of minimum FDE), independent (minADE and minFDE each "
+        "minimised) or ade",
+    )
+    p.add_argument(
+        "--miss-threshold",
+        type=float,
+        metavar="M",
+        help="a miss is minFDE > M metres (default: the task's, 2.0 for Argoverse 1 and 2)",
+    )
+    add_load_options(p)
+    p.set_defaults(split="test")
+
+
+# --- reading them -----------------------------------------------------------------------------
+def task_of(args: argparse.Namespace):
+    """The `--task` given (a Task), or None for the source's own."""
+    from mpbench.task import parse_task
+
+    spec = getattr(args, "task", None)
+    return parse_task(spec) if spec is not None else None
+
+
+def source_task_of(args: argparse.Namespace):
+    """The task of a command on `--data`: `--task`, else the source's own."""
+    from mpbench.task import resolve_task
+
+    return resolve_task(task_of(args), args.data)
+
+
+def load_options_of(args: argparse.Namespace):
+    """The LoadOptions of `add_load_options` (and of `train`'s own loading options)."""
+    from mpbench.data.bulk import LoadOptions
+
+    if args.workers is not None and args.workers < 1:
+        raise MpbenchError(f"--workers {args.workers}: must be at least 1")
+    return LoadOptions(
+        strict=args.strict,
+        cache=not args.no_cache,
+        cache_dir=args.cache_dir,
+        workers=args.workers,
+        task=task_of(args),
+    )
+
+
+def metric_settings_of(args: argparse.Namespace):
+    """The task's metric settings (`--task`, else the source's own), with `--miss-threshold` and
+    `--min-criterion` where given."""
+    from mpbench.metrics import MetricSettings
+
+    given = {"miss_threshold_m": args.miss_threshold, "min_criterion": args.min_criterion}
+    given = {k: v for k, v in given.items() if v is not None}
+    try:
+        return MetricSettings.for_task(source_task_of(args), **given)
+    except ValueError as e:
+        raise MpbenchError(f"--miss-threshold / --min-criterion: {e}") from None
+
+
+def device_of(args: argparse.Namespace):
+    """The `--device` given, resolved (a one-line MpbenchError where it is absent here)."""
+    from mpbench.device import resolve_device
+
+    return resolve_device(args.device, "--device")
+
+
+def check_out(path: Path, folder: bool) -> Path:
+    """`--out` checked before any work: a folder (`run`, `score`, `data export`) must not be a
+    file, a file (`predict`, `train`) not a folder, and nothing above it a file; else one line
+    naming it (rather than a FileExistsError once the work is done)."""
+    above = next((p for p in path.parents if p.exists()), None)
+    if above is not None and not above.is_dir():
+        raise MpbenchError(f"--out {path}: {above} is a file, not a folder")
+    if folder and path.exists() and not path.is_dir():
+        raise MpbenchError(f"--out {path}: is a file, not a folder")
+    if not folder and path.is_dir():
+        raise MpbenchError(f"--out {path}: is a folder, not a file")
+    return path
+
+
+def run_folder(path: Path) -> Path:
+    """`--out` of `run` and `score`: a folder, that no other process is writing (refused here,
+    before the data loads; `RunFile.open` takes the lock). Torchrun ranks but 0 only read it."""
+    from mpbench.locks import check_run_folder_free
+
+    check_out(path, folder=True)
+    if rank_zero():
+        check_run_folder_free(path)
+    return path
+
+
+def rank_zero() -> bool:
+    """Whether this is the process that writes (rank 0 under torchrun, else the only one)."""
+    return os.environ.get("RANK", "0") == "0"

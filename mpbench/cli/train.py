@@ -1,0 +1,194 @@
+"""`mpbench train` (and `python -m mpbench.train` under torchrun): a torch model trained on the
+train split, the best epoch on val kept as a checkpoint with its sidecar."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mpbench.cli.options import (
+    add_device_option,
+    add_import_option,
+    add_map_option,
+    add_task_option,
+    check_out,
+    device_of,
+    load_options_of,
+    rank_zero,
+    task_of,
+)
+from mpbench.errors import MpbenchError
+from mpbench.train.settings import TrainSettings
+
+DESCRIPTION = (
+    "The paper's recipe: loss 0.75 NLL + ADE + 0.5 FDE, Adam, LR halved on "
+    "plateaus, dropped points, quarter turns and 0.2 m noise. Validates on val each epoch "
+    "and keeps the best at CKPT (with CKPT.json beside it). Under torchrun (gloo), "
+    "`torchrun --nproc_per_node=W -m mpbench.train MODEL ...` trains data-parallel, the "
+    "global batch split across the W processes."
+)
+
+
+def add_arguments(sub) -> None:
+    tr = sub.add_parser(
+        "train",
+        help="train a torch model on the train split; keep the best epoch on val at CKPT",
+        description=DESCRIPTION,
+    )
+    tr.add_argument("model", metavar="MODEL", help="a registered torch model")
+    tr.add_argument("--data", default="synthetic", metavar="SOURCE", help="default: synthetic")
+    add_map_option(tr)
+    tr.add_argument("--out", type=Path, required=True, metavar="CKPT", help="checkpoint file")
+    _add_recipe_options(tr)
+    _add_schedule_options(tr)
+    add_import_option(tr)
+    add_device_option(tr, "the model trains")
+    add_task_option(tr)
+    tr.add_argument("--strict", action="store_true", help="stop at the first bad file")
+    tr.add_argument("--no-cache", action="store_true", help="parse again; neither read nor write")
+    tr.add_argument("--cache-dir", type=Path, help="cache folder (as for data info)")
+    tr.add_argument("--workers", type=int, help="parser processes (default: all cores)")
+    tr.set_defaults(func=main)
+
+
+def _add_recipe_options(tr: argparse.ArgumentParser) -> None:
+    """The training recipe's numbers (defaults from TrainSettings) and the model's own."""
+    d = TrainSettings()
+    tr.add_argument("--epochs", type=int, help=f"at most this many (default {d.epochs})")
+    tr.add_argument(
+        "--patience",
+        type=int,
+        help=f"stop after N epochs without a better val metric (default {d.patience}; 0: never)",
+    )
+    tr.add_argument("--batch", type=int, help=f"global batch (default {d.batch})")
+    tr.add_argument("--lr", type=float, help=f"Adam learning rate (default {d.lr:g})")
+    tr.add_argument(
+        "--delta",
+        type=float,
+        help=f"weight of the mode-ranking cross-entropy (default {d.delta:g}; 0: the paper's loss)",
+    )
+    tr.add_argument("--seed", type=int, help=f"default {d.seed}")
+    tr.add_argument(
+        "--model-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a hyper-parameter of the model's factory (VALUE read as JSON, else a string); "
+        "repeatable; the checkpoint's config records it",
+    )
+
+
+def _add_schedule_options(tr: argparse.ArgumentParser) -> None:
+    """How much data, threads, augmentation, resumption and gradient accumulation."""
+    tr.add_argument("--max-scenes", type=int, metavar="N", help="only N train scenes")
+    tr.add_argument("--max-val-scenes", type=int, metavar="N", help="only N val scenes")
+    tr.add_argument("--threads", type=int, metavar="N", help="torch threads per process")
+    tr.add_argument("--no-augment", action="store_true", help="no augmentations")
+    tr.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on after the last finished epoch of a killed run of the same arguments "
+        "(its state, CKPT's stem + .resume.pt, is written after every epoch); without a "
+        "state, start afresh",
+    )
+    tr.add_argument(
+        "--micro-batches",
+        type=int,
+        default=1,
+        metavar="M",
+        help="run each process's share of a batch in M pieces, gradients accumulated; the train "
+        "split is cut into processes x M blocks, so one process with M = W runs what W do "
+        "(default 1)",
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    from mpbench.train import train
+    from mpbench.train.memory import keep_freed_memory
+
+    keep_freed_memory()
+    device = device_of(args)
+    settings = _settings(args)
+    _held = _lock_checkpoint(check_out(args.out, folder=False))  # until this returns
+    info = train(
+        args.model,
+        data=args.data,
+        map_spec=args.map,
+        out=args.out,
+        settings=settings,
+        imports=args.imports,
+        load_options=load_options_of(args),
+        task=task_of(args),
+        device=device,
+        model_args=_model_args(args.model_arg),
+        resume=args.resume,
+    )
+    if rank_zero():  # under torchrun, process 0 speaks
+        val = info["val"]
+        print(
+            f"{info['out']}: task {info['task']['name']}, epoch {info['epoch']} of "
+            f"{len(info['history'])}, val "
+            f"{val['select']} {val['value']:.4f} ({info['seconds']:.1f} s)"
+        )
+        _record_regression(info, load_options_of(args))
+    return 0
+
+
+def _settings(args: argparse.Namespace) -> TrainSettings:
+    """The TrainSettings of the options given (the defaults for those not given)."""
+    given = {
+        k: getattr(args, k)
+        for k in ("epochs", "batch", "lr", "delta", "seed")
+        if getattr(args, k) is not None
+    }
+    if args.patience is not None:
+        given["patience"] = args.patience or None
+    return TrainSettings(
+        **given,
+        max_scenes=args.max_scenes,
+        max_val_scenes=args.max_val_scenes,
+        num_threads=args.threads,
+        micro_batches=args.micro_batches,
+        augment=not args.no_augment,
+    )
+
+
+def _lock_checkpoint(ckpt: Path):
+    """A lock on checkpoint `ckpt` (`.CKPT.lock` beside it) for rank 0, which writes it, its
+    sidecar and its resume state: two trainings of one CKPT would interleave them. None on
+    the other torchrun ranks."""
+    from mpbench.locks import hold
+
+    if not rank_zero():
+        return None
+    return hold(ckpt.with_name(f".{ckpt.name}.lock"), f"--out {ckpt}")
+
+
+def _model_args(items: list[str]) -> dict:
+    """`--model-arg KEY=VALUE` items -> {key: value}, VALUE parsed as JSON where it is JSON."""
+    import json
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.isidentifier():
+            raise MpbenchError(f"--model-arg {item!r}: give KEY=VALUE, KEY a Python name")
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
+    return out
+
+
+def _record_regression(info: dict, load_options) -> None:
+    """The trained checkpoint's error on the regression set, into its sidecar
+    (`mpbench.models.regression`), so that a shipped copy of it is checked by the tests."""
+    from mpbench.models import regression
+    from mpbench.registry import create_model
+    from mpbench.task import Task
+
+    task = Task.from_json(info["task"])
+    model = create_model(info["model"], task=task, checkpoint=Path(info["out"]))
+    value = regression.measure(model, regression.regression_scenes(task, load_options))
+    regression.record(Path(info["out"]), value)
+    print(f"{info['out']}: regression set {value.metric}@{value.k} {value.value:.4f} m, recorded")
