@@ -1,6 +1,8 @@
 """The synthetic driving world: a seeded road network, lane-following traffic and its scenes.
 
 - `world`: lanes, lane graph and drivable raster of a world seed (`build_world`, `world_map`).
+  Its steps: `roads` (the grid, each road's lanes, parking strips and pedestrian paths) and
+  `junctions` (connector lanes, signals and stop signs at intersections).
 - `traffic`: the vectorised simulation of lane-following vehicles (`simulate`).
 - `scenes`: whole scenes around it, of any length, as a sensor car records them (`make_scenes`).
 - `source`: the `synthetic[:agents=N,scenes=M,seed=S,world=W]` data source (`--task` sizes it).

@@ -2,21 +2,55 @@
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+
 import numpy as np
 import pytest
 
 from mpbench.data.synthetic import world_map
 from mpbench.data.synthetic.world import (
     CONNECTOR,
+    DEFAULT_WORLD,
     LEFT,
     RIGHT,
     ROAD,
     STRAIGHT,
+    World,
     WorldSettings,
     build_world,
 )
 
 SMALL = WorldSettings(grid=3)  #: a quick world for the tests that build their own
+#: repr(DEFAULT_WORLD) before issue 31 moved literals of `build_world` into WorldSettings: the
+#: repr keys cached synthetic scenes and names their content (`source._parts`).
+DEFAULT_REPR = (
+    "WorldSettings(grid=6, spacing_m=(100.0, 170.0), jitter_m=8.0, bow_share=0.25, "
+    "bow_m=(3.0, 10.0), arterial_share=0.4, arterial_lanes=(0.0, 0.6, 0.4), "
+    "local_lanes=(0.65, 0.35, 0.0), arterial_limit_ms=(15.0, 20.0), "
+    "local_limit_ms=(10.0, 13.0), lane_width_m=3.5, parking_share=0.6, parking_width_m=2.4, "
+    "parking_spacing_m=6.5, sidewalk_m=2.5, trim_extra_m=6.0, sample_m=1.0, slot_m=30.0, "
+    "a_lat_ms2=3.0, v_max_ms=30.0, turn_weights=(0.75, 0.125, 0.125), signal_share=0.7, "
+    "resolution_m=1.0, margin_m=30.0)"
+)
+#: sha256 of world 0 (`lanes_digest`), the same before and after issue 31 split `build_world`
+#: into steps (commit 13dd5a3 and after).
+WORLD0_DIGEST = "e4bc8207aa3c5d13fcbe65682324778141ce0c29d49311e8776d90aadac31eae"
+
+
+def lanes_digest(w: World) -> str:
+    """A digest of every array of a world but its raster (whose edge pixels rest on a BLAS
+    product, which may round otherwise on another CPU): lanes, graph, controls, slots, parking
+    and pedestrian paths."""
+    h = hashlib.sha256()
+    for f in dataclasses.fields(World):
+        if f.name in ("seed", "settings", "map"):
+            continue
+        v = getattr(w, f.name)
+        for a in v if isinstance(v, tuple) else (v,):
+            h.update(f"{f.name} {a.dtype.str} {a.shape}".encode())
+            h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
 
 
 @pytest.fixture(scope="module")
@@ -99,3 +133,21 @@ def test_slots_and_speed_limits(world):
     conn = world.kind[np.repeat(np.arange(world.n_lanes), world.n)] == CONNECTOR
     assert world.vlim[conn].min() > 2.0  # the tightest turn is still drivable
     assert world.vlim.max() <= world.settings.v_max_ms
+
+
+def test_world_0_is_what_it_was(world):
+    assert lanes_digest(world) == WORLD0_DIGEST
+
+
+def test_settings_repr_keys_what_it_keyed():
+    assert repr(DEFAULT_WORLD) == DEFAULT_REPR
+    # A setting that was a literal shows once it differs from the literal, so it is keyed.
+    changed = dataclasses.replace(DEFAULT_WORLD, walk_spacing_m=5.0)
+    assert repr(changed) == DEFAULT_REPR[:-1] + ", walk_spacing_m=5.0)"
+
+
+def test_settings_that_were_literals_take_effect():
+    w = build_world.__wrapped__(3, dataclasses.replace(SMALL, walk_spacing_m=5.0, cycle_s=(60, 61)))
+    steps = np.hypot(*np.diff(w.walk_xy, axis=0).T)
+    assert 4.5 < np.median(steps) <= 5.0
+    assert (w.cycle_s >= 60).all() and (w.cycle_s <= 61).all()
