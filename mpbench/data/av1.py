@@ -168,14 +168,8 @@ def _local(codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rank[inverse], uniq[order]
 
 
-def _scene(name: str, cols: _Columns, rows: slice) -> Scene:
-    """The Scene of one file's `rows` of a parsed table, after every check of the format."""
-    if rows.stop == rows.start:
-        raise DataError(name, "empty file", "no rows below the header")
-    if cols.nulls:
-        col, n = next(iter(cols.nulls.items()))
-        raise DataError(name, "missing value", f"{n} empty {col} value(s)")
-
+def _city(name: str, cols: _Columns, rows: slice) -> str:
+    """The one city of a file's rows, a known one."""
     city_code = cols.codes["CITY_NAME"][rows]
     if city_code.min() != city_code.max():
         names = ", ".join(sorted(cols.values["CITY_NAME"][np.unique(city_code)]))
@@ -183,14 +177,21 @@ def _scene(name: str, cols: _Columns, rows: slice) -> Scene:
     city = str(cols.values["CITY_NAME"][city_code[0]])
     if city not in CITIES:
         raise DataError(name, "unknown city", f"unknown city {city!r} (known: {', '.join(CITIES)})")
+    return city
 
-    ts, x, y = cols.ts[rows], cols.x[rows], cols.y[rows]
+
+def _finite(name: str, ts: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
+    """Every position and timestamp finite."""
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
         n_bad = int((~(np.isfinite(x) & np.isfinite(y))).sum())
         raise DataError(name, "non-finite position", f"{n_bad} NaN or inf X/Y value(s)")
     if not np.isfinite(ts).all():
         raise DataError(name, "non-finite timestamp", "NaN or inf TIMESTAMP value(s)")
 
+
+def _steps(name: str, ts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The file's sorted unique timestamps (T_OBS, or T_OBS + T_FUT of them) and each row's
+    step among them."""
     timestamps, step = np.unique(ts, return_inverse=True)
     n_steps = len(timestamps)
     if n_steps < T_OBS:
@@ -203,13 +204,26 @@ def _scene(name: str, cols: _Columns, rows: slice) -> Scene:
             "unexpected step count",
             f"{n_steps} timestamps (Argoverse 1 has {T_OBS + T_FUT}, or {T_OBS} in the test split)",
         )
+    return timestamps, step
 
+
+def _tracks(
+    name: str, cols: _Columns, rows: slice, step: np.ndarray, n_steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each row's track (numbered by first appearance) and the track ids; one row per track
+    and step."""
     agent, track_codes = _local(cols.codes["TRACK_ID"][rows])
     track_ids = cols.values["TRACK_ID"][track_codes]
     n_agents = len(track_ids)
     if np.bincount(agent * n_steps + step, minlength=n_agents * n_steps).max() > 1:
         raise DataError(name, "duplicate rows", "a track has two rows at the same timestamp")
+    return agent, track_ids
 
+
+def _object_types(
+    name: str, cols: _Columns, rows: slice, agent: np.ndarray, n_agents: int
+) -> np.ndarray:
+    """(n_agents,) each track's OBJECT_TYPE: a known one, the same on all its rows."""
     type_code = cols.codes["OBJECT_TYPE"][rows]
     type_names = cols.values["OBJECT_TYPE"]
     present = np.bincount(type_code, minlength=len(type_names)) > 0
@@ -222,8 +236,11 @@ def _scene(name: str, cols: _Columns, rows: slice) -> Scene:
     pairs = pairs.reshape(n_agents, n_types)
     if ((pairs > 0).sum(axis=1) != 1).any():
         raise DataError(name, "inconsistent object type", "a track changes OBJECT_TYPE")
-    object_types = type_names[pairs.argmax(axis=1)]
+    return type_names[pairs.argmax(axis=1)]
 
+
+def _roles(name: str, object_types: np.ndarray) -> tuple[int, int]:
+    """(focal, av): the one AGENT track, and the AV track (-1 if none; never two)."""
     agents = np.flatnonzero(object_types == "AGENT")
     if len(agents) != 1:
         kind = "no AGENT track" if len(agents) == 0 else "several AGENT tracks"
@@ -231,7 +248,25 @@ def _scene(name: str, cols: _Columns, rows: slice) -> Scene:
     avs = np.flatnonzero(object_types == "AV")
     if len(avs) > 1:
         raise DataError(name, "several AV tracks", f"{len(avs)} AV tracks (at most one)")
-    focal = int(agents[0])
+    return int(agents[0]), (int(avs[0]) if len(avs) else -1)
+
+
+def _scene(name: str, cols: _Columns, rows: slice) -> Scene:
+    """The Scene of one file's `rows` of a parsed table, after every check of the format."""
+    if rows.stop == rows.start:
+        raise DataError(name, "empty file", "no rows below the header")
+    if cols.nulls:
+        col, n = next(iter(cols.nulls.items()))
+        raise DataError(name, "missing value", f"{n} empty {col} value(s)")
+    city = _city(name, cols, rows)
+    ts, x, y = cols.ts[rows], cols.x[rows], cols.y[rows]
+    _finite(name, ts, x, y)
+    timestamps, step = _steps(name, ts)
+    n_steps = len(timestamps)
+    agent, track_ids = _tracks(name, cols, rows, step, n_steps)
+    n_agents = len(track_ids)
+    object_types = _object_types(name, cols, rows, agent, n_agents)
+    focal, av = _roles(name, object_types)
 
     xy = np.full((n_agents, n_steps, 2), np.nan)
     valid = np.zeros((n_agents, n_steps), bool)
@@ -253,7 +288,7 @@ def _scene(name: str, cols: _Columns, rows: slice) -> Scene:
         object_types=object_types,
         categories=np.full(n_agents, NO_CATEGORY, np.int8),
         focal=focal,
-        av=int(avs[0]) if len(avs) else -1,
+        av=av,
         timestamps=timestamps,
         dt=DT,
     )

@@ -185,6 +185,47 @@ def test_bad_input_reasons_name_the_problem():
     assert "CAR" in reason(_edit(_unknown_type))
 
 
+def _both(first, second):
+    def fn(rows):
+        first(rows)
+        second(rows)
+
+    return fn
+
+
+#: (case id, a file with two faults, the kind of the one checked first): the order of the checks
+#: in `av1._scene`, which issue 31's split of it into steps kept.
+FIRST_FAULT = [
+    (
+        "mixed cities + inf TIMESTAMP",
+        _both(_mixed_cities, _replace_agent_value(3, 0, "inf")),
+        "mixed cities",
+    ),
+    (
+        "NaN X + unknown city",
+        _both(_replace_agent_value(3, 3, "nan"), _unknown_city),
+        "unknown city",
+    ),
+    ("19 timestamps + duplicate row", _both(_drop_steps(19), _duplicate_row), "too few timestamps"),
+    ("unknown type + duplicate row", _both(_unknown_type, _duplicate_row), "duplicate rows"),
+    ("type changes + unknown type", _both(_changing_type, _unknown_type), "unknown object type"),
+    (
+        "two AVs + AGENT missing",
+        _both(_two_avs, _agent_unobserved_at_last_step),
+        "several AV tracks",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("edit", "kind"), [(e, k) for _, e, k in FIRST_FAULT], ids=[c for c, _, _ in FIRST_FAULT]
+)
+def test_the_first_check_names_a_file_with_two_faults(edit, kind):
+    with pytest.raises(DataError) as info:
+        parse(_edit(edit))
+    _check_error(info.value, NAME, kind)
+
+
 def test_data_error_pickles():
     import pickle
 
