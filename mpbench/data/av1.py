@@ -229,7 +229,7 @@ def _object_types(
     present = np.bincount(type_code, minlength=len(type_names)) > 0
     unknown = sorted(set(type_names[present]) - set(OBJECT_TYPES))
     if unknown:
-        raise DataError(name, "unknown object type", f"unknown OBJECT_TYPE {unknown[0]!r}")
+        raise DataError(name, "unknown object type", f"unknown OBJECT_TYPE {str(unknown[0])!r}")
     # One type per track: a (track, type) pair per track, never two.
     n_types = len(type_names)
     pairs = np.bincount(agent * n_types + type_code, minlength=n_agents * n_types)

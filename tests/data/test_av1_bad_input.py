@@ -182,7 +182,7 @@ def test_bad_input_reasons_name_the_problem():
     assert "35" in reason(_edit(_drop_steps(35)))
     assert "MIA" in reason(_edit(_mixed_cities)) and "PIT" in reason(_edit(_mixed_cities))
     assert "NYC" in reason(_edit(_unknown_city))
-    assert "CAR" in reason(_edit(_unknown_type))
+    assert reason(_edit(_unknown_type)) == "unknown OBJECT_TYPE 'CAR'"  # not np.str_(...)
 
 
 def _both(first, second):
