@@ -449,22 +449,22 @@ def test_the_default_checkpoints_script_lists_every_trainable_torch_model(tmp_pa
 
 
 def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, cache, monkeypatch):
-    from mpbench.train import loop
+    from mpbench.train import trainer
 
     script = iter([5.0, 4.0, 4.5, 4.2, 4.1, 3.0, 2.0])  # best at 2, then none better for 3
-    real = loop.evaluate
+    real = trainer.evaluate
 
     def scripted(*a, **kw):
         out = real(*a, **kw)
         return {**out, "value": next(script)}
 
-    monkeypatch.setattr(loop, "evaluate", scripted)
+    monkeypatch.setattr(trainer, "evaluate", scripted)
     info = train_standin(tmp_path / "m.pt", cache, epochs=7, max_scenes=16, patience=3)
     assert len(info["history"]) == 5 and info["epoch"] == 2
     assert info["stopped"] == "early: no better val minFDE@6 in 3 epochs"
     assert json.loads((tmp_path / "m.json").read_text())["stopped"] == info["stopped"]
     assert "mode_top1" in info["val"]  # the ranking of the six modes, on val
-    monkeypatch.setattr(loop, "evaluate", real)
+    monkeypatch.setattr(trainer, "evaluate", real)
     capped = train_standin(tmp_path / "c.pt", cache, epochs=2, max_scenes=16, patience=None)
     assert len(capped["history"]) == 2 and capped["stopped"] == "at the epoch cap (2)"
 

@@ -8,7 +8,7 @@ import torch
 
 from mpbench.data.bulk import LoadOptions
 from mpbench.errors import MpbenchError
-from mpbench.train import TrainSettings, loop, read_checkpoint, train
+from mpbench.train import TrainSettings, read_checkpoint, train, trainer
 from mpbench.train.resume import state_path
 from tests.train.standin import DATA, cache_fixture, registered  # noqa: F401 (fixtures)
 
@@ -24,7 +24,7 @@ def _train(out, cache, resume=False, **kw):
 
 def _killed_after(epochs: int, monkeypatch):
     """Make validation raise (as a kill would stop the process) once `epochs` have finished."""
-    real, calls = loop.evaluate, []
+    real, calls = trainer.evaluate, []
 
     def dying(*a, **kw):
         calls.append(1)
@@ -32,8 +32,8 @@ def _killed_after(epochs: int, monkeypatch):
             raise KeyboardInterrupt
         return real(*a, **kw)
 
-    monkeypatch.setattr(loop, "evaluate", dying)
-    return lambda: monkeypatch.setattr(loop, "evaluate", real)
+    monkeypatch.setattr(trainer, "evaluate", dying)
+    return lambda: monkeypatch.setattr(trainer, "evaluate", real)
 
 
 def _without_seconds(history):

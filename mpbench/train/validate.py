@@ -1,0 +1,58 @@
+"""Validation in `mpbench train`: the metrics on the split that selects the epoch (val).
+
+`evaluate` runs the module in eval mode over the encoded split in batches of `VAL_BATCH` and
+scores it by the task's rules; its "value" is what the epoch kept and the learning rate's
+plateaus are decided on (minFDE at K = min(task.k_multi, modes), FDE for one mode).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from mpbench.task import Task
+from mpbench.train.data import EncodedSplit
+
+#: Scenes per validation forward.
+VAL_BATCH = 256
+#: The split that selects the epoch and drives the plateau schedule (recorded as "selected_on").
+SELECT_SPLIT = "val"
+
+
+def on_device(tensors, device) -> tuple:
+    """`tensors` moved to `device` (None: left where they are, the CPU)."""
+    return tuple(tensors) if device is None else tuple(t.to(device) for t in tensors)
+
+
+def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None) -> dict:
+    """Validation metrics in the agent frame (displacements do not depend on it): K=1 (ADE,
+    FDE, MR of the most probable mode) and K=min(task.k_multi, modes) if modes > 1, by the
+    task's miss threshold and best-mode rule; the batches run on `device` (None: the CPU)."""
+    from mpbench.metrics import MetricSettings, mode_top1, score
+    from mpbench.models.blocks import skipping_padding
+
+    was = module.training
+    module.eval()
+    trajs, probs = [], []
+    with torch.no_grad(), skipping_padding():  # val batches of 256 scenes are mostly padding
+        for i in range(0, len(split), VAL_BATCH):
+            inputs, _ = split.batch(np.arange(i, min(i + VAL_BATCH, len(split))))
+            t, logits = module(*on_device(inputs, device))
+            trajs.append(t.double().cpu())
+            probs.append(torch.softmax(logits.double(), dim=-1).cpu())
+    module.train(was)
+    t, p, y = torch.cat(trajs).numpy(), torch.cat(probs).numpy(), split.target.double().numpy()
+    rules = MetricSettings(miss_threshold_m=task.miss_threshold_m, min_criterion=task.best_mode)
+    k_multi = min(task.k_multi, modes)
+    out = {"n": len(split)}
+    for k in (1, k_multi) if modes > 1 else (1,):
+        s = score(t, p, y, k, rules).summary()
+        s.pop("DAC", None)
+        out[f"k{k}"] = s
+    if modes > 1:
+        out["mode_top1"] = mode_top1(t, p, y)
+    key = f"k{k_multi}" if modes > 1 else "k1"
+    name = "minFDE" if modes > 1 else "FDE"
+    out["select"] = f"{name}@{key[1:]}"
+    out["value"] = out[key][name]
+    return out
