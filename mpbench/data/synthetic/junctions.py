@@ -17,7 +17,7 @@ from mpbench.data.synthetic import libm
 from mpbench.data.synthetic.roads import CONNECTOR, NONE, LaneList, Network, resample
 
 if TYPE_CHECKING:
-    from mpbench.data.synthetic.world import WorldSettings
+    from mpbench.data.synthetic.settings import WorldSettings
 
 STRAIGHT, LEFT, RIGHT = 0, 1, 2  #: connector turn tags
 TURN_NAMES = ("straight", "left", "right")

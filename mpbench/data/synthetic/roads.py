@@ -18,7 +18,7 @@ import numpy as np
 from mpbench.data.synthetic import libm
 
 if TYPE_CHECKING:
-    from mpbench.data.synthetic.world import WorldSettings
+    from mpbench.data.synthetic.settings import WorldSettings
 
 ROAD, CONNECTOR = 0, 1  #: lane kinds
 NONE = -1  #: a lane attribute that does not apply (a road lane's turn, a connector's road)
