@@ -16,8 +16,8 @@ from sklearn.metrics import make_scorer
 from sklearn.model_selection import GridSearchCV, KFold
 from sklearn.neighbors import KNeighborsRegressor
 
-from mpbench.errors import MpbenchError
-from mpbench.scene import Scene
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
 
 #: Numbers of neighbours the cross-validation tries (those a fold's training part can hold).
 GRID = (1, 2, 4, 8, 16, 32, 64)

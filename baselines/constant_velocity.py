@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpbench.contract import MapLookup, Prediction, TaskSized
-from mpbench.errors import MpbenchError
-from mpbench.registry import register_model
-from mpbench.scene import Scene
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.core.contract import MapLookup, Prediction, TaskSized
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
+from mpbench.core.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 
 class ConstantVelocity(TaskSized):

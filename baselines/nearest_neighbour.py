@@ -1,8 +1,9 @@
 """Nearest neighbour, as the Argoverse 1 baseline does it (argoverse-forecasting,
 `nn_train_test.py`, `utils/nn_utils.py`, `utils/baseline_utils.py`), K = 6.
 
-It is made for a task (`mpbench.task.Task`): T = `task.t_obs` observed steps, H = `task.horizon`
-future steps; the numbers below are Argoverse 1's (T = 20, H = 30), the official baseline's.
+It is made for a task (`mpbench.core.task.Task`): T = `task.t_obs` observed steps, H =
+`task.horizon` future steps; the numbers below are Argoverse 1's (T = 20, H = 30), the official
+baseline's.
 
 What it follows:
 - Normalisation (`get_normalized_traj`): each focal track is translated so that its first
@@ -58,10 +59,10 @@ from baselines._knn import (
     focal_observed,
     step_deltas,
 )
-from mpbench.contract import MapLookup, Prediction, TaskSized
-from mpbench.registry import register_model
-from mpbench.scene import AgentFrame, Scene
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.core.contract import MapLookup, Prediction, TaskSized
+from mpbench.core.scene import AgentFrame, Scene
+from mpbench.core.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 
 def normalising_frame(observed: np.ndarray) -> AgentFrame:

@@ -57,10 +57,10 @@ from baselines._knn import (
     step_deltas,
 )
 from baselines.nearest_neighbour import NearestNeighbour
-from mpbench.contract import MapLookup, Prediction
-from mpbench.registry import register_model
-from mpbench.scene import Scene
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.core.contract import MapLookup, Prediction
+from mpbench.core.scene import Scene
+from mpbench.core.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 #: Lines whose end and start are this close (metres) are taken to join.
 JOIN_TOL_M = 1.0

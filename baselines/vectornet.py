@@ -1,8 +1,8 @@
 """VectorNet-style baseline (Gao et al. 2020, "VectorNet"), K = 6, input "Map + Traj.".
 
 `vectornet`: 80,958 parameters with the defaults at Argoverse 1's task (92,538 at Argoverse
-2's). It is made for a task (`mpbench.task.Task`): V = `task.t_obs` vectors per polyline (20 for
-Argoverse 1, 50 for Argoverse 2) and a head of H = `task.horizon` steps per mode. Every scene,
+2's). It is made for a task (`mpbench.core.task.Task`): V = `task.t_obs` vectors per polyline (20
+for Argoverse 1, 50 for Argoverse 2) and a head of H = `task.horizon` steps per mode. Every scene,
 in its focal agent's frame (`mpbench.models.features`), becomes a set of polylines of V vectors,
 each vector 9 values (`VECTOR_FEATURES`): start x, y and end x, y (metres, scaled by 0.1 in the
 module), one-hot kind (agent, focal, lane, boundary) and its order along the polyline (index /
@@ -58,15 +58,15 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from mpbench.contract import MapLookup
-from mpbench.errors import MpbenchError
+from mpbench.core.contract import MapLookup
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import AgentFrame, Scene
+from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.maps.raster import DrivableMap
 from mpbench.models.base import Batch, TorchModel, as_tensors
 from mpbench.models.blocks import attention, per_real_row, skips_padding
 from mpbench.models.features import POS_SCALE, encode_tracks, example_lane_layout, example_tracks
-from mpbench.registry import register_model
-from mpbench.scene import AgentFrame, Scene
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 VECTOR_FEATURES = ("xs", "ys", "xe", "ye", "agent", "focal", "lane", "boundary", "order")
 AGENT, FOCAL, LANE, BOUNDARY = 4, 5, 6, 7  #: indices of the kind one-hots

@@ -55,8 +55,8 @@ fi
 "$PYTHON" - "${MODELS[@]}" <<'EOF'
 import sys
 
-from mpbench.errors import MpbenchError
-from mpbench.registry import cost_only, create_model, list_models
+from mpbench.core.errors import MpbenchError
+from mpbench.models.registry import cost_only, create_model, list_models
 
 
 def is_torch(name: str) -> bool:

@@ -11,7 +11,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mpbench.scene import FOCAL_TRACK, SCORED_TRACK, UNSCORED_TRACK
+from mpbench.core.scene import FOCAL_TRACK, SCORED_TRACK, UNSCORED_TRACK
 
 T_OBS, T_FUT, DT = 50, 60, 0.1
 START_NS = 3.159843878600125e17  #: a real scenario's start_timestamp

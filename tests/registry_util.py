@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 
-from mpbench import registry
+from mpbench.models import registry
 
 
 @contextlib.contextmanager
@@ -39,8 +39,8 @@ ORT_NOT_EXACT: dict[str, str] = {
 def create_for_test(name: str, short_rollout: bool = True, **kw):
     """`create_model(name, **kw)` with the model's TEST_OPTIONS and, with `short_rollout`, a
     SHORT_ROLLOUT horizon (the same observed steps)."""
-    from mpbench.registry import create_model
-    from mpbench.task import Task, resolve_task
+    from mpbench.core.task import Task, resolve_task
+    from mpbench.models.registry import create_model
 
     if short_rollout and name in SHORT_ROLLOUT:
         task = resolve_task(kw.pop("task", None))

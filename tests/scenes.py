@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mpbench.scene import NO_CATEGORY, Scene
+from mpbench.core.scene import NO_CATEGORY, Scene
 
 T_OBS, T_FUT, DT = 20, 30, 0.1
 #: Argoverse 1-like city-frame coordinates: thousands of metres, where float32 rounds to ~0.5 mm.

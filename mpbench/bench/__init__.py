@@ -7,8 +7,8 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from mpbench.atomic import atomic_write_json, atomic_write_text
-from mpbench.env import environment, provenance
+from mpbench.core.atomic import atomic_write_json, atomic_write_text
+from mpbench.core.env import environment, provenance
 
 
 def bench_command(module: str, argv: list[str] | None) -> str:

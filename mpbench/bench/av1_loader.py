@@ -23,14 +23,14 @@ import numpy as np
 import pandas as pd
 from tabulate import tabulate
 
-from mpbench.atomic import umask_mode
 from mpbench.bench import bench_command, publish
+from mpbench.core.atomic import umask_mode
+from mpbench.core.env import usable_cores
 from mpbench.data.av1 import parse_av1_batch
 from mpbench.data.bulk import LoadOptions, parse_items
 from mpbench.data.cache import default_cache_dir
 from mpbench.data.files import digest_file, is_archive, list_files
 from mpbench.data.sources import load_source
-from mpbench.env import usable_cores
 
 CHUNK = 250  #: files per interleaved A/B step
 REPEATS = 5  #: passes of each timed whole-source load

@@ -2,7 +2,7 @@
 
     python -m mpbench.bench.paper_table2 --out results/paper-table2 [--no-latency] [--quick]
 
-runs `mpbench run`'s complexity and latency suites (`mpbench.suites.run_suites`) on every
+runs `mpbench run`'s complexity and latency suites (`mpbench.run.suites.run_suites`) on every
 system of the paper's Table 2 (`mpbench.report.table2.SYSTEMS`: the five reference
 architectures, the paper's four models, VectorNet) at the scene size of the table,
 `PAPER_SCENE_AGENTS` agents, into `--out`, then writes beside its `run.json` the usual tables
@@ -28,7 +28,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 #: The agents of the table's scene (see the module docstring).
 PAPER_SCENE_AGENTS = 33
@@ -48,7 +48,7 @@ def run_table2(
     from mpbench.profile.settings import CostSettings
     from mpbench.report.outputs import write_outputs, write_table2
     from mpbench.report.table2 import table2_models
-    from mpbench.suites import run_suites
+    from mpbench.run.suites import run_suites
 
     cost = replace(
         CostSettings.of(quick, runtimes=runtimes),

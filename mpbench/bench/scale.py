@@ -48,7 +48,7 @@ def _label(fmt: str, n: int) -> str:
 
 
 def _parse_sizes(text: str) -> list[tuple[str, int]]:
-    from mpbench.errors import MpbenchError
+    from mpbench.core.errors import MpbenchError
 
     out = []
     for item in filter(None, text.split(",")):
@@ -63,7 +63,7 @@ class Bench:
     """One bench run: its work folder, results file and what it has measured so far."""
 
     def __init__(self, out: Path, work: Path, reference: Path | None, reference_max: int):
-        from mpbench.env import environment
+        from mpbench.core.env import environment
 
         self.out, self.work = out, work
         self.reference, self.reference_max = reference, reference_max
@@ -73,7 +73,7 @@ class Bench:
         self.env = environment()
 
     def save(self) -> None:
-        from mpbench.atomic import atomic_write_json, atomic_write_text
+        from mpbench.core.atomic import atomic_write_json, atomic_write_text
         from mpbench.report.scale import render, scale_plot
 
         self.out.mkdir(parents=True, exist_ok=True)
@@ -84,8 +84,8 @@ class Bench:
     def step(self, label: str, name: str, cmd: list[str], env: dict | None = None, **extra):
         """Measure `cmd` as step `name` of dataset `label` unless it is recorded already."""
         from mpbench.bench.measure import measure
-        from mpbench.errors import MpbenchError
-        from mpbench.log import say
+        from mpbench.core.errors import MpbenchError
+        from mpbench.core.log import say
 
         row = self.rows.setdefault(label, {})
         if name in row:
@@ -207,7 +207,7 @@ def _reference(bench: Bench, ds: Dataset) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mpbench.errors import MpbenchError
+    from mpbench.core.errors import MpbenchError
 
     ap = argparse.ArgumentParser(prog="python -m mpbench.bench.scale")
     ap.add_argument("--out", type=Path, required=True, help="where scale.json/.md/.png go")

@@ -19,10 +19,10 @@ from pathlib import Path
 from tabulate import tabulate
 
 from mpbench.bench import bench_command, publish
+from mpbench.core.env import usable_cores
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.synthetic import export
 from mpbench.data.synthetic.world import build_world
-from mpbench.env import usable_cores
 
 SCENES = 10_000
 SCENES_512 = 500  #: scenes of 512 agents

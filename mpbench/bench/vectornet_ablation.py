@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mpbench.task import DEFAULT_TASK
+from mpbench.core.task import DEFAULT_TASK
 
 #: The recipe the shipped checkpoint was trained with: the paper's loss, every augmentation.
 BASE = {"delta": 0.0}
@@ -99,8 +99,8 @@ def _directions(traj_local: np.ndarray) -> tuple[float, float]:
 
 def score_variant(model, ev, maps) -> dict:
     """Test metrics of a trained variant."""
-    from mpbench.contract import focal_truth
-    from mpbench.metrics import MetricSettings, mode_top1, score
+    from mpbench.core.contract import focal_truth
+    from mpbench.eval.metrics import MetricSettings, mode_top1, score
 
     pred = model.predict(ev.scenes, maps)
     truth = focal_truth(ev.scenes, ev.task.horizon)
@@ -122,7 +122,7 @@ def score_variant(model, ev, maps) -> dict:
 
 
 def run_variant(v: Variant, work: Path, base_settings, ev, maps) -> dict:
-    from mpbench.registry import create_model
+    from mpbench.models.registry import create_model
     from mpbench.train import train
 
     settings = replace(base_settings, **{**BASE, **v.settings})
@@ -163,9 +163,9 @@ def table(rows: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mpbench.atomic import atomic_write_json, atomic_write_text
-    from mpbench.env import environment, provenance
-    from mpbench.evalset import load_eval_set
+    from mpbench.core.atomic import atomic_write_json, atomic_write_text
+    from mpbench.core.env import environment, provenance
+    from mpbench.data.evalset import load_eval_set
     from mpbench.maps.provider import open_maps
     from mpbench.train import TrainSettings
     from mpbench.train.memory import keep_freed_memory

@@ -8,15 +8,15 @@ from __future__ import annotations
 import sys
 
 from mpbench.cli.parser import build_parser
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 __all__ = ["build_parser", "main"]
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command: OpenMP's defaults set before anything imports torch
-    (`mpbench.env.apply_openmp_defaults`), exit status 2 on an MpbenchError (one line)."""
-    from mpbench.env import apply_openmp_defaults
+    (`mpbench.core.env.apply_openmp_defaults`), exit status 2 on an MpbenchError (one line)."""
+    from mpbench.core.env import apply_openmp_defaults
 
     apply_openmp_defaults()
     args = build_parser().parse_args(argv)

@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 
 from mpbench.cli.options import add_load_options, add_map_option, load_options_of
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 DESCRIPTION = (
     "Goal points (paper, Map-based Features) for the focal agent of every scene "
@@ -38,8 +38,8 @@ def add_arguments(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mpbench.goal_report import run_goals
-    from mpbench.goals import GoalSettings
+    from mpbench.models.goals import GoalSettings
+    from mpbench.report.goals import run_goals
 
     given = {"n_goals": args.n_goals, "forgetting": args.forgetting, "accel_mps2": args.accel}
     try:

@@ -16,7 +16,7 @@ def add_arguments(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mpbench.registry import import_models
+    from mpbench.models.registry import import_models
     from mpbench.report.tables import models_table
 
     import_models(args.imports)

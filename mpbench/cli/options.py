@@ -12,7 +12,7 @@ import argparse
 import os
 from pathlib import Path
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 DEFAULT_OUT = Path("runs/latest")
 
@@ -117,7 +117,7 @@ def add_eval_options(p: argparse.ArgumentParser) -> None:
 # --- reading them -----------------------------------------------------------------------------
 def task_of(args: argparse.Namespace):
     """The `--task` given (a Task), or None for the source's own."""
-    from mpbench.task import parse_task
+    from mpbench.core.task import parse_task
 
     spec = getattr(args, "task", None)
     return parse_task(spec) if spec is not None else None
@@ -125,7 +125,7 @@ def task_of(args: argparse.Namespace):
 
 def source_task_of(args: argparse.Namespace):
     """The task of a command on `--data`: `--task`, else the source's own."""
-    from mpbench.task import resolve_task
+    from mpbench.core.task import resolve_task
 
     return resolve_task(task_of(args), args.data)
 
@@ -148,7 +148,7 @@ def load_options_of(args: argparse.Namespace):
 def metric_settings_of(args: argparse.Namespace):
     """The task's metric settings (`--task`, else the source's own), with `--miss-threshold` and
     `--min-criterion` where given."""
-    from mpbench.metrics import MetricSettings
+    from mpbench.eval.metrics import MetricSettings
 
     given = {"miss_threshold_m": args.miss_threshold, "min_criterion": args.min_criterion}
     given = {k: v for k, v in given.items() if v is not None}
@@ -160,7 +160,7 @@ def metric_settings_of(args: argparse.Namespace):
 
 def device_of(args: argparse.Namespace):
     """The `--device` given, resolved (a one-line MpbenchError where it is absent here)."""
-    from mpbench.device import resolve_device
+    from mpbench.core.device import resolve_device
 
     return resolve_device(args.device, "--device")
 
@@ -182,7 +182,7 @@ def check_out(path: Path, folder: bool) -> Path:
 def run_folder(path: Path) -> Path:
     """`--out` of `run` and `score`: a folder, that no other process is writing (refused here,
     before the data loads; `RunFile.open` takes the lock). Torchrun ranks but 0 only read it."""
-    from mpbench.locks import check_run_folder_free
+    from mpbench.core.locks import check_run_folder_free
 
     check_out(path, folder=True)
     if rank_zero():

@@ -49,7 +49,7 @@ def add_arguments(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mpbench.predict_split import predict_split
+    from mpbench.run.predict import predict_split
 
     device = device_of(args)
     result = predict_split(

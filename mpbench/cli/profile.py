@@ -12,7 +12,7 @@ from mpbench.cli.options import (
     device_of,
     task_of,
 )
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 DESCRIPTION = (
     "The breakdown behind the complexity suite: MACs per module and per op for "
@@ -38,8 +38,8 @@ def add_arguments(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from mpbench.models.registry import import_models
     from mpbench.profile.counting.table import profile_table
-    from mpbench.registry import import_models
 
     device = device_of(args)
     import_models(args.imports)

@@ -16,9 +16,9 @@ from mpbench.cli.options import (
     metric_settings_of,
     run_folder,
 )
-from mpbench.errors import MpbenchError
-from mpbench.predicting import BATCH
-from mpbench.suites import SUITES
+from mpbench.core.errors import MpbenchError
+from mpbench.run.predicting import BATCH
+from mpbench.run.suites import SUITES
 
 QUICK_OUT = Path("runs/quick")  #: quick timings never share a folder with full ones
 
@@ -139,12 +139,12 @@ def main(args: argparse.Namespace) -> int:
         raise MpbenchError(f"--batch {args.batch}: must be at least 1")
     from mpbench.profile.settings import CostSettings
     from mpbench.report.outputs import write_outputs
-    from mpbench.suites import run_suites
+    from mpbench.run.suites import run_suites
 
     device = device_of(args)
     out = run_folder(args.out or (QUICK_OUT if args.quick else DEFAULT_OUT))
     if args.family:
-        from mpbench.registry import import_models
+        from mpbench.models.registry import import_models
 
         import_models(args.imports)  # a plug-in's family is known once imported
     run = run_suites(
@@ -174,7 +174,7 @@ def main(args: argparse.Namespace) -> int:
 
 def family_models(family: str) -> list[str]:
     """The registered models of `family` (`run --family`); a one-line error if none."""
-    from mpbench.registry import FAMILIES, list_models
+    from mpbench.models.registry import FAMILIES, list_models
 
     if family not in FAMILIES:
         raise MpbenchError(f"--family {family!r}: choose one of {', '.join(FAMILIES)}")

@@ -39,8 +39,8 @@ def add_arguments(sub) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mpbench.predictions import score_predictions
     from mpbench.report.outputs import write_accuracy_tables
+    from mpbench.run.score import score_predictions
 
     out = run_folder(args.out or DEFAULT_OUT)
     run = score_predictions(

@@ -17,7 +17,7 @@ from mpbench.cli.options import (
     rank_zero,
     task_of,
 )
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 from mpbench.train.settings import TrainSettings
 
 DESCRIPTION = (
@@ -157,7 +157,7 @@ def _lock_checkpoint(ckpt: Path):
     """A lock on checkpoint `ckpt` (`.CKPT.lock` beside it) for rank 0, which writes it, its
     sidecar and its resume state: two trainings of one CKPT would interleave them. None on
     the other torchrun ranks."""
-    from mpbench.locks import hold
+    from mpbench.core.locks import hold
 
     if not rank_zero():
         return None
@@ -183,9 +183,9 @@ def _model_args(items: list[str]) -> dict:
 def _record_regression(info: dict, load_options) -> None:
     """The trained checkpoint's error on the regression set, into its sidecar
     (`mpbench.models.regression`), so that a shipped copy of it is checked by the tests."""
+    from mpbench.core.task import Task
     from mpbench.models import regression
-    from mpbench.registry import create_model
-    from mpbench.task import Task
+    from mpbench.models.registry import create_model
 
     task = Task.from_json(info["task"])
     model = create_model(info["model"], task=task, checkpoint=Path(info["out"]))

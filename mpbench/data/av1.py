@@ -18,10 +18,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
+from mpbench.core.errors import DataError
+from mpbench.core.scene import NO_CATEGORY, Scene
 from mpbench.data.bulk import LoadOptions, LoadResult, load_files
 from mpbench.data.sources import register_source
-from mpbench.errors import DataError
-from mpbench.scene import NO_CATEGORY, Scene
 
 T_OBS = 20  #: observed steps
 T_FUT = 30  #: future steps (absent in the test split)

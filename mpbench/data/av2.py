@@ -15,10 +15,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from mpbench.core.errors import DataError
+from mpbench.core.scene import FOCAL_TRACK, TRACK_FRAGMENT, Scene
 from mpbench.data.bulk import LoadOptions, LoadResult, load_files, per_file
 from mpbench.data.sources import register_source
-from mpbench.errors import DataError
-from mpbench.scene import FOCAL_TRACK, TRACK_FRAGMENT, Scene
 
 T_OBS = 50  #: observed steps
 T_FUT = 60  #: future steps (absent in the test split)

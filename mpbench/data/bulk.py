@@ -20,14 +20,14 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from mpbench.core.env import usable_cores
+from mpbench.core.errors import DataError, MpbenchError
+from mpbench.core.scene import Scene
+from mpbench.core.workers import process_pool
 from mpbench.data.cache import SceneCache, cache_key, content_key
 from mpbench.data.dataset import Dataset
 from mpbench.data.files import content_digest, is_archive, iter_archive, list_names
 from mpbench.data.manifest import Manifest, Snapshot, changed_file, digests_of
-from mpbench.env import usable_cores
-from mpbench.errors import DataError, MpbenchError
-from mpbench.scene import Scene
-from mpbench.workers import process_pool
 
 Parser = Callable[[str, bytes], Scene]
 Outcome = Scene | DataError
@@ -46,7 +46,7 @@ class LoadOptions:
     cache_dir: Path | None = None  #: None: `cache.default_cache_dir()`
     workers: int | None = None  #: parser processes; None: every core this process may use
     progress: bool = True  #: a progress bar on stderr when it is a terminal
-    #: The task scenes are loaded for (`mpbench.task.Task`); None: the source's own. Real
+    #: The task scenes are loaded for (`mpbench.core.task.Task`); None: the source's own. Real
     #: sources record what they record whatever it is; generated ones (synthetic) size their
     #: scenes by it: task.t_obs observed and task.horizon future steps.
     task: object | None = None

@@ -21,11 +21,11 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from mpbench import __version__
+from mpbench.core.errors import DataError
+from mpbench.core.log import say
+from mpbench.core.scene import Scene
 from mpbench.data.dataset import Dataset
 from mpbench.data.store import StoreWriter, mark_used, open_store
-from mpbench.errors import DataError
-from mpbench.log import say
-from mpbench.scene import Scene
 
 #: Bump when parsing changes what a file turns into: old stores then miss instead of lying.
 #: 2: the Arrow store (1 was a folder of .npy arrays, `scenes-<key>/`).
@@ -42,12 +42,13 @@ def default_cache_dir() -> Path:
 
 @functools.cache
 def code_digest() -> str:
-    """A digest of the code that turns files into scenes and maps (`mpbench/scene.py`,
+    """A digest of the code that turns files into scenes and maps (`mpbench/core/scene.py`,
     `mpbench/data/`, `mpbench/maps/`): any edit to it makes every cached pack miss, so a pack
     never outlives the code that wrote it, whether or not CACHE_FORMAT was bumped."""
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha1()
-    for f in sorted([root / "scene.py", *root.glob("data/**/*.py"), *root.glob("maps/**/*.py")]):
+    parsing = [root / "core" / "scene.py", *root.glob("data/**/*.py"), *root.glob("maps/**/*.py")]
+    for f in sorted(parsing):
         h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 

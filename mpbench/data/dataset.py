@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
 from mpbench.data.store import Chunk, SceneColumns, StoreFile, open_store
-from mpbench.errors import MpbenchError
-from mpbench.scene import Scene
 
 
 class _Part:

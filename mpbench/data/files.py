@@ -21,7 +21,7 @@ from typing import BinaryIO
 
 import xxhash
 
-from mpbench.errors import DataError
+from mpbench.core.errors import DataError
 
 ARCHIVE_SUFFIXES = (".tar", ".tar.gz", ".tgz", ".tar.xz", ".txz", ".tar.bz2")
 HASH = "sha1"  #: `digest_file`: the digest recorded for files a run names (prediction files)

@@ -28,11 +28,11 @@ from pathlib import Path
 
 from tabulate import tabulate
 
+from mpbench.core.errors import MpbenchError
+from mpbench.core.locks import Holder, Lock, acquire, holder
 from mpbench.data.cache import STORE_PREFIX
 from mpbench.data.manifest import MANIFESTS
 from mpbench.data.store import STORE_FORMAT, WRITER_LOCK, last_used, read_meta
-from mpbench.errors import MpbenchError
-from mpbench.locks import Holder, Lock, acquire, holder
 
 OLD_PACK_PREFIX = "scenes-"  #: format 1: a folder of .npy arrays
 UNFINISHED_PREFIX = ".tmp-"

@@ -1,14 +1,14 @@
 """What a scene and a set of scenes are, by content: digests no path spelling can change.
 
-A scene's digest (`Scene.digest`, `mpbench.scene.scene_digest`) hashes what a model sees and
+A scene's digest (`Scene.digest`, `mpbench.core.scene.scene_digest`) hashes what a model sees and
 is scored on, not its id or file: the same recording read from a folder, a symlink, an archive
 or an unpacked copy has one digest, and a copy under another id is caught too. Stores keep each
 scene's digest as a column (`mpbench.data.store`), so a cached dataset's digests are read, not
 recomputed.
 
 A set of scenes is the multiset of its digests (`set_digest`): the run identity of what was
-scored and what models were fitted on (`mpbench.run_context`). `overlap` counts the scenes two
-sets share, which fitting refuses (`mpbench.run_context.RunContext.fit`, `mpbench train`).
+scored and what models were fitted on (`mpbench.run.context`). `overlap` counts the scenes two
+sets share, which fitting refuses (`mpbench.run.context.RunContext.fit`, `mpbench train`).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 import xxhash
 
-from mpbench.errors import MpbenchError
-from mpbench.scene import Scene
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
 
 _SEP = b"\x00"
 

@@ -30,9 +30,9 @@ import numpy as np
 import pyarrow as pa
 import xxhash
 
-from mpbench.atomic import atomic_write
+from mpbench.core.atomic import atomic_write
+from mpbench.core.errors import MpbenchError
 from mpbench.data.files import content_digest, digest_files
-from mpbench.errors import MpbenchError
 
 MANIFEST_FORMAT = 1
 #: Times closer than this to the moment a file was hashed make its entry racy: covers a 2 s file

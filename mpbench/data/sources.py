@@ -15,6 +15,7 @@ import importlib
 from collections.abc import Callable
 from pathlib import Path
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions, LoadResult
 from mpbench.data.dataset import concat
 from mpbench.data.splits import (
@@ -28,7 +29,6 @@ from mpbench.data.splits import (
     official_layout,
     select_split,
 )
-from mpbench.errors import MpbenchError
 
 Loader = Callable[[str, LoadOptions], LoadResult]
 

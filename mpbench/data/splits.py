@@ -21,9 +21,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
 from mpbench.data.dataset import Dataset
-from mpbench.errors import MpbenchError
-from mpbench.scene import Scene
 
 SPLITS = ("train", "val", "test")
 SPLIT_SHARES = (0.8, 0.1, 0.1)

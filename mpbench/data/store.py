@@ -13,7 +13,7 @@ A store is a folder (`SceneCache.path(key)`):
 - `rejected.arrow`: the files the parse skipped (path, kind, reason).
 - `store.json`: format, counts, byte sizes, source and creation time; written last, so a store
   without it is unfinished. A store is built in a temporary folder and renamed into place;
-  meanwhile its writer holds the lock WRITER_LOCK in that folder (`mpbench.locks`), which
+  meanwhile its writer holds the lock WRITER_LOCK in that folder (`mpbench.core.locks`), which
   `mpbench cache prune` never removes a folder under.
 - `used.json`: the last open (`mark_used`), rewritten atomically on every open; the only file
   of a store that changes, read by `mpbench cache list|prune`.
@@ -40,10 +40,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from mpbench.atomic import atomic_write_json, umask_mode
-from mpbench.errors import DataError, MpbenchError
-from mpbench.locks import Lock, acquire
-from mpbench.scene import Scene, Timing
+from mpbench.core.atomic import atomic_write_json, umask_mode
+from mpbench.core.errors import DataError, MpbenchError
+from mpbench.core.locks import Lock, acquire
+from mpbench.core.scene import Scene, Timing
 
 #: Bump when the files' layout or meaning changes: a store of another format is rebuilt.
 STORE_FORMAT = 3  #: 1 was the folder of .npy arrays; 2 had no digest column

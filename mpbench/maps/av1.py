@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mpbench.errors import DataError
+from mpbench.core.errors import DataError
 from mpbench.maps.cities import city_code
 from mpbench.maps.raster import DrivableMap
 

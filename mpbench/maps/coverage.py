@@ -7,7 +7,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
-from mpbench.scene import Scene
+from mpbench.core.scene import Scene
 
 
 @dataclass

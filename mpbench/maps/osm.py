@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from networkx.readwrite import json_graph
 
-from mpbench.errors import DataError
+from mpbench.core.errors import DataError
 from mpbench.maps.cities import city_code
 from mpbench.maps.raster import DrivableMap
 from mpbench.maps.rasterize import burn_segments

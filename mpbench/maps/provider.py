@@ -19,12 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mpbench.atomic import atomic_write
+from mpbench.core.atomic import atomic_write
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
 from mpbench.data.cache import cache_key, default_cache_dir
-from mpbench.errors import MpbenchError
 from mpbench.maps.cities import city_code
 from mpbench.maps.raster import DrivableMap
-from mpbench.scene import Scene
 
 SCHEMES = ("osm", "av1", "av2")
 UNKNOWN_CITY = city_code("unknown")

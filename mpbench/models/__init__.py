@@ -1,6 +1,6 @@
-"""The paper's models (family "ours"): LSTM-MHSA and Set Transformer, each without and with goal
-points. Importing this package registers them; `base` holds the contract adapter they share
-with the VectorNet-style baseline, `features` their agent-centric inputs, `blocks` the attention
-blocks."""
-
-from mpbench.models import lstm_mhsa, set_transformer  # noqa: F401
+"""Models: the registry (`registry`: `register_model`, `create_model`, `list_models`), the torch
+adapter every torch model shares (`base`), its agent-centric inputs (`features`), the attention
+blocks (`blocks`), the map-based goal points (`goals`), the paper's models (`lstm_mhsa`,
+`set_transformer`, family "ours") and the comparison systems of Table 2 (`reference/`).
+Importing this package imports none of them (nor torch): the registry imports the models it
+registers when it is first asked."""

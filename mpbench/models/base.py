@@ -8,7 +8,7 @@ gives it the rest of the contract:
 - `predict(scenes, maps)`: eval mode, `torch.inference_mode()`, batches of `PREDICT_BATCH` scenes,
   the module's scores as probabilities (in float64): their softmax if the class declares
   `module_outputs = LOGITS` (the default), else as they are (PROBABILITIES); either way checked
-  first (`mpbench.contract.check_module_scores`: finite; probabilities in [0, 1] summing to 1),
+  first (`mpbench.core.contract.check_module_scores`: finite; probabilities in [0, 1] summing to 1),
   an MpbenchError naming the model and the scene otherwise; trajectories decoded from each focal
   agent's frame to the city frame in float64; on `self.device` (the CPU unless `to(device)`
   moved the module: each batch is moved there and the outputs back);
@@ -21,7 +21,7 @@ Weights are initialised from a seeded generator (`seed`, part of the config) wit
 torch's global random state, so two fresh instances are identical. Torch models have no `fit`:
 training is `mpbench train`, which uses `encode`, `module` and `save_checkpoint`.
 
-A model is made for a task (`mpbench.task.Task`, `self.task`): it reads the last `task.t_obs`
+A model is made for a task (`mpbench.core.task.Task`, `self.task`): it reads the last `task.t_obs`
 observed steps and predicts `task.horizon`; `config["task"]` records it (`Task.to_json()`), so a
 checkpoint knows the task it was trained for.
 
@@ -49,18 +49,18 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from mpbench.atomic import atomic_write
-from mpbench.contract import (
+from mpbench.core.atomic import atomic_write
+from mpbench.core.contract import (
     LOGITS,
     MODULE_OUTPUTS,
     MapLookup,
     Prediction,
     check_module_scores,
 )
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
+from mpbench.core.task import AV1, DEFAULT_TASK, TASKS, Task
 from mpbench.data.files import digest_file
-from mpbench.errors import MpbenchError
-from mpbench.scene import Scene
-from mpbench.task import AV1, DEFAULT_TASK, TASKS, Task
 from mpbench.train.checkpoint import training_summary
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
@@ -181,7 +181,7 @@ class TorchModel:
 
     def to(self, device) -> TorchModel:
         """Move the module to `device` (a torch.device or its name, resolved by
-        `mpbench.device.resolve_device`); `predict` runs there from now on. Returns self."""
+        `mpbench.core.device.resolve_device`); `predict` runs there from now on. Returns self."""
         self.device = torch.device(device)
         self.module.to(self.device)
         return self

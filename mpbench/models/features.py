@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mpbench.errors import MpbenchError
-from mpbench.scene import AgentFrame, Scene
-from mpbench.task import Task
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import AgentFrame, Scene
+from mpbench.core.task import Task
 
 CHANNELS = ("x", "y", "dx", "dy", "valid", "focal")
 #: What the modules multiply the channels by: positions in tens of metres, the rest as they are.

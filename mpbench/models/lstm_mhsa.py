@@ -1,6 +1,6 @@
 """The paper's LSTM with multi-head self-attention (Sec. 3.2.1), without and with goal points.
 
-Both are made for a task (`mpbench.task.Task`): T = `task.t_obs` observed steps in, H =
+Both are made for a task (`mpbench.core.task.Task`): T = `task.t_obs` observed steps in, H =
 `task.horizon` steps out (20 and 30 for Argoverse 1's task, 50 and 60 for Argoverse 2's); the
 weights do not depend on T or H (the LSTMs run over time), but a checkpoint records its task.
 
@@ -17,7 +17,8 @@ weights do not depend on T or H (the LSTMs run over time), but a checkpoint reco
      trajectory is their running sum (the focal frame's origin is the last observed position).
      The single mode's logit is a constant 0 (probability 1).
 `lstm_mhsa_goals` (K = 1, input "Map* + Traj."), 25,810 parameters: goal points (B, G, 2)
-(`mpbench.goals.goal_points_batch`, G = 32 by default) -> Linear(2, 32) + ReLU + Linear(32, 32)
+(`mpbench.models.goals.goal_points_batch`, G = 32 by default) -> Linear(2, 32) + ReLU + Linear(32,
+32)
 -> 4-head attention from the focal encoding (query) to the goal embeddings (keys, values); its
 output joins the context: Linear(96, 32) + tanh of [focal, social, goal context].
 
@@ -45,7 +46,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from mpbench.contract import MapLookup
+from mpbench.core.contract import MapLookup
+from mpbench.core.scene import Scene
+from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.models.base import Batch, TorchModel, as_tensors
 from mpbench.models.blocks import MultiHeadAttention, per_real_row, skips_padding
 from mpbench.models.features import (
@@ -55,9 +58,7 @@ from mpbench.models.features import (
     example_tracks,
     track_channels,
 )
-from mpbench.registry import register_model
-from mpbench.scene import Scene
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 #: Speed (m/s) at which the example scene's goal points reach ahead over the horizon.
 EXAMPLE_GOAL_SPEED_MPS = 10.0
@@ -166,11 +167,11 @@ def encode_batch(
 ) -> Batch:
     """Inputs (traj, agent_mask[, goals]) of the trajectory models (LSTM and Set Transformer)
     for `task`; with `n_goals`, that many goal points per scene at the task's horizon
-    (`mpbench.goals`; without a map, its documented constant-velocity line)."""
+    (`mpbench.models.goals`; without a map, its documented constant-velocity line)."""
     tr = encode_tracks(scenes, task)
     arrays = [tr.traj, tr.agent_mask]
     if n_goals is not None:
-        from mpbench.goals import GoalSettings, goal_points_batch
+        from mpbench.models.goals import GoalSettings, goal_points_batch
 
         settings = GoalSettings(n_goals=n_goals).for_task(task)
         arrays.append(goal_points_batch(scenes, maps, settings))

@@ -20,9 +20,9 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from mpbench.atomic import atomic_write_json
-from mpbench.errors import MpbenchError
-from mpbench.task import TASKS, Task
+from mpbench.core.atomic import atomic_write_json
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import TASKS, Task
 
 REGRESSION_SCENES = 64
 REGRESSION_SEED = 4242
@@ -64,9 +64,9 @@ def regression_scenes(task: Task, options=None) -> list:
 
 def measure(model, scenes: list) -> RegressionValue:
     """`model`'s error on `scenes` with the synthetic world's maps (`--map auto`)."""
-    from mpbench.contract import focal_truth
+    from mpbench.core.contract import focal_truth
+    from mpbench.eval.metrics import MetricSettings, score
     from mpbench.maps.provider import open_maps
-    from mpbench.metrics import MetricSettings, score
 
     task = model.task
     pred = model.predict(scenes, open_maps("auto"))
@@ -108,7 +108,7 @@ def check(name: str, task: Task, checkpoint: Path, scenes: list) -> RegressionVa
     """Re-measure checkpoint `checkpoint` of model `name` on `scenes` (the regression set of
     `task`) against its sidecar: the measured value, or RegressionFailure saying by how much it
     moved (or that nothing is recorded)."""
-    from mpbench.registry import create_model
+    from mpbench.models.registry import create_model
 
     old = recorded(checkpoint)
     if old is None:
@@ -127,7 +127,7 @@ def check(name: str, task: Task, checkpoint: Path, scenes: list) -> RegressionVa
 def shipped() -> list[tuple[str, Task, Path]]:
     """(model, task, checkpoint) of every shipped checkpoint of a registered model."""
     from mpbench.models.base import shipped_checkpoint
-    from mpbench.registry import list_models
+    from mpbench.models.registry import list_models
 
     out = []
     for task in TASKS.values():
@@ -139,7 +139,7 @@ def shipped() -> list[tuple[str, Task, Path]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mpbench.registry import create_model
+    from mpbench.models.registry import create_model
 
     ap = argparse.ArgumentParser(prog="python -m mpbench.models.regression", description=__doc__)
     ap.add_argument("--write", action="store_true", help="record the measured values")

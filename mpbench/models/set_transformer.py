@@ -1,6 +1,6 @@
 """The paper's Set Transformer (Sec. 3.2.2), without and with goal points; K = 6 modes.
 
-Both are made for a task (`mpbench.task.Task`): T = `task.t_obs` observed steps in, H =
+Both are made for a task (`mpbench.core.task.Task`): T = `task.t_obs` observed steps in, H =
 `task.horizon` steps out; the token embedding and the trajectory head are sized by them. The
 counts and sizes below are Argoverse 1's task (T = 20, H = 30, the default); Argoverse 2's (T =
 50, H = 60) has 5 T = 250 values per token and 2 H = 120 outputs per mode.
@@ -16,9 +16,9 @@ counts and sizes below are Argoverse 1's task (T = 20, H = 30, the default); Arg
   4. heads: Linear(64, 2 H = 60) per mode -> H displacements whose running sum is the trajectory;
      Linear(64, 1) per mode -> its logit (softmax -> confidences in `predict`).
 `set_transformer_goals` (input "Map* + Traj."), 132,733 parameters: goal points (B, G, 2)
-(`mpbench.goals.goal_points_batch`, G = 32 by default) -> Linear(2, 64) + ReLU + Linear(64, 64);
-the decoder's queries (seeds + focal token) first attend to the goal embeddings (a MAB: each mode
-draws its own goal summary), then to the agents as above.
+(`mpbench.models.goals.goal_points_batch`, G = 32 by default) -> Linear(2, 64) + ReLU + Linear(64,
+64); the decoder's queries (seeds + focal token) first attend to the goal embeddings (a MAB: each
+mode draws its own goal summary), then to the agents as above.
 
 Deviations from the paper and its public code (mapfe4mp `social_set_transformer_mm.py`,
 ~100.6 k parameters: a 40-d token of 20 displacements per agent, two ISAB of width 64, 4 heads,
@@ -46,14 +46,14 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from mpbench.contract import MapLookup
+from mpbench.core.contract import MapLookup
+from mpbench.core.scene import Scene
+from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.models.base import Batch, TorchModel
 from mpbench.models.blocks import ISAB, MAB, PMA, SAB
 from mpbench.models.features import INPUT_SCALE, POS_SCALE
 from mpbench.models.lstm_mhsa import encode_batch, example_batch
-from mpbench.registry import register_model
-from mpbench.scene import Scene
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 
 class SetTransformerNet(nn.Module):

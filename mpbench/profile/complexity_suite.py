@@ -22,13 +22,13 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict
 
-from mpbench.contract import TorchPredictor
-from mpbench.errors import MpbenchError
-from mpbench.log import say
+from mpbench.core.contract import TorchPredictor
+from mpbench.core.errors import MpbenchError
+from mpbench.core.log import say
 from mpbench.profile.map_sweep import map_complexity_records
 from mpbench.profile.settings import CostSettings
-from mpbench.records import Record, RunError
-from mpbench.run_context import RunContext, model_meta
+from mpbench.run.context import RunContext, model_meta
+from mpbench.run.records import Record, RunError
 
 KIND = "complexity"
 RAW_COUNTERS = ("fvcore-raw", "torch-raw", "thop")

@@ -11,16 +11,16 @@ from collections.abc import Sequence
 
 from tabulate import tabulate
 
-from mpbench.device import device_label
-from mpbench.errors import MpbenchError
+from mpbench.core.device import device_label
+from mpbench.core.errors import MpbenchError
 
 
 def device_latency_text(name: str, ns: Sequence[int], device, task=None) -> str:
     """A table of p50 / p90 (ms), spread and peak memory (MiB) of `name`'s module at each N of
     `ns` on `device`, one scene (B = 1)."""
+    from mpbench.core.task import resolve_task
+    from mpbench.models.registry import create_model
     from mpbench.profile.timing import QUICK, time_interleaved, torch_call
-    from mpbench.registry import create_model
-    from mpbench.task import resolve_task
 
     model = create_model(name, task=resolve_task(task))
     if not hasattr(model, "module") or not hasattr(model, "example_inputs"):

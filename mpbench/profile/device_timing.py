@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from mpbench.device import synchronize
+from mpbench.core.device import synchronize
 
 _MIB = 1024 * 1024
 METHOD = "cuda"  #: `LatencyStats.mem_method` of a peak measured here

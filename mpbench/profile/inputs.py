@@ -17,14 +17,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 if TYPE_CHECKING:
     from torch import Tensor
 
+    from mpbench.core.scene import Scene
+    from mpbench.core.task import Task
     from mpbench.data.bulk import LoadOptions
-    from mpbench.scene import Scene
-    from mpbench.task import Task
 
 
 @dataclass(frozen=True)

@@ -28,14 +28,14 @@ from dataclasses import asdict, replace
 
 import numpy as np
 
-from mpbench.contract import TorchPredictor
-from mpbench.errors import MpbenchError
-from mpbench.log import say
+from mpbench.core.contract import TorchPredictor
+from mpbench.core.errors import MpbenchError
+from mpbench.core.log import say
+from mpbench.core.scene import Scene
 from mpbench.profile.settings import DATA_SAMPLE_SEED, CostSettings
 from mpbench.profile.timing import TimingSettings
-from mpbench.records import Record, RunError
-from mpbench.run_context import RunContext, model_meta
-from mpbench.scene import Scene
+from mpbench.run.context import RunContext, model_meta
+from mpbench.run.records import Record, RunError
 
 KIND = "latency-data"
 PREDICT, EAGER = "predict", "torch-eager"

@@ -38,11 +38,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
 
-from mpbench.contract import TorchPredictor
-from mpbench.device import device_label, place, resolve_device
-from mpbench.env import usable_cores
-from mpbench.errors import MpbenchError
-from mpbench.log import say
+from mpbench.core.contract import TorchPredictor
+from mpbench.core.device import device_label, place, resolve_device
+from mpbench.core.env import usable_cores
+from mpbench.core.errors import MpbenchError
+from mpbench.core.log import say
 from mpbench.profile.map_sweep import map_latency_records
 from mpbench.profile.settings import (
     REFERENCE_COUNTER,
@@ -51,8 +51,8 @@ from mpbench.profile.settings import (
     THROUGHPUT_CALL_S,
     CostSettings,
 )
-from mpbench.records import Record, RunError
-from mpbench.run_context import RunContext, model_meta
+from mpbench.run.context import RunContext, model_meta
+from mpbench.run.records import Record, RunError
 
 KIND = "latency"
 PREDICT = "predict"

@@ -28,11 +28,11 @@ from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 
-from mpbench.errors import MpbenchError
-from mpbench.log import say
+from mpbench.core.errors import MpbenchError
+from mpbench.core.log import say
 from mpbench.profile.latency_data import Bind, RuntimeFactory, eager_runtime
 from mpbench.profile.settings import EXPORT_AGENTS, PARITY_TOLERANCE, CostSettings
-from mpbench.records import Record
+from mpbench.run.records import Record
 
 #: Counters of the grid: the reference and the closed form it is checked against.
 MAP_COUNTERS = ("fvcore", "analytic")
@@ -75,7 +75,7 @@ MAP_RUNTIMES: dict[str, RuntimeFactory] = {EAGER: eager_runtime, ORT: onnx_runti
 
 
 def _reads_map(model) -> bool:
-    from mpbench.contract import TorchPredictor
+    from mpbench.core.contract import TorchPredictor
     from mpbench.profile.inputs import reads_map_polylines
 
     return isinstance(model, TorchPredictor) and reads_map_polylines(model)

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mpbench.errors import MpbenchError, first_line
+from mpbench.core.errors import MpbenchError, first_line
 from mpbench.profile.inputs import agent_axes, batched, dynamic_axes, randomised
 from mpbench.profile.settings import EXPORT_AGENTS, PARITY_TOLERANCE
 

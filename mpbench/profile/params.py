@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from mpbench.contract import TorchPredictor
+from mpbench.core.contract import TorchPredictor
 
 
 @dataclass(frozen=True)

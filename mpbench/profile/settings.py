@@ -55,7 +55,7 @@ class CostSettings:
     agent_counts: tuple[int, ...] = AGENT_COUNTS
     table_agents: int = TABLE_AGENTS
     quick: bool = False
-    device: str = "cpu"  #: torch device of the timed calls (`mpbench.device.resolve_device`)
+    device: str = "cpu"  #: torch device of the timed calls (`mpbench.core.device.resolve_device`)
     #: runtimes the module is timed on (`mpbench.profile.runtimes`); None: every registered one
     runtimes: tuple[str, ...] | None = None
     #: agent counts the latency suite times (with `table_agents`); None: the whole sweep. The

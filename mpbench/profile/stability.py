@@ -21,7 +21,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from mpbench.records import Record
+from mpbench.run.records import Record
 
 P50, UNSTABLE, THREAD_RATIO = "latency_p50_ms", "latency_unstable", "latency_thread_ratio"
 

@@ -46,7 +46,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mpbench.device import is_cuda
+from mpbench.core.device import is_cuda
 from mpbench.profile.stability import drift, is_unstable, spread
 
 _STATUS = "/proc/self/status"

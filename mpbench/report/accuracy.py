@@ -22,12 +22,12 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from mpbench.errors import MpbenchError
-from mpbench.records import Record, RunFile
+from mpbench.core.errors import MpbenchError
 from mpbench.report import sessions
 from mpbench.report.layout import FORMATS, md_escape, tex_escape, tex_notes
 from mpbench.report.lookup import find, pick, run_errors
 from mpbench.report.measured import measured_text
+from mpbench.run.records import Record, RunFile
 
 OFFICIAL_CRITERION = "fde"
 EMPTY = {"md": "—", "tex": "--", "csv": ""}  #: the cell of a value not measured, per format
@@ -158,7 +158,7 @@ _CRITERION_TEXT = {"independent": "minADE and minFDE minimised separately", "ade
 
 
 #: How each leaderboard's rules take the top K modes (`MetricSettings.rules`; the kept modes'
-#: probabilities follow one rule under both, `mpbench.metrics.rank_modes`).
+#: probabilities follow one rule under both, `mpbench.eval.metrics.rank_modes`).
 RULES_TEXT = {
     "av1": "top 6 modes by probability, renormalised (argoverse-api)",
     "av2": "top 6 modes by probability, renormalised as the six-mode submission (av2-api)",
@@ -195,7 +195,7 @@ def caption(run: RunFile | None, records: list[Record]) -> str:
 def renormalised_text(records: list[Record]) -> str:
     """The caption's sentence on the models whose `renormalised_scenes` record (written by `run`
     or `score`) counts any scene ("MODEL N of n scenes"), with a leading space; "" if none."""
-    from mpbench.contract import PROBABILITY_SUM_TOL
+    from mpbench.core.contract import PROBABILITY_SUM_TOL
 
     parts = []
     for model in dict.fromkeys(r.model for r in records):
@@ -213,7 +213,7 @@ def renormalised_text(records: list[Record]) -> str:
 def _renormalised(records: list[Record], model: str) -> str:
     """`model`'s `renormalised_scenes` record as "N of n scenes" (with the seeds of a mean);
     "" if it has none or it counts none."""
-    from mpbench.scoring import RENORMALISED
+    from mpbench.eval.scoring import RENORMALISED
 
     r = find(records, model, RENORMALISED)
     if r is None or not r.value > 0:

@@ -1,5 +1,5 @@
 """The breakdown tables: each model's error per trajectory class of the focal agent and per
-agent-count bucket (`mpbench.breakdown`), from a run's "breakdown" records.
+agent-count bucket (`mpbench.eval.breakdown`), from a run's "breakdown" records.
 
 One row per model, at its largest K (minFDE and MR at K = 6 for six-mode models, FDE and MR at
 K = 1 otherwise); one column per group, headed by its scene count. Cells are "FDE (MR)", and
@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import math
 
-from mpbench.breakdown import CLASSES, KIND, bucket_names
-from mpbench.records import Record, RunFile
+from mpbench.eval.breakdown import CLASSES, KIND, bucket_names
 from mpbench.report.accuracy import caption as accuracy_caption
 from mpbench.report.accuracy import seeds_label
 from mpbench.report.layout import Table
 from mpbench.report.lookup import MISSING, find, models_of, pick, raw_cell
+from mpbench.run.records import Record, RunFile
 
 #: (axis label, group prefix, group names in order)
 AXES = (("trajectory class", "class", CLASSES), ("agents in the scene", "agents", None))
@@ -86,7 +86,7 @@ def breakdown_table(run: RunFile, axis: int = 0) -> Table:
 
 
 def _class_note() -> str:
-    from mpbench import breakdown as b
+    from mpbench.eval import breakdown as b
 
     return (
         "classes of the focal agent's true future in its frame: stationary (under "

@@ -15,7 +15,6 @@ floor (FLOPs / single-thread GEMM peak) and batched throughput.
 
 from __future__ import annotations
 
-from mpbench.records import Record, RunFile
 from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
@@ -34,6 +33,7 @@ from mpbench.report.lookup import (
     unstable_notes,
 )
 from mpbench.report.measured import measured_text
+from mpbench.run.records import Record, RunFile
 
 RAW = (("fvcore-raw", "fvcore"), ("torch-raw", "FlopCounterMode"), ("thop", "thop"))
 #: The runtimes of the efficiency table's p50 columns, in order.

@@ -13,7 +13,7 @@ import io
 import re
 from dataclasses import dataclass, field
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 FORMATS = ("md", "tex", "csv")
 

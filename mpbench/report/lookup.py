@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from mpbench.profile.settings import TABLE_AGENTS
-from mpbench.records import Record, RunFile
+from mpbench.run.records import Record, RunFile
 
 MISSING = "—"  #: the cell of a value not measured
 

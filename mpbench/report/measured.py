@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-from mpbench.records import RunFile, RunHeader
+from mpbench.run.records import RunFile, RunHeader
 
 SYNTHETIC = "synthetic"  #: the synthetic world's source scheme
 HASH_SHARES = "80/10/10"  #: train / val / test shares of mpbench's hash split

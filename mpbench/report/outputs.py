@@ -14,14 +14,14 @@ from __future__ import annotations
 
 from dataclasses import asdict
 
-from mpbench.atomic import atomic_write_text
-from mpbench.records import RunFile
+from mpbench.core.atomic import atomic_write_text
 from mpbench.report.layout import render_table
 from mpbench.report.scene_tables import map_models
+from mpbench.run.records import RunFile
 
 
 def _footer(run: RunFile) -> str:
-    from mpbench.env import provenance
+    from mpbench.core.env import provenance
 
     return provenance(asdict(run.header))
 

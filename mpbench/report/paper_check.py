@@ -15,11 +15,11 @@ from __future__ import annotations
 import itertools
 import math
 
-from mpbench.records import RunFile
+from mpbench.core.task import AV1 as PAPER_TASK
 from mpbench.report.lookup import MISSING, fmt, models_of, pick, table_agents
 from mpbench.report.measured import measured_text
 from mpbench.report.table2 import ranking_section
-from mpbench.task import AV1 as PAPER_TASK
+from mpbench.run.records import RunFile
 
 #: Published row -> the registered models of the same architecture.
 SAME_ARCHITECTURE = {

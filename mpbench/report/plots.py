@@ -14,10 +14,10 @@ import math
 import textwrap
 from pathlib import Path
 
-from mpbench.atomic import atomic_write
-from mpbench.records import RunFile
+from mpbench.core.atomic import atomic_write
 from mpbench.report.lookup import models_of, pick, runtime_settings, table_agents
 from mpbench.report.measured import measured_text
+from mpbench.run.records import RunFile
 
 DPI = 120
 PANEL_INCHES = (3.4, 2.8)

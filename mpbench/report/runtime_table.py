@@ -15,7 +15,6 @@ be scored (a module never called, outputs bit-identical to eager).
 
 from __future__ import annotations
 
-from mpbench.records import RunFile
 from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
@@ -32,6 +31,7 @@ from mpbench.report.lookup import (
     table_agents,
     unstable_notes,
 )
+from mpbench.run.records import RunFile
 
 EAGER, PREDICT = "torch-eager", "predict"
 SIX = 6  #: modes from which the accuracy change is minFDE@6, not FDE@1
@@ -54,7 +54,7 @@ def _exact(run: RunFile, model: str, runtime: str) -> bool | None:
     entry = (found.get("runtimes") or {}).get(runtime) if isinstance(found, dict) else None
     if isinstance(entry, dict) and "exact" in entry:
         return bool(entry["exact"])
-    from mpbench.errors import MpbenchError
+    from mpbench.core.errors import MpbenchError
     from mpbench.profile.runtimes import get_runtime
 
     try:
@@ -65,7 +65,7 @@ def _exact(run: RunFile, model: str, runtime: str) -> bool | None:
 
 def runtimes_table(run: RunFile) -> Table:
     """One row per model and runtime timed (module docstring)."""
-    from mpbench.runtime_accuracy import variant_name
+    from mpbench.run.runtime_accuracy import variant_name
 
     n = table_agents(run)
     recs = run.records
@@ -170,6 +170,6 @@ def compile_notes(run: RunFile) -> list[str]:
 def variant_errors(run: RunFile) -> list[str]:
     """The MODEL@RUNTIME rows that failed (a module never called, outputs bit-identical to
     eager, a runtime that would not prepare)."""
-    from mpbench.runtime_accuracy import SEPARATOR
+    from mpbench.run.runtime_accuracy import SEPARATOR
 
     return [f"not scored: {e}" for e in run.errors if SEPARATOR in e.model]

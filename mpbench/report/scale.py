@@ -7,7 +7,7 @@ from pathlib import Path
 
 from tabulate import tabulate
 
-from mpbench.env import provenance
+from mpbench.core.env import provenance
 
 RUNS = ("baselines", "baselines-2w", "torch", "torch-2w")
 TARGET_GB = 1.5  #: peak memory of a parse and of the baselines' run (the issue's targets)
@@ -160,7 +160,7 @@ def scale_plot(rows: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from mpbench.atomic import atomic_write
+    from mpbench.core.atomic import atomic_write
 
     fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=(11, 4.2))
     for fmt, marker in (("av1", "o"), ("av2", "s")):

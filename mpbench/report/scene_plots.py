@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from mpbench.records import RunFile
 from mpbench.report.lookup import models_of, pick
 from mpbench.report.plots import _figure, _save, _title
 from mpbench.report.scene_tables import (
@@ -22,6 +21,7 @@ from mpbench.report.scene_tables import (
     map_measures,
     map_models,
 )
+from mpbench.run.records import RunFile
 
 POINT_SIZE = 6  #: marker area of one scene, points^2
 TICK_POINTS = 6  #: font size of tick labels

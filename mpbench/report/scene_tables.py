@@ -11,11 +11,11 @@ count and a column per map polyline count.
 
 from __future__ import annotations
 
-from mpbench.records import RunFile
 from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import MISSING, fmt, models_of, pick, run_errors
 from mpbench.report.measured import measured_text
+from mpbench.run.records import RunFile
 
 MAP_MACS, MAP_P50 = "map_macs", "map_latency_p50_ms"  #: `mpbench.profile.map_sweep`'s metrics
 MAP_COUNTER = "fvcore"  #: the counter the map-size table and plot show

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from mpbench.records import Record, RunFile
 from mpbench.report.layout import Table
+from mpbench.run.records import Record, RunFile
 
 HEADER = "git (session)"  #: the column of per-row provenance
 CSV_HEADERS = ["session", "git_sha", "command"]

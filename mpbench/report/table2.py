@@ -13,7 +13,6 @@ and its note says why (`GAP_NOTES`).
 
 from __future__ import annotations
 
-from mpbench.records import RunFile
 from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
@@ -25,6 +24,7 @@ from mpbench.report.lookup import (
     table_agents,
     unstable_notes,
 )
+from mpbench.run.records import RunFile
 
 #: Published row -> the registered models of that architecture, the first the one ranked.
 SYSTEMS: dict[str, tuple[str, ...]] = {

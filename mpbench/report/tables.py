@@ -6,13 +6,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mpbench.errors import MpbenchError
-from mpbench.records import RunFile
+from mpbench.core.errors import MpbenchError
 from mpbench.report import cost_tables, scene_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
 from mpbench.report.runtime_table import runtimes_table
 from mpbench.report.training import training_table
+from mpbench.run.records import RunFile
 
 TABLE_KINDS = (
     "accuracy",
@@ -56,7 +56,7 @@ def models_table(pattern: str = "*", family: str | None = None) -> str:
     """`mpbench list`: the registered models matching a pattern (and family)."""
     from tabulate import tabulate
 
-    from mpbench.registry import FAMILIES, list_models, model_info
+    from mpbench.models.registry import FAMILIES, list_models, model_info
 
     if family is not None and family not in FAMILIES:
         raise MpbenchError(f"--family {family!r}: choose one of {', '.join(FAMILIES)}")

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mpbench.records import RunFile
 from mpbench.report.layout import Table
 from mpbench.report.lookup import MISSING, fmt, models_of, raw_cell
+from mpbench.run.records import RunFile
 
 HEADERS = [
     "Model",

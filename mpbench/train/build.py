@@ -5,17 +5,17 @@ from __future__ import annotations
 
 import torch
 
-from mpbench.contract import LOGITS, module_outputs_of
-from mpbench.distributed import Group
-from mpbench.errors import MpbenchError
-from mpbench.task import Task
+from mpbench.core.contract import LOGITS, module_outputs_of
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import Task
+from mpbench.run.distributed import Group
 from mpbench.train.validate import SELECT_SPLIT
 
 
 def make_model(name: str, task: Task, model_args: dict):
     """A fresh `name` for `task` with `model_args`; MpbenchError if it is no torch model or its
     module does not return mode logits."""
-    from mpbench.registry import create_model, model_info
+    from mpbench.models.registry import create_model, model_info
 
     model_info(name)  # an unknown name is an error naming close ones
     try:  # fresh weights, not the shipped ones
@@ -40,7 +40,7 @@ def make_model(name: str, task: Task, model_args: dict):
 def load_scenes(data: str, split: str, limit: int | None, load_options, group: Group, task: Task):
     """The scenes of `split` the task can train on (its first `limit`) and its content hash;
     MpbenchError naming --data if none has the task's observed and future steps."""
-    from mpbench.evalset import load_eval_set
+    from mpbench.data.evalset import load_eval_set
 
     if group.rank != 0:
         group.barrier()  # process 0 loads (and caches) first

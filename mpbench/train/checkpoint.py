@@ -21,8 +21,8 @@ import json
 import os
 from pathlib import Path
 
-from mpbench.atomic import atomic_write_json
-from mpbench.errors import MpbenchError, first_line
+from mpbench.core.atomic import atomic_write_json
+from mpbench.core.errors import MpbenchError, first_line
 
 REQUIRED = ("model", "config", "state_dict")
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 
 @dataclass

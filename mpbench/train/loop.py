@@ -4,8 +4,8 @@
 `mpbench.train.trainer.Run` and runs a `Trainer` on it, whose steps are setup, one epoch,
 validate (`mpbench.train.validate`), the stop rule and save (`mpbench.train.trainer`).
 
-A model is trained for a task (`mpbench.task.Task`; default: the source's own): it is created for
-it, the scenes are loaded for it (`LoadOptions.task`) and must have its `horizon` future steps
+A model is trained for a task (`mpbench.core.task.Task`; default: the source's own): it is created
+for it, the scenes are loaded for it (`LoadOptions.task`) and must have its `horizon` future steps
 (a one-line error otherwise), and the checkpoint records it. The epoch kept and the learning
 rate's plateaus are decided on the val split only; the test split is never loaded. Training stops
 `patience` epochs after the best one (`TrainSettings.patience`), or at the epoch cap; the
@@ -23,7 +23,7 @@ and alone writes files.
 
 In memory, each process holds the encodings of its stretch of the train split (about 1 / W of
 it, `EncodedSplit`), and process 0 those of val as well; besides, every process holds the train
-and val scenes as `mpbench.evalset.load_eval_set` gives them (the encoding reads only its
+and val scenes as `mpbench.data.evalset.load_eval_set` gives them (the encoding reads only its
 stretch, one scene at a time).
 
 W processes and one agree to float rounding: the gradient of the global batch is summed in
@@ -43,8 +43,8 @@ from pathlib import Path
 
 import torch
 
-from mpbench.distributed import Group
-from mpbench.task import Task, resolve_task
+from mpbench.core.task import Task, resolve_task
+from mpbench.run.distributed import Group
 from mpbench.train.settings import TrainSettings
 from mpbench.train.trainer import Run, Trainer
 
@@ -67,12 +67,12 @@ def train(
     the source's own) on the train split of `data`, validate on val after every epoch, keep the
     best epoch on val (lowest minFDE at K=6, FDE for one mode) at `out`, its JSON sidecar
     beside. Returns the sidecar's contents. `device`: where the model trains (a torch.device
-    or its name, resolved by `mpbench.device.resolve_device`; None: the CPU). `model_args`:
+    or its name, resolved by `mpbench.core.device.resolve_device`; None: the CPU). `model_args`:
     keyword arguments of the model's factory (its hyper-parameters; the checkpoint's config
     records them). `resume`: go on from the state a killed run of the same arguments left
     (`mpbench.train.resume`), if there is one."""
+    from mpbench.core.device import is_cuda, resolve_device
     from mpbench.data.bulk import LoadOptions
-    from mpbench.device import is_cuda, resolve_device
 
     device = resolve_device(str(device)) if device is not None else None
     device = device if is_cuda(device) else None  # the CPU: tensors stay as they are

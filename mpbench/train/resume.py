@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mpbench.atomic import atomic_write
-from mpbench.errors import MpbenchError, first_line
+from mpbench.core.atomic import atomic_write
+from mpbench.core.errors import MpbenchError, first_line
 from mpbench.train.checkpoint import jsonable
 
 #: Settings that may change between a run and its resumption: they do not change what is

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 
 @dataclass(frozen=True)

@@ -27,10 +27,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from mpbench.device import place
-from mpbench.distributed import Group
-from mpbench.errors import MpbenchError
-from mpbench.task import Task
+from mpbench.core.device import place
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import Task
+from mpbench.run.distributed import Group
 from mpbench.train import augment as aug
 from mpbench.train import resume
 from mpbench.train.build import load_scenes, make_model, seen_digests
@@ -135,7 +135,7 @@ class Trainer:
 
     def make_model(self):
         """The model's registering modules imported, the generators seeded, the model made."""
-        from mpbench.registry import import_models
+        from mpbench.models.registry import import_models
 
         import_models(list(self.run.imports))
         torch.manual_seed(self.s.seed)
@@ -220,7 +220,7 @@ class Trainer:
     def restore(self) -> None:
         """Go on from the state a killed run of the same identity left (process 0 reads it, all
         take it); nothing if there is none."""
-        from mpbench.log import say
+        from mpbench.core.log import say
 
         path = resume.state_path(self.run.out)
         state = self.run.group.from_zero(resume.load(path, self.ident) if self.lead else None)
@@ -242,7 +242,7 @@ class Trainer:
     # --- one epoch -----------------------------------------------------------------------------
     def epoch(self, epoch: int) -> bool:
         """Train `epoch`, validate, keep it if best, save the resume state; True: stop now."""
-        from mpbench.log import say
+        from mpbench.core.log import say
 
         t0 = time.perf_counter()
         train = self.train_epoch(epoch)
@@ -381,7 +381,7 @@ class Trainer:
     def finish(self, start: float) -> dict:
         """The best weights back in the module, the final checkpoint with the whole history
         (and the resume state removed); the sidecar's contents, "seconds" since `start`, "out"."""
-        from mpbench.log import say
+        from mpbench.core.log import say
 
         r, p, meta = self.run, self.progress, self.meta
         meta.setdefault("stopped", f"at the epoch cap ({self.s.epochs})")

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from mpbench.task import Task
+from mpbench.core.task import Task
 from mpbench.train.data import EncodedSplit
 
 #: Scenes per validation forward.
@@ -28,7 +28,7 @@ def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None) -
     """Validation metrics in the agent frame (displacements do not depend on it): K=1 (ADE,
     FDE, MR of the most probable mode) and K=min(task.k_multi, modes) if modes > 1, by the
     task's miss threshold and best-mode rule; the batches run on `device` (None: the CPU)."""
-    from mpbench.metrics import MetricSettings, mode_top1, score
+    from mpbench.eval.metrics import MetricSettings, mode_top1, score
     from mpbench.models.blocks import skipping_padding
 
     was = module.training

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from baselines.constant_velocity import ConstantVelocity
-from mpbench.contract import focal_truth
-from mpbench.errors import MpbenchError
-from mpbench.registry import create_model, model_info
-from mpbench.task import AV1, AV2
+from mpbench.core.contract import focal_truth
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import AV1, AV2
+from mpbench.models.registry import create_model, model_info
 from tests.models.helpers import EACH_TASK, cut, front_padded, task_scene
 from tests.scenes import CITY_ORIGINS, make_scene
 

@@ -18,12 +18,12 @@ from baselines.nearest_neighbour_map import (
     LanePath,
     NearestNeighbourMap,
 )
-from mpbench.contract import focal_truth
-from mpbench.errors import MpbenchError
+from mpbench.core.contract import focal_truth
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import NO_CATEGORY, AgentFrame, Scene
+from mpbench.core.task import AV1, AV2, Task
 from mpbench.maps.provider import MapLookup
 from mpbench.maps.raster import DrivableMap
-from mpbench.scene import NO_CATEGORY, AgentFrame, Scene
-from mpbench.task import AV1, AV2, Task
 from tests.models.helpers import EACH_TASK, cut
 from tests.scenes import CITY_ORIGINS, DT
 

@@ -6,9 +6,9 @@ import pytest
 import torch
 
 from baselines.vectornet import LANE
+from mpbench.core.task import parse_task
 from mpbench.models.blocks import skipping_padding
-from mpbench.registry import create_model
-from mpbench.task import parse_task
+from mpbench.models.registry import create_model
 
 
 @pytest.mark.parametrize("task", ["av1", "av2"])

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import mpbench.bench.analysis as analysis
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 ROOT = Path(__file__).resolve().parents[2]
 MODULES = sorted(m.name for m in pkgutil.iter_modules(analysis.__path__))
@@ -132,8 +132,8 @@ def test_goal_info_agrees_with_mpbench_goals(tmp_path, capsys):
     """The map and CV-line columns are `mpbench goals`' figures (goal_report.goal_quality)."""
     from mpbench.bench.analysis import goal_info
     from mpbench.data.sources import load_source
-    from mpbench.goal_report import goal_quality
     from mpbench.maps.provider import open_maps
+    from mpbench.report.goals import goal_quality
 
     out = tmp_path / "gi.json"
     goal_info.main(["--data", TINY, "--map", "auto", "--split", "all", "--out", str(out)])

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpbench.goals import GoalSettings, goal_points_batch
+from mpbench.models.goals import GoalSettings, goal_points_batch
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 SAMPLE = SHARED / "argoverse1" / "av1-sample.tar.xz"

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpbench.metrics import NAMES_K, score
+from mpbench.eval.metrics import NAMES_K, score
 
 S, M, T = 40_000, 6, 30
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpbench.contract import TorchPredictor
-from mpbench.registry import create_model, list_models
+from mpbench.core.contract import TorchPredictor
+from mpbench.models.registry import create_model, list_models
 from tests.registry_util import create_for_test
 
 AGENTS = (1, 32, 256)

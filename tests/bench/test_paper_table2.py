@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 
 from mpbench.bench.paper_table2 import PAPER_SCENE_AGENTS, main, run_table2
-from mpbench.records import RunFile
 from mpbench.report.table2 import SYSTEMS, table2_models
+from mpbench.run.records import RunFile
 
 MODELS = ["gohome", "set_transformer_goals", "vectornet"]
 DATA = "synthetic:scenes=20,seed=4"
@@ -21,7 +21,7 @@ def counted(tmp_path_factory):
 
 
 def test_the_table_covers_every_published_row():
-    from mpbench.registry import list_models
+    from mpbench.models.registry import list_models
     from mpbench.report.paper import REPORTED_EFFICIENCY
 
     assert set(SYSTEMS) == {r.model for r in REPORTED_EFFICIENCY}

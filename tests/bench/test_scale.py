@@ -9,7 +9,7 @@ import pytest
 
 from mpbench.bench.measure import measure
 from mpbench.bench.scale import _parse_sizes
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 from mpbench.report.scale import render
 
 HOLD = "import numpy as np, time; a = np.ones({n} // 8); time.sleep(0.6)"

@@ -8,7 +8,7 @@ import dataclasses
 import pytest
 
 from mpbench.bench.vectornet_ablation import BASE, VARIANTS
-from mpbench.registry import create_model
+from mpbench.models.registry import create_model
 from mpbench.train import TrainSettings
 
 

@@ -72,7 +72,7 @@ def test_out_naming_a_file_is_one_line_before_any_work(capsys, tmp_path, command
 def test_out_another_process_writes_is_refused_naming_it(capsys, tmp_path, command):
     """The lock taken here as another process would (a lock of its own, not this process's
     registered one): `run` and `score` refuse before loading the data, `train` before training."""
-    from mpbench.locks import RUN_LOCK, acquire
+    from mpbench.core.locks import RUN_LOCK, acquire
 
     out = tmp_path / ("m.pt" if command == "train" else "r")
     lock_file = tmp_path / ".m.pt.lock" if command == "train" else out / RUN_LOCK

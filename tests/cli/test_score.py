@@ -10,7 +10,7 @@ def test_score(capsys, tmp_path):
 
     from baselines.constant_velocity import ConstantVelocity
     from mpbench.data.bulk import LoadOptions
-    from mpbench.evalset import load_eval_set
+    from mpbench.data.evalset import load_eval_set
 
     cache = ["--cache-dir", str(tmp_path / "c")]
     scenes = load_eval_set(SYN, "test", LoadOptions(cache_dir=tmp_path / "c")).scenes

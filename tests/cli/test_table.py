@@ -10,7 +10,7 @@ from tests.cli.common import ROOT, SYN, assert_one_line_error, run
 
 
 def _tiny_run(path: Path) -> Path:
-    from mpbench.records import Record, RunFile, RunHeader
+    from mpbench.run.records import Record, RunFile, RunHeader
 
     header = RunHeader(
         data=SYN, split="val", content_hash="c0ffee", map="auto", settings={"min_criterion": "fde"}

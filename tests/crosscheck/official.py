@@ -17,7 +17,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from mpbench.scene import Scene
+from mpbench.core.scene import Scene
 
 AV2_VERSION = "0.3.6"
 MISSING = (

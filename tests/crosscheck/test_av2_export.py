@@ -12,14 +12,14 @@ import pytest
 import shapely
 
 from mpbench.cli import main
+from mpbench.core.scene import Scene
+from mpbench.core.task import AV2
 from mpbench.data.av2 import parse_av2_parquet
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
 from mpbench.data.synthetic import av2_map
 from mpbench.data.synthetic.export_av2 import CITY, motion
 from mpbench.data.synthetic.world import build_world
-from mpbench.scene import Scene
-from mpbench.task import AV2
 from tests.crosscheck.official import (
     MAP_API,
     SERIALIZATION,

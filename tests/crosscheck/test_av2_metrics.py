@@ -1,10 +1,10 @@
-"""mpbench's AV2 metrics (`mpbench.metrics.score` under the av2 rules) against av2-api's
+"""mpbench's AV2 metrics (`mpbench.eval.metrics.score` under the av2 rules) against av2-api's
 `compute_ade`, `compute_fde`, `compute_is_missed_prediction` and `compute_brier_fde` on random
 submissions (seeded), written by av2-api's `ChallengeSubmission.to_parquet` and scored in the
 order its `from_parquet` gives (most probable first).
 
 The probabilities of the K modes kept: mpbench renormalises them to sum to 1 over the K
-(`mpbench.metrics.rank_modes`), which is `compute_brier_fde(..., normalize=True)`; for a
+(`mpbench.eval.metrics.rank_modes`), which is `compute_brier_fde(..., normalize=True)`; for a
 submission of at most K modes summing to 1 (the challenge's six at K = 6) that is its default,
 the probabilities as given, too.
 """
@@ -14,10 +14,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mpbench.metrics import BRIER_MIN_FDE, MIN_ADE, MIN_FDE, MR, MetricSettings, score
-from mpbench.task import AV2
+from mpbench.core.task import AV2
+from mpbench.eval.metrics import BRIER_MIN_FDE, MIN_ADE, MIN_FDE, MR, MetricSettings, score
 from tests.crosscheck.official import SUBMISSION, official, official_terms, read_submission
-from tests.test_metrics import _reference_av2
+from tests.eval.test_metrics import _reference_av2
 
 N_SCENES = 200
 STEPS = AV2.horizon  #: 60: what av2-api's ChallengeSubmission accepts
@@ -86,8 +86,8 @@ def test_terms_equal_av2_api(submission, k):
 
 
 def test_the_suites_reference_loop_is_av2_apis(submission):
-    """tests/test_metrics.py checks mpbench against `_reference_av2`, a plain-Python loop written
-    from av2-api's definitions: on 50 random scenes it gives av2-api's own terms."""
+    """tests/eval/test_metrics.py checks mpbench against `_reference_av2`, a plain-Python loop
+    written from av2-api's definitions: on 50 random scenes it gives av2-api's own terms."""
     t, p, truth, t_back, p_back = (x[:50] for x in submission)
     for k in (1, 6):
         ref = _reference_av2(t, p, truth, k, AV2.miss_threshold_m)

@@ -1,4 +1,4 @@
-"""`mpbench predict`'s AV2 challenge parquet (`mpbench.submission`) read by av2-api's
+"""`mpbench predict`'s AV2 challenge parquet (`mpbench.formats.write`) read by av2-api's
 `ChallengeSubmission.from_parquet`: the scenarios, focal tracks, trajectories and probabilities
 the model gave (its six most probable of eight modes, renormalised), and av2-api's terms on that
 reading equal to what `mpbench run` and `mpbench score` report."""
@@ -13,13 +13,13 @@ import pytest
 
 from baselines.constant_velocity import ConstantVelocity
 from mpbench.cli import main
-from mpbench.contract import Prediction
+from mpbench.core.contract import Prediction
+from mpbench.core.task import AV2, Task
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
-from mpbench.metrics import MetricSettings
-from mpbench.predictions import score_predictions
-from mpbench.suites import run_accuracy
-from mpbench.task import AV2, Task
+from mpbench.eval.metrics import MetricSettings
+from mpbench.run.score import score_predictions
+from mpbench.run.suites import run_accuracy
 from tests.av2_scenarios import write_scenarios
 from tests.crosscheck.official import (
     SUBMISSION,

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mpbench.core.scene import NO_CATEGORY, Scene
 from mpbench.data import av1
 from mpbench.data.av1 import DT, T_FUT, T_OBS, parse_av1_csv
-from mpbench.scene import NO_CATEGORY, Scene
 from tests.data.av1_files import AGENT_ID, AV_ID, HEADER, OTHERS, Row, av1_csv, av1_rows, render
 from tests.scenes import assert_same_scene
 

@@ -6,10 +6,10 @@ import random
 
 import pytest
 
+from mpbench.core.errors import DataError
+from mpbench.core.scene import Scene
 from mpbench.data import av1
 from mpbench.data.av1 import T_OBS, parse_av1_csv
-from mpbench.errors import DataError
-from mpbench.scene import Scene
 from tests.data.av1_files import AGENT_ID, HEADER, Row, av1_csv, av1_rows, render
 from tests.scenes import assert_same_scene
 

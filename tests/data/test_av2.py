@@ -10,6 +10,8 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 
+from mpbench.core.errors import DataError
+from mpbench.core.scene import FOCAL_TRACK, SCORED_TRACK, TRACK_FRAGMENT, UNSCORED_TRACK
 from mpbench.data.av2 import (
     DT,
     T_FUT,
@@ -17,8 +19,6 @@ from mpbench.data.av2 import (
     parse_av2_parquet,
 )
 from mpbench.data.files import list_files
-from mpbench.errors import DataError
-from mpbench.scene import FOCAL_TRACK, SCORED_TRACK, TRACK_FRAGMENT, UNSCORED_TRACK
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 AV2_DIR = SHARED / "argoverse2" / "scenarios"

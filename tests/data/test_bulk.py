@@ -8,13 +8,13 @@ from pathlib import Path
 
 import pytest
 
+from mpbench.core.errors import DataError, MpbenchError
+from mpbench.core.scene import Scene
+from mpbench.core.workers import process_pool
 from mpbench.data import bulk
 from mpbench.data.av1 import parse_av1_batch, parse_av1_csv
 from mpbench.data.bulk import BATCH, LoadOptions, LoadResult, load_files, per_file
 from mpbench.data.sources import load_source
-from mpbench.errors import DataError, MpbenchError
-from mpbench.scene import Scene
-from mpbench.workers import process_pool
 from tests.data.av1_files import av1_csv, av1_rows, render, write_files, write_tar
 from tests.scenes import assert_same_scenes
 

@@ -11,6 +11,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from mpbench.core.errors import DataError
+from mpbench.core.scene import Scene
 from mpbench.data import bulk
 from mpbench.data.av1 import parse_av1_csv
 from mpbench.data.av2 import T_FUT, T_OBS, parse_av2_parquet
@@ -19,8 +21,6 @@ from mpbench.data.cache import SceneCache, cache_key, default_cache_dir
 from mpbench.data.manifest import MANIFESTS
 from mpbench.data.sources import load_source
 from mpbench.data.store import META, STORE_FORMAT
-from mpbench.errors import DataError
-from mpbench.scene import Scene
 from tests.data.av1_files import av1_csv, write_files, write_tar
 from tests.scenes import assert_same_scenes
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from mpbench.core.errors import DataError
 from mpbench.data.files import (
     content_digest,
     digest_file,
@@ -19,7 +20,6 @@ from mpbench.data.files import (
     list_files,
     list_names,
 )
-from mpbench.errors import DataError
 from tests.data.av1_files import av1_csv, write_files, write_tar
 
 ARCHIVES = [".tar", ".tar.gz", ".tar.xz"]

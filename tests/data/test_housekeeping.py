@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from mpbench.atomic import atomic_write_json
 from mpbench.cli import main
+from mpbench.core.atomic import atomic_write_json
+from mpbench.core.errors import MpbenchError
 from mpbench.data.cache import SceneCache
 from mpbench.data.housekeeping import (
     UNFINISHED_GRACE_S,
@@ -21,7 +22,6 @@ from mpbench.data.housekeeping import (
     render_list,
 )
 from mpbench.data.store import USED, WRITER_LOCK
-from mpbench.errors import MpbenchError
 from tests.scenes import make_scene
 
 DAY = 86400

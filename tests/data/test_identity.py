@@ -7,10 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import scene_digest
 from mpbench.data.cache import SceneCache
 from mpbench.data.identity import check_disjoint, overlap, set_digest
-from mpbench.errors import MpbenchError
-from mpbench.scene import scene_digest
 from tests.scenes import make_scene
 
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import re
 
+from mpbench.core.errors import DataError
 from mpbench.data.av1 import parse_av1_csv
 from mpbench.data.bulk import LoadResult
 from mpbench.data.info import rejection_rows, render, summary_rows
-from mpbench.errors import DataError
 from tests.data import av1_files
 
 DROP = sorted(av1_files.OTHERS)  # OTHERS track ids: dropping some changes a scene's agent count

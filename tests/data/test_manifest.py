@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mpbench.core.errors import DataError, MpbenchError
 from mpbench.data import bulk, manifest
 from mpbench.data.bulk import LoadOptions, LoadResult
 from mpbench.data.manifest import RACY_WINDOW_NS, Manifest, changed_file, racy
 from mpbench.data.sources import load_source
-from mpbench.errors import DataError, MpbenchError
 from tests.data.av1_files import av1_csv, write_files
 
 OLD_NS = 1_600_000_000 * 10**9  #: a past mtime, well outside the racy window

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
 from mpbench.data.splits import official_layout
-from mpbench.errors import MpbenchError
 from tests.data.av1_files import av1_csv, write_files
 
 #: Argoverse 1's layout: train/ val/ test_obs/, each with data/*.csv; the test split has only

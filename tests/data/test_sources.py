@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 
 import mpbench.data.av1  # noqa: F401  (registers av1, so that tests can collide with it)
+from mpbench.core.errors import DataError, MpbenchError
+from mpbench.core.scene import Scene
 from mpbench.data import sources
 from mpbench.data.bulk import LoadOptions, LoadResult
 from mpbench.data.sources import known_sources, load_source, register_source
 from mpbench.data.splits import split_of
-from mpbench.errors import DataError, MpbenchError
-from mpbench.scene import Scene
 from tests.scenes import make_scene
 
 OPTS = LoadOptions(cache=False, workers=1, progress=False)

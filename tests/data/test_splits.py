@@ -7,9 +7,9 @@ from collections import Counter
 
 import pytest
 
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
 from mpbench.data.splits import SPLIT_SHARES, SPLITS, select_split, split_of
-from mpbench.errors import MpbenchError
-from mpbench.scene import Scene
 from tests.scenes import make_scene
 
 

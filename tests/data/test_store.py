@@ -12,6 +12,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
+from mpbench.core.errors import DataError, MpbenchError
 from mpbench.data import store
 from mpbench.data.cache import SceneCache
 from mpbench.data.store import (
@@ -23,7 +24,6 @@ from mpbench.data.store import (
     last_used,
     open_store,
 )
-from mpbench.errors import DataError, MpbenchError
 from tests.data.test_cache import REJECTED, assert_same, scenes  # noqa: F401  (a fixture)
 from tests.scenes import make_scene
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpbench.errors import DataError
+from mpbench.core.errors import DataError
 from mpbench.maps.av1 import (
     CITY_IDS,
     load_av1_maps,

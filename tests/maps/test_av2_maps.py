@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mpbench.core.errors import DataError
 from mpbench.data.av2 import parse_av2_parquet
-from mpbench.errors import DataError
 from mpbench.maps.av2 import (
     MARGIN_M,
     NUM_CENTERLINE_POINTS,

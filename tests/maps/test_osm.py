@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from networkx.readwrite import json_graph
 
-from mpbench.errors import DataError
+from mpbench.core.errors import DataError
 from mpbench.maps.osm import list_osm_graphs, load_osm_map, road_centerlines, road_segments
 
 NAVMAP = Path(__file__).resolve().parents[2].parent / "shared/data/osm/argoverse-navmap"

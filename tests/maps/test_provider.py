@@ -9,7 +9,7 @@ import weakref
 import numpy as np
 import pytest
 
-from mpbench.errors import DataError, MpbenchError
+from mpbench.core.errors import DataError, MpbenchError
 from mpbench.maps.coverage import coverage_rows, measure_coverage
 from mpbench.maps.provider import AV2_MAP_CACHE, FirstOf, MapSet, _av2_map, open_maps
 from mpbench.maps.raster import DrivableMap
@@ -153,7 +153,7 @@ def _av2_scenes(folder, n: int) -> list:
 def test_av2_maps_stay_within_the_lru_bound(tmp_path):
     """Looking up every scene's own map (more maps than the bound), chunk by chunk as a run
     does, keeps at most AV2_MAP_CACHE of them alive; the least recently used go first."""
-    from mpbench.evalset import maps_of
+    from mpbench.data.evalset import maps_of
 
     _av2_map.cache_clear()
     n = AV2_MAP_CACHE + 6

@@ -5,11 +5,11 @@ from __future__ import annotations
 import pytest
 import torch
 
+from mpbench.core.scene import Scene
+from mpbench.core.task import Task
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
 from mpbench.maps.provider import open_maps
-from mpbench.scene import Scene
-from mpbench.task import Task
 from tests.models.helpers import task_scene
 
 

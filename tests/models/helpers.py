@@ -9,10 +9,10 @@ import warnings
 import numpy as np
 import pytest
 
+from mpbench.core.scene import Scene
+from mpbench.core.task import AV1, AV2, Task
 from mpbench.models.base import RandomWeightsWarning, TorchModel
-from mpbench.registry import cost_only, create_model, list_models, model_info
-from mpbench.scene import Scene
-from mpbench.task import AV1, AV2, Task
+from mpbench.models.registry import cost_only, create_model, list_models, model_info
 from tests.registry_util import create_for_test
 from tests.scenes import make_scene
 

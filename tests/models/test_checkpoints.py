@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import AV1, AV2, Task, parse_task
 from mpbench.models.base import CHECKPOINT_DIR, RandomWeightsWarning, shipped_checkpoint
-from mpbench.registry import create_model
-from mpbench.task import AV1, AV2, Task, parse_task
+from mpbench.models.registry import create_model
 from tests.models.helpers import EACH_TASK, SHIPPED, TORCH, fresh, maps_for
 
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from mpbench.goals import GoalSettings, goal_points_batch
 from mpbench.maps.provider import MapLookup
+from mpbench.models.goals import GoalSettings, goal_points_batch
 from tests.models.helpers import EACH_TASK, GOALS, fresh
 
 
@@ -33,7 +33,7 @@ def test_goal_models_take_the_goals_of_their_task(name, task, scenes_of, maps):
 def test_goal_points_reach_further_at_a_longer_horizon(scenes_of, maps):
     """The same scenes (cut to Argoverse 1's window) get goal points twice as far ahead, about,
     for Argoverse 2's 6 s as for Argoverse 1's 3 s, with no map."""
-    from mpbench.task import AV1, AV2
+    from mpbench.core.task import AV1, AV2
 
     scenes = scenes_of(AV2)[:4]
     near = goal_points_batch(scenes, None, GoalSettings().for_task(AV1))
@@ -44,7 +44,7 @@ def test_goal_points_reach_further_at_a_longer_horizon(scenes_of, maps):
 
 @pytest.mark.parametrize("name", GOALS)
 def test_goal_models_take_the_goals_they_are_given(name, val, maps, monkeypatch):
-    goals = importlib.import_module("mpbench.goals")
+    goals = importlib.import_module("mpbench.models.goals")
     seen = []
 
     def stub(scenes, maps=None, settings=None):
@@ -148,7 +148,7 @@ VARIANTS = [
 
 @pytest.mark.parametrize("options", VARIANTS)
 def test_vectornet_variants_keep_the_contract(options):
-    from mpbench.registry import create_model
+    from mpbench.models.registry import create_model
 
     model = create_model("vectornet", pretrained=False, **options)
     traj, logits = model.module(*model.example_inputs(7, n_polylines=5))
@@ -162,7 +162,7 @@ def test_vectornet_variants_keep_the_contract(options):
 def test_vectornet_scores_modes_from_their_end_points():
     """With score_endpoints a mode's logit is the scorer's on (context, that mode's end point):
     the regression head gets no gradient from the logits, the scorer does."""
-    from mpbench.registry import create_model
+    from mpbench.models.registry import create_model
 
     model = create_model("vectornet", pretrained=False, focal_steps=3)
     assert model.config["score_endpoints"]  # the default
@@ -179,7 +179,7 @@ def test_vectornet_scores_modes_from_their_end_points():
 def test_vectornet_defaults_are_the_ablations_recipe_and_old_checkpoints_still_load(tmp_path):
     """The defaults read the focal agent's whole track; a checkpoint written before the head
     options existed (its config without them) loads as the first recipe, all of them off."""
-    from mpbench.registry import create_model
+    from mpbench.models.registry import create_model
 
     model = create_model("vectornet", pretrained=False)
     assert model.config["focal_steps"] == model.task.t_obs
@@ -197,8 +197,8 @@ def test_vectornet_defaults_are_the_ablations_recipe_and_old_checkpoints_still_l
 
 @pytest.mark.parametrize("steps", [-1, 21])
 def test_vectornet_rejects_focal_steps_beyond_the_window(steps):
-    from mpbench.errors import MpbenchError
-    from mpbench.registry import create_model
+    from mpbench.core.errors import MpbenchError
+    from mpbench.models.registry import create_model
 
     with pytest.raises(MpbenchError, match="focal_steps must be 0 to t_obs"):
         create_model("vectornet", pretrained=False, focal_steps=steps)
@@ -206,7 +206,7 @@ def test_vectornet_rejects_focal_steps_beyond_the_window(steps):
 
 def test_vectornet_head_reads_the_focal_agents_own_steps():
     """focal_steps n: the head's input ends with the focal agent's last n displacements."""
-    from mpbench.registry import create_model
+    from mpbench.models.registry import create_model
 
     model = create_model("vectornet", pretrained=False, focal_steps=2)
     net, inputs = model.module, model.example_inputs(2, n_polylines=1)

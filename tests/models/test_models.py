@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import torch
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import AV1, AV2, Task
 from mpbench.models.base import to_city
+from mpbench.models.registry import create_model, list_models, model_info
 from mpbench.profile.inputs import reads_map_polylines
-from mpbench.registry import create_model, list_models, model_info
-from mpbench.task import AV1, AV2, Task
 from tests.models.helpers import (
     EACH_TASK,
     TORCH,

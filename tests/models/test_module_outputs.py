@@ -12,12 +12,12 @@ import pytest
 import torch
 from torch import nn
 
-from mpbench.contract import LOGITS, PROBABILITIES, module_outputs_of
-from mpbench.errors import MpbenchError
+from mpbench.core.contract import LOGITS, PROBABILITIES, module_outputs_of
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import AV1
 from mpbench.models.base import Batch, TorchModel
-from mpbench.predicting import predict_chunk
-from mpbench.records import RunError
-from mpbench.task import AV1
+from mpbench.run.predicting import predict_chunk
+from mpbench.run.records import RunError
 from tests.scenes import make_scene
 
 

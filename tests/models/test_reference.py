@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 import torch
 
+from mpbench.core.scene import AgentFrame
+from mpbench.core.task import AV1, AV2
 from mpbench.maps.raster import DrivableMap
 from mpbench.models.reference.heatmap import MISS_RADIUS_M, greedy_endpoints
 from mpbench.models.reference.raster import AgentRaster, map_raster, pixel_centres
 from mpbench.models.reference.resnet import ResNet18, imagenet_resnet18
+from mpbench.models.registry import cost_only, create_model, list_models, model_info
 from mpbench.profile.counting import count_macs
-from mpbench.registry import cost_only, create_model, list_models, model_info
-from mpbench.run_context import resolve_models
-from mpbench.scene import AgentFrame
-from mpbench.task import AV1, AV2
+from mpbench.run.context import resolve_models
 
 REFERENCE = ("ctsconv", "gohome", "home", "r18_k3_c1_r100", "r18_k3_c1_r400")
 
@@ -116,7 +116,7 @@ def test_cost_only_models_are_left_out_of_all_and_of_accuracy(tmp_path):
     every = resolve_models(None)
     assert not set(every) & set(REFERENCE) and "vectornet" in every
     assert resolve_models(["home"]) == ["home"]
-    from mpbench.suites import run_suites
+    from mpbench.run.suites import run_suites
 
     run = run_suites(["home"], ("accuracy",), data="synthetic:scenes=20,seed=1", out=tmp_path)
     assert not [r for r in run.records if r.model == "home"]

@@ -8,9 +8,9 @@ import shutil
 import pytest
 import torch
 
+from mpbench.core.task import TASKS
 from mpbench.data.bulk import LoadOptions
 from mpbench.models import regression
-from mpbench.task import TASKS
 
 SHIPPED = regression.shipped()
 

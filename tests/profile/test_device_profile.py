@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 from mpbench.profile.device_profile import device_latency_text
 from mpbench.profile.timing import thread_limit
 

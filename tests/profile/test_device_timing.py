@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from mpbench.device import place
-from mpbench.errors import MpbenchError
+from mpbench.core.device import place
+from mpbench.core.errors import MpbenchError
 from mpbench.profile import device_timing
 from mpbench.profile.timing import TimingSettings, time_interleaved, torch_call
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import torch
 
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import AV1, AV2
 from mpbench.data.bulk import LoadOptions
-from mpbench.errors import MpbenchError
 from mpbench.models.base import RandomWeightsWarning
+from mpbench.models.registry import create_model
 from mpbench.profile.inputs import agent_axes, batched, randomised, scenes_of
-from mpbench.registry import create_model
-from mpbench.task import AV1, AV2
 from tests.models.helpers import EACH_TASK
 
 AXES = {

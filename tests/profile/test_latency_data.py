@@ -14,7 +14,7 @@ from mpbench.profile import latency_data
 from mpbench.profile.latency_data import KIND, SUMMARY, sample_scenes
 from mpbench.profile.settings import CostSettings
 from mpbench.report.tables import render
-from mpbench.suites import run_suites
+from mpbench.run.suites import run_suites
 
 DATA = "synthetic:scenes=30,seed=9"
 MODELS = ["vectornet", "constant_velocity"]
@@ -35,7 +35,7 @@ def folder(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def run(folder):
-    from mpbench.records import RunFile
+    from mpbench.run.records import RunFile
 
     return RunFile.load(folder / "run.json")
 

@@ -12,12 +12,12 @@ import torch
 from torch import nn
 
 from baselines.constant_velocity import ConstantVelocity
+from mpbench.core.env import usable_cores
+from mpbench.core.task import AV1
 from mpbench.data.bulk import LoadOptions
-from mpbench.env import usable_cores
 from mpbench.profile import latency_suite
 from mpbench.profile.settings import THROUGHPUT_BATCH, CostSettings
-from mpbench.suites import run_suites
-from mpbench.task import AV1
+from mpbench.run.suites import run_suites
 from tests.profile.runtimes.tiny import NoLinear, TinyModel
 from tests.registry_util import temp_model
 

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 import torch
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions
-from mpbench.errors import MpbenchError
+from mpbench.models.registry import create_model
 from mpbench.profile.counting import count_macs
 from mpbench.profile.inputs import agent_axes, encoded_polylines, reads_map_polylines
 from mpbench.profile.latency_data import eager_runtime
@@ -25,8 +26,7 @@ from mpbench.profile.map_sweep import (
     onnx_runtime,
 )
 from mpbench.profile.settings import CostSettings
-from mpbench.registry import create_model
-from mpbench.suites import run_suites
+from mpbench.run.suites import run_suites
 
 COST = CostSettings.of(quick=True)
 AGENTS, POLYLINES = COST.map_grid()

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 import torch
 
-from mpbench.contract import TorchPredictor
-from mpbench.errors import MpbenchError
+from mpbench.core.contract import TorchPredictor
+from mpbench.core.errors import MpbenchError
 from mpbench.models.base import RandomWeightsWarning
+from mpbench.models.registry import list_models
 from mpbench.profile.inputs import batched
 from mpbench.profile.onnx import ExportInfo, OrtSession, check_parity, export_onnx, ort_session
 from mpbench.profile.settings import EXPORT_AGENTS, PARITY_AGENTS, PARITY_TOLERANCE
-from mpbench.registry import list_models
 from tests.registry_util import ORT_NOT_EXACT, create_for_test
 
 

@@ -6,8 +6,8 @@ import warnings
 
 import pytest
 
+from mpbench.models.registry import create_model
 from mpbench.profile.params import ParamSummary, parameter_summary
-from mpbench.registry import create_model
 from tests.scenes import make_scene
 
 

@@ -14,7 +14,7 @@ from mpbench.profile.stability import (
     spread,
     thread_collapse,
 )
-from mpbench.records import Record
+from mpbench.run.records import Record
 
 
 def test_spread_is_iqr_over_median():

@@ -12,11 +12,11 @@ import subprocess
 
 import pytest
 
-from mpbench.errors import MpbenchError
-from mpbench.records import Record, RunError, RunFile, RunHeader
+from mpbench.core.errors import MpbenchError
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import tex_escape
 from mpbench.report.paper import REPORTED_LABEL, REPORTED_ROWS
+from mpbench.run.records import Record, RunError, RunFile, RunHeader
 from tests.report.helpers import balanced, columns, md_rows, tex_rows
 
 ODD = "my_model & 100% #1 {x} ~^\\$"

@@ -3,10 +3,10 @@ group with its scene count, the best per K in bold."""
 
 from __future__ import annotations
 
-from mpbench.records import Record, RunFile, RunHeader
 from mpbench.report.breakdown import breakdown_table, breakdown_tables
 from mpbench.report.layout import render_table
 from mpbench.report.tables import render
+from mpbench.run.records import Record, RunFile, RunHeader
 from tests.report.helpers import balanced, md_rows
 
 

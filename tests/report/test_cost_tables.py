@@ -8,13 +8,13 @@ import math
 
 import pytest
 
-from mpbench.records import Record, RunError, RunFile, RunHeader
+from mpbench.core.task import AV1, AV2
 from mpbench.report.cost_tables import efficiency_table, latency_table, latency_terms_table
 from mpbench.report.layout import render_table
 from mpbench.report.lookup import pick
 from mpbench.report.paper_check import agents_matching, paper_check
 from mpbench.report.plots import latency_plot, pareto_front, pareto_plot, title
-from mpbench.task import AV1, AV2
+from mpbench.run.records import Record, RunError, RunFile, RunHeader
 
 NS = (1, 10, 100)
 

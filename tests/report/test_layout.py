@@ -7,7 +7,7 @@ import io
 
 import pytest
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 from mpbench.report.layout import (
     FORMATS,
     Table,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from mpbench.records import RunFile, RunHeader
+from mpbench.core.task import AV2
 from mpbench.report.measured import (
     fitted_text,
     measured_text,
@@ -13,7 +13,7 @@ from mpbench.report.measured import (
     split_kind,
     split_text,
 )
-from mpbench.task import AV2
+from mpbench.run.records import RunFile, RunHeader
 
 
 def header(**fields) -> RunHeader:

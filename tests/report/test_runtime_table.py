@@ -4,11 +4,11 @@ the metric of the model's K; and the latency table and plot with every runtime."
 
 from __future__ import annotations
 
-from mpbench.records import Record, RunFile, RunHeader
 from mpbench.report.cost_tables import latency_table
 from mpbench.report.layout import render_table
 from mpbench.report.plots import latency_plot
 from mpbench.report.runtime_table import runtimes_table
+from mpbench.run.records import Record, RunFile, RunHeader
 
 P50 = {"torch-eager": 2.0, "torch-compile": 1.0, "onnxruntime": 0.5, "torch-int8": 0.8}
 EXACT = {"torch-eager": True, "torch-compile": True, "onnxruntime": True, "torch-int8": False}
@@ -129,7 +129,7 @@ def test_remeasured_cells_are_marked_with_their_speed_up(tmp_path):
 
 
 def test_a_refused_variant_is_noted_not_given_a_change(tmp_path):
-    from mpbench.records import RunError
+    from mpbench.run.records import RunError
 
     run = make_run(tmp_path)
     run.records = [r for r in run.records if r.model != "six@torch-int8"]

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from mpbench.records import Record, RunFile, RunHeader
 from mpbench.report.outputs import write_outputs
 from mpbench.report.scene_plots import latency_data_plot, map_size_plot
 from mpbench.report.scene_tables import latency_data_table, map_size_table
 from mpbench.report.tables import render
+from mpbench.run.records import Record, RunFile, RunHeader
 
 KIND = "latency-data"
 

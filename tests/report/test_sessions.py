@@ -9,11 +9,11 @@ import dataclasses
 import io
 import json
 
-from mpbench.records import Record, RunFile, RunHeader
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.cost_tables import efficiency_table, latency_table
 from mpbench.report.layout import render_table
 from mpbench.report.sessions import HEADER, provenance, row_sessions
+from mpbench.run.records import Record, RunFile, RunHeader
 from tests.report.helpers import balanced, columns, md_rows, tex_rows
 
 FIRST = dict(command="mpbench run --model a_net", git_sha="1111111aaaaaaaaa", git_dirty=False)

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 
-from mpbench.errors import MpbenchError
-from mpbench.records import Record, RunFile, RunHeader
+from mpbench.core.errors import MpbenchError
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.cost_tables import latency_table
 from mpbench.report.layout import render_table
 from mpbench.report.tables import TABLE_KINDS, models_table, render
+from mpbench.run.records import Record, RunFile, RunHeader
 
 
 def _run(tmp_path) -> RunFile:

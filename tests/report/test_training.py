@@ -3,10 +3,10 @@ seed file for a model scored over several, none for baselines or untrained weigh
 
 from __future__ import annotations
 
-from mpbench.records import Record, RunFile, RunHeader
 from mpbench.report.layout import render_table
 from mpbench.report.tables import render
 from mpbench.report.training import has_training, training_table
+from mpbench.run.records import Record, RunFile, RunHeader
 from tests.report.helpers import balanced, md_rows
 
 

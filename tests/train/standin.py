@@ -13,13 +13,13 @@ import pytest
 import torch
 from torch import nn
 
-import mpbench.registry as registry
+import mpbench.models.registry as registry
+from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.data.bulk import LoadOptions
-from mpbench.goals import GoalSettings, goal_points_batch
 from mpbench.models.base import Batch, TorchModel, as_tensors
 from mpbench.models.features import CHANNELS, encode_tracks
-from mpbench.registry import register_model
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.models.goals import GoalSettings, goal_points_batch
+from mpbench.models.registry import register_model
 from mpbench.train import TrainSettings, train
 
 DATA = "synthetic:scenes=80"  # 64 train, 8 val scenes

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data import store
 from mpbench.data.cache import SceneCache
 from mpbench.data.dataset import _Part
-from mpbench.errors import MpbenchError
 from mpbench.train.data import Shards, encode_split
 from tests.scenes import make_scene
 from tests.train.standin import StandIn

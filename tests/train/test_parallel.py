@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import torch
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions
-from mpbench.errors import MpbenchError
 from mpbench.train import TrainSettings, loop, read_checkpoint, train, trainer
 from mpbench.train.data import Shards
 from tests.train.standin import (  # noqa: F401 (fixtures)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 import torch
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions
-from mpbench.errors import MpbenchError
 from mpbench.train import TrainSettings, read_checkpoint, train, trainer
 from mpbench.train.resume import state_path
 from tests.train.standin import DATA, cache_fixture, registered  # noqa: F401 (fixtures)

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import binary_dilation
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data.synthetic.export import SYN_CITY_ID, av1_map_transform
 from mpbench.data.synthetic.world import build_world
-from mpbench.errors import MpbenchError
 from mpbench.maps.av1 import write_av1_map
 
 #: The synthetic world whose map is coarsened: the default sources' world.

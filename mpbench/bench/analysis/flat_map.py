@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data.sources import load_source
 from mpbench.data.synthetic.export import SYN_CITY_ID
-from mpbench.errors import MpbenchError
 from mpbench.maps.av1 import CITY_IDS, write_av1_map
 from mpbench.maps.cities import city_code
 

@@ -13,10 +13,10 @@ import json
 
 import numpy as np
 
+from mpbench.core.task import DEFAULT_TASK
 from mpbench.data.sources import load_source
-from mpbench.goal_report import true_end
-from mpbench.goals import goal_results
-from mpbench.task import DEFAULT_TASK
+from mpbench.models.goals import goal_results
+from mpbench.report.goals import true_end
 
 #: Seconds to the true end point (`true_end` reads the default task's horizon).
 HORIZON_S = DEFAULT_TASK.seconds[1]

@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from mpbench.atomic import atomic_write_text
+from mpbench.core.atomic import atomic_write_text
+from mpbench.core.task import DEFAULT_TASK
 from mpbench.data.sources import load_source
-from mpbench.goal_report import true_end
-from mpbench.goals import GoalResult, GoalSettings, goal_results
 from mpbench.maps.provider import open_maps
 from mpbench.maps.raster import DrivableMap
-from mpbench.task import DEFAULT_TASK
+from mpbench.models.goals import GoalResult, GoalSettings, goal_results
+from mpbench.report.goals import true_end
 
 #: Seconds to the true end point (`true_end` reads the default task's horizon).
 HORIZON_S = DEFAULT_TASK.seconds[1]

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mpbench.atomic import atomic_write_text
-from mpbench.errors import MpbenchError
+from mpbench.core.atomic import atomic_write_text
+from mpbench.core.errors import MpbenchError
 
 #: A goal within this distance (m) of the true end point "holds" it.
 NEAR_M = 2

@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mpbench.atomic import atomic_write_text
+from mpbench.core.atomic import atomic_write_text
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import DEFAULT_TASK
 from mpbench.data.sources import load_source
-from mpbench.errors import MpbenchError
 from mpbench.maps.provider import open_maps
-from mpbench.registry import create_model
-from mpbench.task import DEFAULT_TASK
+from mpbench.models.registry import create_model
 
 RUN_FORMAT = "LABEL=MODEL:CKPT:MAPSPEC"
 #: Future steps to the true end point: the default (Argoverse 1) task's horizon, 3 s, at which

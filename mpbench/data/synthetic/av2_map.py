@@ -20,6 +20,7 @@ import json
 import numpy as np
 import shapely
 
+from mpbench.core.scene import Scene
 from mpbench.data.synthetic.world import (
     CONNECTOR,
     LANE_MARGIN_M,
@@ -28,7 +29,6 @@ from mpbench.data.synthetic.world import (
     build_world,
     left_normals,
 )
-from mpbench.scene import Scene
 
 GRID_M = 30.0  #: the real archives' drivable areas end on a grid of this spacing
 CONTEXT_M = 80.0  #: the box reaches this far beyond the focal agent's and the AV's tracks

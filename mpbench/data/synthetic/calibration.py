@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 from tabulate import tabulate
 
+from mpbench.core.scene import Scene
 from mpbench.data.synthetic import libm
-from mpbench.scene import Scene
 
 #: The real Argoverse 1 sample beside a checkout (the project's ../shared), the default reference.
 REAL_SAMPLE = Path(__file__).resolve().parents[4] / "shared/data/argoverse1/av1-sample.tar.xz"

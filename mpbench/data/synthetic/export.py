@@ -20,11 +20,11 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 from tqdm import tqdm
 
+from mpbench.core.env import usable_cores
+from mpbench.core.scene import Scene
+from mpbench.core.workers import process_pool
 from mpbench.data.av1 import HEADER
 from mpbench.data.synthetic.world import build_world
-from mpbench.env import usable_cores
-from mpbench.scene import Scene
-from mpbench.workers import process_pool
 
 #: The synthetic city's number in Argoverse 1 map file names (the real ones are 10314 and 10316).
 SYN_CITY_ID = 10000

@@ -23,14 +23,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mpbench.atomic import atomic_write, atomic_write_text
+from mpbench.core.atomic import atomic_write, atomic_write_text
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
 from mpbench.data.splits import ALL, SPLITS
 from mpbench.data.synthetic import libm
 from mpbench.data.synthetic.av2_map import archive_box, drivable_area, map_archive_json
 from mpbench.data.synthetic.export import write_in_parts
 from mpbench.data.synthetic.world import build_world
-from mpbench.errors import MpbenchError
-from mpbench.scene import Scene
 
 #: The city the synthetic world is in Argoverse 2 files (`mpbench.maps.cities`: code SYN).
 CITY = "synthetic"

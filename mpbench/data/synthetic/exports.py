@@ -11,10 +11,10 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import AV1, AV2, Task
 from mpbench.data.synthetic.export import export_av1
 from mpbench.data.synthetic.export_av2 import export_av2
-from mpbench.errors import MpbenchError
-from mpbench.task import AV1, AV2, Task
 
 #: format -> (the task whose scenes it holds, the export).
 FORMATS = {"av1": (AV1, export_av1), "av2": (AV2, export_av2)}

@@ -22,6 +22,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mpbench.core.scene import (
+    FOCAL_TRACK,
+    NO_CATEGORY,
+    SCORED_TRACK,
+    TRACK_FRAGMENT,
+    UNSCORED_TRACK,
+    Scene,
+)
 from mpbench.data.synthetic import libm
 from mpbench.data.synthetic.traffic import (
     DEFAULT_DRIVERS,
@@ -34,14 +42,6 @@ from mpbench.data.synthetic.traffic import (
 )
 from mpbench.data.synthetic.world import World
 from mpbench.maps.cities import SYNTHETIC
-from mpbench.scene import (
-    FOCAL_TRACK,
-    NO_CATEGORY,
-    SCORED_TRACK,
-    TRACK_FRAGMENT,
-    UNSCORED_TRACK,
-    Scene,
-)
 
 AV2_AV_ID = "AV"  #: the recording car's track id in Argoverse 2 files
 

@@ -29,6 +29,11 @@ from dataclasses import dataclass
 
 from tqdm import tqdm
 
+from mpbench.core.env import usable_cores
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
+from mpbench.core.task import Task, resolve_task
+from mpbench.core.workers import process_pool
 from mpbench.data.bulk import MAX_IN_FLIGHT_PER_WORKER, LoadOptions, LoadResult
 from mpbench.data.cache import SceneCache, cache_key, content_key
 from mpbench.data.dataset import concat
@@ -37,11 +42,6 @@ from mpbench.data.splits import ALL, SPLITS, check_split
 from mpbench.data.synthetic.scenes import DEFAULT_SCENES, SceneSettings, make_scenes, settings_for
 from mpbench.data.synthetic.traffic import DEFAULT_DRIVERS
 from mpbench.data.synthetic.world import DEFAULT_WORLD, build_world
-from mpbench.env import usable_cores
-from mpbench.errors import MpbenchError
-from mpbench.scene import Scene
-from mpbench.task import Task, resolve_task
-from mpbench.workers import process_pool
 
 #: Bump when generation changes what a seed turns into (settings changes are keyed already).
 GENERATOR_VERSION = 1

@@ -20,11 +20,11 @@ from typing import Any, ClassVar
 import numpy as np
 from torch import Tensor
 
-from mpbench.contract import MapLookup
+from mpbench.core.contract import MapLookup
+from mpbench.core.scene import AgentFrame, Scene
+from mpbench.core.task import Task
 from mpbench.models.base import Batch, TorchModel, as_tensors
 from mpbench.models.features import Tracks, encode_tracks, example_tracks, track_channels
-from mpbench.scene import AgentFrame, Scene
-from mpbench.task import Task
 
 #: What the summaries and records say of the weights.
 RANDOM_WEIGHTS = "random (untrained) weights: for cost only"

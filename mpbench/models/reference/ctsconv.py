@@ -39,9 +39,9 @@ from typing import ClassVar
 import torch
 from torch import Tensor, nn
 
+from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.models.reference.base import LaneReferenceModel
-from mpbench.registry import register_model
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 RADIUS_M = 40.0
 GRID = 8  #: kernel cells per axis

@@ -37,13 +37,13 @@ from typing import ClassVar
 import torch
 from torch import Tensor, nn
 
+from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.models.blocks import NEG, MultiHeadAttention
 from mpbench.models.features import POS_SCALE
 from mpbench.models.reference.base import LaneReferenceModel
 from mpbench.models.reference.heatmap import Completion, HistoryEncoder, greedy_endpoints
 from mpbench.models.reference.lanes import LANE_FEATURES, LaneSettings
-from mpbench.registry import register_model
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 RELATIONS = 4  #: predecessor, successor, left, right
 GCN_LAYERS = 4

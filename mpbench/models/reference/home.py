@@ -43,12 +43,12 @@ from typing import ClassVar
 import torch
 from torch import Tensor, nn
 
+from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.models.blocks import MultiHeadAttention
 from mpbench.models.reference.base import RasterReferenceModel
 from mpbench.models.reference.heatmap import Completion, HistoryEncoder, greedy_endpoints
 from mpbench.models.reference.raster import MAP_LAYERS, AgentRaster, pixel_centres
-from mpbench.registry import register_model
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 ENCODER_WIDTHS = (32, 64, 128, 256, 512)
 DECODER_WIDTHS = (256, 128, 64, 32)

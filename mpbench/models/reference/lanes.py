@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from baselines.vectornet import resample
+from mpbench.core.scene import AgentFrame
 from mpbench.maps.raster import DrivableMap
 from mpbench.models.features import example_lane_layout
-from mpbench.scene import AgentFrame
 
 LANE_FEATURES = ("x", "y", "dir_x", "dir_y")
 

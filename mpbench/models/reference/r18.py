@@ -45,11 +45,11 @@ from typing import ClassVar
 import torch
 from torch import Tensor, nn
 
+from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.models.reference.base import RasterReferenceModel
 from mpbench.models.reference.raster import AgentRaster
 from mpbench.models.reference.resnet import FEATURE_STRIDE, STAGE_WIDTHS, ResNet18
-from mpbench.registry import register_model
-from mpbench.task import DEFAULT_TASK, Task
+from mpbench.models.registry import register_model
 
 #: Metres the raster spans on Argoverse (VectorNet 4.1.3: "400 pixels correspond to ... 130
 #: meters in the Argoverse dataset").

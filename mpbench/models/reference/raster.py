@@ -25,8 +25,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from mpbench.core.scene import AgentFrame
 from mpbench.maps.raster import DrivableMap
-from mpbench.scene import AgentFrame
 
 MAP_LAYERS = ("drivable", "boundary", "centerline", "heading_cos", "heading_sin")
 #: Side of the square an agent is drawn as, metres.

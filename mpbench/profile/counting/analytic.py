@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 from mpbench.profile.counting.count import MacCount, model_name
 from mpbench.profile.counting.rules import attention_macs, linear_layer_macs, lstm_layer_macs
 

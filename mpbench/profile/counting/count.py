@@ -15,8 +15,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from mpbench.contract import TorchPredictor
-from mpbench.errors import MpbenchError
+from mpbench.core.contract import TorchPredictor
+from mpbench.core.errors import MpbenchError
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 Shape = tuple[int, ...]
 Formula = Callable[[Sequence[Any], Sequence[Any]], int]

@@ -14,8 +14,10 @@ from dataclasses import dataclass
 
 from tabulate import tabulate
 
-from mpbench.contract import TorchPredictor
-from mpbench.errors import MpbenchError
+from mpbench.core.contract import TorchPredictor
+from mpbench.core.errors import MpbenchError
+from mpbench.core.task import Task, resolve_task
+from mpbench.models.registry import create_model
 from mpbench.profile.counting import (
     COUNTERS,
     MacCount,
@@ -24,8 +26,6 @@ from mpbench.profile.counting import (
     paper_method_gflops,
 )
 from mpbench.profile.params import parameter_summary
-from mpbench.registry import create_model
-from mpbench.task import Task, resolve_task
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 
 if TYPE_CHECKING:
     import torch

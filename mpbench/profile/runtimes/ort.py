@@ -12,7 +12,7 @@ import logging
 import time
 from pathlib import Path
 
-from mpbench.errors import MpbenchError, first_line
+from mpbench.core.errors import MpbenchError, first_line
 from mpbench.profile.runtimes.engine import OrtEngine, parity, parity_details, require_parity
 from mpbench.profile.runtimes.registry import RuntimeUnavailable, register_runtime
 from mpbench.profile.settings import PARITY_AGENTS, PARITY_TOLERANCE

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mpbench.contract import TorchPredictor
-from mpbench.errors import MpbenchError
+from mpbench.core.contract import TorchPredictor
+from mpbench.core.errors import MpbenchError
 
 if TYPE_CHECKING:
     import torch
@@ -103,7 +103,7 @@ def prepare_runtime(
     RuntimeUnavailable where it does not apply."""
     import torch
 
-    from mpbench.env import usable_cores
+    from mpbench.core.env import usable_cores
 
     spec = get_runtime(name)
     device = torch.device("cpu") if device is None else torch.device(device)

@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 from mpbench.profile.runtimes.dynamo import MAX_LOGS, DynamoCounts, Watched, watch
 from mpbench.profile.runtimes.engine import TorchEngine, parity, parity_details, require_parity
 from mpbench.profile.runtimes.registry import register_runtime

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mpbench.core.scene import NO_CATEGORY, Scene
 from mpbench.data.sources import load_source
 from mpbench.data.synthetic.calibration import (
     cv_errors,
@@ -16,7 +17,6 @@ from mpbench.data.synthetic.calibration import (
 )
 from mpbench.data.synthetic.scenes import make_scenes, settings_for
 from mpbench.data.synthetic.world import build_world
-from mpbench.scene import NO_CATEGORY, Scene
 
 DT, T_OBS, T = 0.1, 20, 50
 

@@ -11,17 +11,17 @@ import pyarrow.parquet as pq
 import pytest
 import shapely
 
+from mpbench.core.errors import MpbenchError
+from mpbench.core.scene import Scene
+from mpbench.core.task import AV2
 from mpbench.data.av2 import parse_av2_parquet
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
 from mpbench.data.synthetic import av2_map, export, export_av2
 from mpbench.data.synthetic.scenes import make_scenes, settings_for
 from mpbench.data.synthetic.world import build_world
-from mpbench.errors import MpbenchError
 from mpbench.maps.cities import city_code
 from mpbench.maps.provider import open_maps
-from mpbench.scene import Scene
-from mpbench.task import AV2
 
 REAL = Path(__file__).resolve().parents[3].parent / "shared/data/argoverse2/scenarios"
 OFF = LoadOptions(cache=False, workers=1, progress=False)

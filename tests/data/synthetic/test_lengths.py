@@ -8,14 +8,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from mpbench.core.scene import FOCAL_TRACK, SCORED_TRACK, TRACK_FRAGMENT, UNSCORED_TRACK, Scene
+from mpbench.core.task import AV1, AV2, Task, parse_task
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
 from mpbench.data.synthetic.calibration import scene_stats
 from mpbench.data.synthetic.scenes import make_scenes, settings_for
 from mpbench.data.synthetic.source import SyntheticOptions, requests
 from mpbench.data.synthetic.world import build_world
-from mpbench.scene import FOCAL_TRACK, SCORED_TRACK, TRACK_FRAGMENT, UNSCORED_TRACK, Scene
-from mpbench.task import AV1, AV2, Task, parse_task
 
 #: sha256 of the first 20 scenes of each split of `synthetic` (`scene_digest`), computed with
 #: the generator as it was before scenes of other lengths existed (commit 1e3e4aa). Committed

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
 from mpbench.data.synthetic import world_map
@@ -14,7 +15,6 @@ from mpbench.data.synthetic.source import (
     SyntheticOptions,
     parse_options,
 )
-from mpbench.errors import MpbenchError
 from tests.scenes import assert_same_scene
 
 OFF = LoadOptions(cache=False, workers=1, progress=False)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mpbench.core.scene import NO_CATEGORY
 from mpbench.data.synthetic.scenes import make_scenes
 from mpbench.data.synthetic.traffic import (
     DEFAULT_DRIVERS,
@@ -14,7 +15,6 @@ from mpbench.data.synthetic.traffic import (
     simulate,
 )
 from mpbench.data.synthetic.world import CONNECTOR, LEFT, RIGHT, ROAD, STRAIGHT, build_world
-from mpbench.scene import NO_CATEGORY
 
 T = 50
 

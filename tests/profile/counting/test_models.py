@@ -10,11 +10,11 @@ import warnings
 import numpy as np
 import pytest
 
-from mpbench.contract import TorchPredictor
+from mpbench.core.contract import TorchPredictor
+from mpbench.core.task import AV1
+from mpbench.models.registry import list_models
 from mpbench.profile.counting import count_macs, paper_method_gflops
 from mpbench.profile.counting.analytic import analytic_count
-from mpbench.registry import list_models
-from mpbench.task import AV1
 from tests.models.helpers import EACH_TASK
 from tests.registry_util import create_for_test
 

@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 from mpbench.profile.counting import (
     COUNTERS,
     MacCount,

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from mpbench.core.task import Task
 from mpbench.profile.counting.table import TableSettings, profile_table
-from mpbench.task import Task
 
 
 def test_profile_table_of_a_torch_model():

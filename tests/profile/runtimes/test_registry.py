@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from baselines.constant_velocity import ConstantVelocity
-from mpbench.errors import MpbenchError
+from mpbench.core.errors import MpbenchError
 from mpbench.profile.runtimes import (
     RuntimeUnavailable,
     check_runtimes,

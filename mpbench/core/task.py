@@ -1,0 +1,145 @@
+"""A forecasting task: how much of a scene a model sees, how far it predicts, how it is scored.
+
+A task is data, not a constant: every path that reads scenes (features, goal points, models,
+baselines, training, metrics, `score`, `predict`) takes one. Built in:
+
+| task | observed | predicted | benchmark |
+| --- | --- | --- | --- |
+| `av1` | 20 steps (2 s) | 30 steps (3 s) | Argoverse 1 motion forecasting |
+| `av2` | 50 steps (5 s) | 60 steps (6 s) | Argoverse 2 motion forecasting |
+
+Others are given as `obs=N,horizon=M` (steps of 0.1 s). A source's default task is its own
+(`av1:` -> av1, `av2:` -> av2, `synthetic` -> av1); `--task` picks another.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+from mpbench.core.errors import MpbenchError
+
+STEP_S = 0.1  #: Argoverse's sampling step, seconds (10 Hz)
+MISS_THRESHOLD_M = 2.0  #: a miss is minFDE > this, metres (both Argoverse leaderboards)
+K_VALUES = (1, 6)  #: the K values both leaderboards report
+BEST_MODE = "fde"  #: the best of K modes is the one of minimum FDE (both leaderboards)
+MAX_STEPS = 110  #: observed + predicted steps a task may span (11 s, Argoverse 2's scenes)
+
+
+@dataclass(frozen=True)
+class Task:
+    """What a model is asked and how its answer is scored.
+
+    t_obs: observed steps a model reads (the last t_obs of a scene's observation).
+    horizon: future steps it predicts (the first `horizon` of a scene's future).
+    step_s: seconds between steps. ks: the K values reported. best_mode: "fde" (the official
+    rule of both Argoverse leaderboards), "independent" or "ade" (`mpbench.eval.metrics.CRITERIA`).
+    """
+
+    name: str
+    t_obs: int
+    horizon: int
+    step_s: float = STEP_S
+    ks: tuple[int, ...] = K_VALUES
+    miss_threshold_m: float = MISS_THRESHOLD_M
+    best_mode: str = BEST_MODE
+
+    def __post_init__(self) -> None:
+        if self.t_obs < 2:
+            raise MpbenchError(f"task {self.name}: obs must be at least 2 steps, got {self.t_obs}")
+        if self.horizon < 1:
+            raise MpbenchError(
+                f"task {self.name}: horizon must be at least 1 step, got {self.horizon}"
+            )
+        if self.t_obs + self.horizon > MAX_STEPS:
+            raise MpbenchError(
+                f"task {self.name}: obs + horizon = {self.t_obs + self.horizon} steps, more than "
+                f"the {MAX_STEPS} ({MAX_STEPS * STEP_S:g} s) any source records"
+            )
+
+    @property
+    def k_multi(self) -> int:
+        """The multi-modal K (6)."""
+        return max(self.ks)
+
+    @property
+    def seconds(self) -> tuple[float, float]:
+        """(observed, predicted) seconds."""
+        return round(self.t_obs * self.step_s, 3), round(self.horizon * self.step_s, 3)
+
+    def caption(self) -> str:
+        """ "AV2 task: 5 s observed, 6 s predicted": what every table caption says."""
+        obs, fut = self.seconds
+        label = f"{self.name.upper()} task" if self.name in TASKS else f"Task {self.name}"
+        return f"{label}: {obs:g} s observed, {fut:g} s predicted"
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["ks"] = list(self.ks)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict) -> Task:
+        d = dict(d)
+        d["ks"] = tuple(d.get("ks", K_VALUES))
+        return cls(**d)
+
+    def same_shape(self, other: Task) -> bool:
+        """Whether models of the two tasks take and give arrays of the same sizes."""
+        return (self.t_obs, self.horizon) == (other.t_obs, other.horizon)
+
+
+AV1 = Task("av1", t_obs=20, horizon=30)
+AV2 = Task("av2", t_obs=50, horizon=60)
+TASKS = {t.name: t for t in (AV1, AV2)}
+DEFAULT_TASK = AV1
+#: A source scheme's own task; sources not listed default to DEFAULT_TASK.
+SOURCE_TASKS = {"av1": "av1", "av2": "av2", "synthetic": "av1"}
+USAGE = "av1, av2, or obs=N,horizon=M (steps of 0.1 s)"
+
+
+def parse_task(spec: str) -> Task:
+    """`av1`, `av2` or `obs=N,horizon=M` -> Task; MpbenchError naming --task otherwise."""
+    spec = spec.strip()
+    if spec in TASKS:
+        return TASKS[spec]
+    values: dict[str, int] = {}
+    for item in filter(None, (x.strip() for x in spec.split(","))):
+        key, eq, text = (x.strip() for x in item.partition("="))
+        if not eq:
+            raise MpbenchError(f"--task {spec!r}: not a task name or KEY=VALUE ({USAGE})")
+        if key not in ("obs", "horizon"):
+            raise MpbenchError(f"--task {spec!r}: unknown key {key!r} ({USAGE})")
+        if key in values:
+            raise MpbenchError(f"--task {spec!r}: {key} is given twice")
+        try:
+            values[key] = int(text)
+        except ValueError:
+            raise MpbenchError(f"--task {spec!r}: {key} must be an integer, got {text!r}") from None
+    if set(values) != {"obs", "horizon"}:
+        raise MpbenchError(f"--task {spec!r}: give both obs and horizon ({USAGE})")
+    if values["obs"] < 2:
+        raise MpbenchError(f"--task {spec!r}: obs must be at least 2 steps")
+    if values["horizon"] < 1:
+        raise MpbenchError(f"--task {spec!r}: horizon must be at least 1 step")
+    for t in TASKS.values():
+        if (t.t_obs, t.horizon) == (values["obs"], values["horizon"]):
+            return t
+    try:
+        return Task(f"obs{values['obs']}-h{values['horizon']}", values["obs"], values["horizon"])
+    except MpbenchError as e:
+        raise MpbenchError(f"--task {spec!r}: {str(e).split(': ', 1)[1]}") from None
+
+
+def source_task(source: str) -> Task:
+    """The task a source spec is scored on by default: its scheme's own."""
+    scheme = source.partition(":")[0]
+    return TASKS[SOURCE_TASKS.get(scheme, DEFAULT_TASK.name)]
+
+
+def resolve_task(spec: str | Task | None, source: str | None = None) -> Task:
+    """A Task from `--task` (a Task, a spec, or None for `source`'s own task)."""
+    if isinstance(spec, Task):
+        return spec
+    if spec is not None:
+        return parse_task(spec)
+    return source_task(source) if source else DEFAULT_TASK

@@ -1,0 +1,109 @@
+"""Errors broken down by what the focal agent does and by how crowded its scene is.
+
+A mean error over a test split hides where a model fails: most futures are straight, so a model
+that cannot turn still scores well. Following UniTraj's breakdown (and the trajectory types of
+the Waymo Open Motion metrics, whose thresholds are used), every scored scene gets:
+
+- a **trajectory class** of its focal agent's true future, in its frame at the last observed
+  step (x ahead, y to the left): "stationary" (slower than `STATIONARY_MPS` at both ends and
+  moving less than `STATIONARY_M`), "straight" (heading changes by less than `STRAIGHT_RAD`;
+  lane changes included), "U-turn" (it ends more than `UTURN_BACK_M` behind where it started),
+  else "left" or "right" by the sign of the heading change;
+- an **agent-count bucket** of the scene's tracks (`AGENT_BUCKETS`).
+
+`breakdown_records` turns per-scene scores into records of kind "breakdown": ADE / FDE / MR (and
+their min-over-K versions at K > 1) per group, with `group` = "class=left", "agents=11-30" and
+`n` the scenes in it. `mpbench table --kind breakdown` renders them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from mpbench.core.scene import Scene
+from mpbench.run.records import Record
+
+KIND = "breakdown"
+CLASSES = ("stationary", "straight", "left", "right", "U-turn")
+STATIONARY_MPS = 2.0  #: faster than this at either end of the window is not stationary
+STATIONARY_M = 5.0  #: nor is moving this far (metres) from the last observed position
+STRAIGHT_RAD = math.pi / 6  #: heading changes below this (30 degrees) are straight
+UTURN_BACK_M = 5.0  #: ending this far behind the start (metres, along its heading): U-turn
+#: Upper bounds of the agent-count buckets; the last bucket is open.
+AGENT_BUCKETS = (10, 30, 60)
+#: Per K, the metrics broken down (the scores' per-scene arrays `ade`, `fde`, `miss`).
+METRICS = {1: ("ADE", "FDE", "MR"), 6: ("minADE", "minFDE", "MR")}
+#: Below this many points the end heading is the heading of the whole displacement.
+_HEADING_STEPS = 5
+
+
+def _heading(d: np.ndarray) -> float:
+    return float(np.arctan2(d[1], d[0]))
+
+
+def trajectory_class(scene: Scene, horizon: int) -> str:
+    """The class (one of CLASSES) of the focal agent's first `horizon` future steps."""
+    frame = scene.frame()
+    obs = frame.to_local(scene.xy_obs[scene.focal])
+    fut = frame.to_local(scene.xy_fut[scene.focal, :horizon])
+    dt = scene.dt
+    v0 = float(np.hypot(*(obs[-1] - obs[-2]))) / dt if len(obs) > 1 else 0.0
+    v1 = float(np.hypot(*(fut[-1] - fut[-2]))) / dt if len(fut) > 1 else 0.0
+    end = fut[-1]
+    if max(v0, v1) < STATIONARY_MPS and float(np.hypot(*end)) < STATIONARY_M:
+        return "stationary"
+    tail = fut[-1] - fut[max(len(fut) - _HEADING_STEPS, 0)]
+    change = _heading(tail if np.hypot(*tail) > 0.5 else end)
+    if abs(change) < STRAIGHT_RAD:
+        return "straight"
+    if end[0] < -UTURN_BACK_M:
+        return "U-turn"
+    return "left" if change > 0 else "right"
+
+
+def agent_bucket(n_agents: int) -> str:
+    """The bucket of a scene of `n_agents` tracks: "1-10", "11-30", "31-60", "61+"."""
+    lo = 1
+    for hi in AGENT_BUCKETS:
+        if n_agents <= hi:
+            return f"{lo}-{hi}"
+        lo = hi + 1
+    return f"{lo}+"
+
+
+def bucket_names() -> tuple[str, ...]:
+    """Every agent bucket, in order."""
+    edges = (0, *AGENT_BUCKETS)
+    return (*(f"{a + 1}-{b}" for a, b in itertools.pairwise(edges)), f"{edges[-1] + 1}+")
+
+
+def scene_groups(scenes: Sequence[Scene], horizon: int) -> list[tuple[str, str]]:
+    """Per scene, its (class group, agent group), e.g. ("class=left", "agents=11-30")."""
+    return [
+        (f"class={trajectory_class(s, horizon)}", f"agents={agent_bucket(s.n_agents)}")
+        for s in scenes
+    ]
+
+
+def breakdown_records(
+    name: str, scores, groups: list[tuple[str, str]], split: str, criterion: str | None
+) -> list[Record]:
+    """Records of kind "breakdown" from per-scene `scores` (`mpbench.eval.metrics.Scores` at one K)
+    grouped by `groups` (`scene_groups`); `criterion` is the best-mode rule of K > 1. A group
+    without scenes has no records."""
+    names = METRICS.get(scores.k, METRICS[6])
+    arrays = (scores.ade, scores.fde, scores.miss)
+    out = []
+    for axis in (0, 1):
+        labels = np.array([g[axis] for g in groups])
+        for label in dict.fromkeys(labels):
+            sel = labels == label
+            for metric, values in zip(names, arrays, strict=True):
+                v = float(np.mean(values[sel]))
+                n, crit = int(sel.sum()), criterion if scores.k > 1 else None
+                out.append(Record(name, metric, v, scores.k, split, n, KIND, crit, group=label))
+    return out

@@ -1,0 +1,124 @@
+"""Predictions made outside mpbench, scored as `mpbench run` scores a model: `mpbench score`.
+
+`score_predictions` scores a file of someone else's predictions (npz, mpbench's parquet, or
+av2-api's challenge parquet: `mpbench.formats.read`) for the scenes of a source, on a task
+(default: the source's own) with that task's metric settings (`MetricSettings.for_task`).
+
+The file must name every evaluated scene of the split exactly once (scenes the run excludes, such
+as those without a future, are ignored), and no scene outside the split; in av2-api's format each
+scenario's track must be its focal track. Every problem is an error naming the file, the problem
+and the first scene ids. Probabilities that do not sum to 1 (npz and mpbench's parquet allow any
+scale) are scored renormalised, as `run` scores them: the scenes are counted in a record, said on
+stderr and in the table's caption (`mpbench.eval.scoring.renormalised_note`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mpbench.core.contract import Prediction
+from mpbench.core.errors import MpbenchError
+from mpbench.core.log import say, show_ids
+from mpbench.core.task import Task, resolve_task
+from mpbench.data.evalset import EvalSet, load_eval_set
+from mpbench.data.files import digest_file
+from mpbench.eval.scoring import renormalised_note, terms_records
+from mpbench.formats.read import PredictionFile, read_predictions
+from mpbench.run.accuracy import prediction_terms
+from mpbench.run.context import DEFAULT_OUT, DEFAULT_SPLIT, run_header
+from mpbench.run.records import RunFile
+
+
+def match_predictions(pf: PredictionFile, ev: EvalSet) -> Prediction:
+    """The file's predictions in the order of the evaluated scenes; MpbenchError if it names
+    scenes outside the split, misses some (scenes the run excludes are dropped), or (av2) names
+    another track than a scenario's focal one."""
+    path, ids = pf.path, pf.scene_ids
+    want = [s.scene_id for s in ev.scenes]
+    known = set(want) | ev.excluded_ids
+    where = {sid: i for i, sid in enumerate(ids)}
+    unknown = [sid for sid in ids if sid not in known]
+    if unknown:
+        raise MpbenchError(
+            f"{path}: {len(unknown)} scene id(s) not in split {ev.split} of {ev.data}: "
+            f"{show_ids(unknown)}"
+        )
+    missing = [sid for sid in want if sid not in where]
+    if missing:
+        raise MpbenchError(
+            f"{path}: misses {len(missing)} of the {len(want)} scenes of split {ev.split} of "
+            f"{ev.data}: {show_ids(missing)}"
+        )
+    order = np.array([where[sid] for sid in want])
+    if pf.track_ids is not None:
+        focal = [str(s.track_ids[s.focal]) for s in ev.scenes]
+        given = [str(t) for t in pf.track_ids[order]]
+        wrong = [i for i, (a, b) in enumerate(zip(given, focal, strict=True)) if a != b]
+        if wrong:
+            i = wrong[0]
+            raise MpbenchError(
+                f"{path}: not the focal track in {len(wrong)} scenario(s): "
+                f"{show_ids([want[j] for j in wrong])} (the first names track {given[i]!r}, "
+                f"its focal track is {focal[i]!r})"
+            )
+    return Prediction(pf.trajectories[order], pf.probabilities[order], tuple(want))
+
+
+def score_predictions(
+    data: str,
+    pred_file: Path,
+    split: str = DEFAULT_SPLIT,
+    map_spec: str = "auto",
+    out: Path = DEFAULT_OUT,
+    settings=None,
+    name: str | None = None,
+    load_options=None,
+    task: Task | str | None = None,
+) -> RunFile:
+    """Score a predictions file for scenes of `data` as the runner scores a model, on `task`
+    (None: the one in `load_options`, else the source's own) with `settings` (None: the task's);
+    records under `name` (default: the file's stem) in `out/run.json`. The file is read and
+    matched before the run file is touched, so a bad one leaves no trace."""
+    from mpbench.eval.metrics import MetricSettings
+    from mpbench.maps.provider import open_maps
+
+    given = task if task is not None else getattr(load_options, "task", None)
+    task = resolve_task(given, data)
+    settings = settings if settings is not None else MetricSettings.for_task(task)
+    path = Path(pred_file)
+    name = name or path.stem
+    pf = read_predictions(path, task)
+    ev = load_eval_set(data, split, load_options, task)
+    pred = match_predictions(pf, ev)
+    maps = open_maps(map_spec)
+    try:
+        terms = prediction_terms(pred, ev, settings, maps)
+    except ValueError as e:
+        raise MpbenchError(f"{path}: cannot be scored: {e}") from None
+    header = run_header(ev, map_spec, settings)
+    header.n_with_map = terms.with_map
+    run = RunFile.open(Path(out), header)
+    digest = digest_file(path)
+    if run.done(name):
+        if run.models.get(name, {}).get("sha1") == digest:
+            say(f"{name}: this file is already in {run.path}, skipped")
+            return run
+        raise MpbenchError(
+            f"{run.path} already has a model {name!r} from another file: pass --name or --out"
+        )
+    meta = {
+        "family": "user",
+        "input_kind": None,
+        "modes": int(pf.trajectories.shape[1]),
+        "needs_map": None,
+        "predictions": str(path.resolve()),
+        "format": pf.fmt,
+        "sha1": digest,
+    }
+    note = renormalised_note(name, terms, pred.scene_ids)
+    if note:
+        say(note)
+    run.add(terms_records(name, terms, ev.split, settings), {name: meta})
+    return run
