@@ -1,5 +1,5 @@
-"""The README's layout table is true to the tree: every package it names exists, every package
-of `mpbench/` is named, and the top of `mpbench/` holds packages, not loose modules."""
+"""The layout table (docs/layout.md) is true to the tree: every package it names exists, every
+package of `mpbench/` is named, and the top of `mpbench/` holds packages, not loose modules."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ TOP_MODULES = {"__init__.py", "__main__.py"}
 
 
 def _layout_rows() -> dict[str, str]:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "layout.md").read_text()
     section = text.split("## Layout", 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"^\| `([^`]+/)` \| (.+) \|$", section, re.M)
     return dict(rows)
@@ -20,19 +20,20 @@ def _layout_rows() -> dict[str, str]:
 
 def test_the_layout_table_names_every_package_and_only_real_ones():
     rows = _layout_rows()
-    assert rows, "no layout table in the README"
+    assert rows, "no layout table in docs/layout.md"
     for folder in rows:
-        assert (ROOT / folder).is_dir(), f"README layout names {folder}, which does not exist"
+        assert (ROOT / folder).is_dir(), f"docs/layout.md names {folder}, which does not exist"
     packages = {
         f"mpbench/{p.name}/" for p in (ROOT / "mpbench").iterdir() if (p / "__init__.py").exists()
     }
-    assert packages - set(rows) == set(), "packages missing from the README layout"
+    assert packages - set(rows) == set(), "packages missing from docs/layout.md"
 
 
 def test_the_files_a_layout_row_names_exist():
     for folder, job in _layout_rows().items():
         for name in re.findall(r"`([\w/]+\.py)`", job):
-            assert list((ROOT / folder).glob(f"**/{name}")), f"{folder}{name} named in the README"
+            found = list((ROOT / folder).glob(f"**/{name}"))
+            assert found, f"{folder}{name} named in docs/layout.md"
 
 
 def test_the_top_of_the_package_holds_packages():
