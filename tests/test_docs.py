@@ -5,6 +5,7 @@ an anchor, to a heading of that file)."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import re
 from functools import cache
 from pathlib import Path
@@ -21,6 +22,8 @@ SPAN = re.compile(r"`([^`\n]+(?:\n[^`\n]+)?)`")
 #: `mpbench SUB [SUB2]`, as a command: at the start, or after a space, `/` (`.venv/bin/`) or `(`.
 COMMAND = re.compile(r"(?:^|[\s/(])mpbench ([a-z][\w-]*)(?: ([a-z][\w-]*))?", re.M)
 LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
+#: `-m mpbench.a.b`: a module run as a script, or a package and a placeholder (`.NAME`).
+SCRIPT = re.compile(r"-m (mpbench(?:\.[a-z_0-9]+)*)(\.[A-Z]+)?")
 
 
 def _code(text: str) -> list[str]:
@@ -63,6 +66,17 @@ def test_a_command_the_pages_show_is_real(command, capsys):
         main([*command, "--help"])
     assert stop.value.code == 0, f"{_commands()[command]}: `mpbench {' '.join(command)}` fails"
     assert "usage: mpbench" in capsys.readouterr().out
+
+
+def test_every_module_run_as_a_script_exists():
+    pages = [code for page in PAGES for code in _code(page.read_text())]
+    modules = {(m, bool(placeholder)) for code in pages for m, placeholder in SCRIPT.findall(code)}
+    assert ("mpbench.bench.paper_table2", False) in modules
+    for module, placeholder in sorted(modules):
+        spec = importlib.util.find_spec(module)
+        assert spec is not None, f"the docs run `python -m {module}`, which does not exist"
+        if spec.submodule_search_locations and not placeholder:  # a package runs as __main__
+            assert importlib.util.find_spec(f"{module}.__main__"), f"{module} has no __main__"
 
 
 def _slug(heading: str) -> str:
