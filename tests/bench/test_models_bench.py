@@ -29,28 +29,39 @@ def maps():
 
 
 @pytest.fixture(scope="module")
-def models(maps, tmp_path_factory):
-    """name -> (model, ONNX session or None), created, fitted and exported once."""
+def models(maps, onnx_exports):
+    """name -> (model, ONNX session or None), created, fitted and exported once (torch models:
+    the session's one export, tests/conftest.py, which tests/profile/test_onnx.py reuses)."""
     from mpbench.data.sources import load_source
-    from mpbench.profile.onnx import export_onnx, ort_session
 
     cache: dict = {}
-    folder = tmp_path_factory.mktemp("onnx")
 
     def get(name: str):
         if name not in cache:
             model = create_for_test(name)
+            if isinstance(model, TorchPredictor):
+                e = onnx_exports(name)
+                cache[name] = (e.model, e.session)
+                return cache[name]
             if hasattr(model, "fit"):
                 model.fit(load_source(TRAIN, "train").scenes, maps)
-            session = None
-            if isinstance(model, TorchPredictor):
-                path = folder / f"{name}.onnx"
-                export_onnx(model, path)
-                session = ort_session(path, 1)
-            cache[name] = (model, session)
+            cache[name] = (model, None)
         return cache[name]
 
     return get
+
+
+_MACS: dict[tuple[str, int], int] = {}
+
+
+def _macs(model, n: int) -> int:
+    """fvcore's MACs of `model` at `n` agents, counted once for both of its runtimes."""
+    from mpbench.profile.counting import count_macs
+
+    key = (model.name, n)
+    if key not in _MACS:
+        _MACS[key] = count_macs(model, n, "fvcore").macs
+    return _MACS[key]
 
 
 def _torch_call(model, runtime: str, session, n: int):
@@ -82,9 +93,7 @@ def test_model_latency(benchmark, models, maps, name, runtime, n):
     torch_model = runtime != "predict"
     info = {"model": name, "n_agents": n, "params": parameter_summary(model).total}
     if torch_model:
-        from mpbench.profile.counting import count_macs
-
-        macs = count_macs(model, n, "fvcore").macs
+        macs = _macs(model, n)
         info.update(runtime=runtime, macs=macs, flops=2 * macs, threads=1)
         from mpbench.profile.timing import thread_limit
 

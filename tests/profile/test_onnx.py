@@ -1,6 +1,7 @@
 """ONNX export of every torch model with a dynamic agent axis, and parity with torch eager.
 
-Each model is exported once per module (`exported`), the slow part of these tests."""
+Each model is exported once per session (`onnx_exports`, tests/conftest.py), the slow part of
+these tests."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from mpbench.core.errors import MpbenchError
 from mpbench.models.base import RandomWeightsWarning
 from mpbench.models.registry import list_models
 from mpbench.profile.inputs import batched
-from mpbench.profile.onnx import ExportInfo, OrtSession, check_parity, export_onnx, ort_session
+from mpbench.profile.onnx import ExportInfo, OrtSession, check_parity, export_onnx
 from mpbench.profile.settings import EXPORT_AGENTS, PARITY_AGENTS, PARITY_TOLERANCE
 from tests.registry_util import ORT_NOT_EXACT, create_for_test
 
@@ -36,12 +37,11 @@ def _eager(model, inputs):
 
 
 @pytest.fixture(scope="module", params=TORCH_MODELS)
-def exported(request, tmp_path_factory):
-    """(model, export info, one-thread session, eager outputs at 5 agents before the export)."""
-    model = _model(request.param)
-    before = _eager(model, model.example_inputs(5))
-    info = export_onnx(model, tmp_path_factory.mktemp("onnx") / f"{request.param}.onnx")
-    return model, info, ort_session(info.path, threads=1), before
+def exported(request, onnx_exports):
+    """(model, export info, one-thread session, eager outputs at 5 agents before the export),
+    from the session's one export per model (tests/conftest.py; the benchmarks reuse it)."""
+    e = onnx_exports(request.param)
+    return e.model, e.info, e.session, e.before
 
 
 def test_every_torch_model_is_covered():
