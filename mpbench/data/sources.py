@@ -6,6 +6,10 @@ dataset's own split folders is read folder by folder (`splits.official_layout`);
 split by `splits.split_of`. A source with splits of its own (the synthetic world generates each
 split from its own seed) registers with `own_splits=True` and is called as
 `load(arg, options, split)`. `LoadResult.split_kind` says which of the three chose the split.
+
+A new source is a module that calls `@register_source`: built in, listed in `_BUILTIN`; from an
+installed package, named in the `mpbench.sources` entry-point group (`mpbench.core.plugins`),
+loaded the first time a scheme is not known.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from mpbench.core.errors import MpbenchError
+from mpbench.core.plugins import SOURCES, load_entry_points
 from mpbench.data.bulk import LoadOptions, LoadResult
 from mpbench.data.dataset import concat
 from mpbench.data.splits import (
@@ -34,6 +39,7 @@ Loader = Callable[[str, LoadOptions], LoadResult]
 
 _SOURCES: dict[str, Loader] = {}
 _OWN_SPLITS: set[str] = set()
+_plugins_loaded = False
 #: Built-in sources, imported on first use so that `mpbench --help` stays fast.
 _BUILTIN = {
     "av1": "mpbench.data.av1",
@@ -58,13 +64,25 @@ def register_source(
     return add
 
 
+def _load_plugins() -> None:
+    """Register the sources of installed packages (entry-point group `mpbench.sources`), once."""
+    global _plugins_loaded
+    if not _plugins_loaded:
+        _plugins_loaded = True
+        load_entry_points(SOURCES)
+
+
 def known_sources() -> list[str]:
+    """Every scheme: the built-in ones and those of installed plug-ins."""
+    _load_plugins()
     return sorted(set(_BUILTIN) | set(_SOURCES))
 
 
 def _loader(scheme: str, spec: str) -> Loader:
     if scheme not in _SOURCES and scheme in _BUILTIN:
         importlib.import_module(_BUILTIN[scheme])
+    if scheme not in _SOURCES:
+        _load_plugins()
     if scheme not in _SOURCES:
         usage = ", ".join(_USAGE.get(s, s) for s in known_sources())
         raise MpbenchError(f"data source {spec!r}: unknown scheme {scheme!r} (known: {usage})")

@@ -17,9 +17,9 @@ import importlib
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass
-from importlib import metadata
 
 from mpbench.core.errors import MpbenchError
+from mpbench.core.plugins import MODELS, load_entry_points
 
 #: "reference": the comparison systems of the paper's Table 2 (HOME, GOHOME, CtsConv, the
 #: rasterised ResNet-18 baselines), built for their cost with random weights; `--all` and the
@@ -31,7 +31,7 @@ COST_ONLY_FAMILIES = ("reference",)
 #: Input kinds as the paper's Table 1 names them: trajectories only; trajectories and map-derived
 #: features (goal points); trajectories and the map itself.
 INPUT_KINDS = ("Traj.", "Map* + Traj.", "Map + Traj.")
-ENTRY_POINT_GROUP = "mpbench.models"
+ENTRY_POINT_GROUP = MODELS
 #: Modules whose import registers the built-in models.
 BUILTIN_MODULES = (
     "baselines",
@@ -118,13 +118,7 @@ def _load() -> None:
         return
     _loaded = True
     import_models(list(BUILTIN_MODULES))
-    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            ep.load()
-        except Exception as e:  # a broken plug-in must not hide the built-in models
-            raise MpbenchError(
-                f"entry point {ep.name!r} ({ep.value}) of group {ENTRY_POINT_GROUP}: {e}"
-            ) from None
+    load_entry_points(ENTRY_POINT_GROUP)
 
 
 def _matches(info: ModelInfo, pattern: str) -> bool:

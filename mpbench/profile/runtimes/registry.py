@@ -6,6 +6,10 @@ A runtime is *exact* when it computes the module's fp32 function (parity with to
 checked where it is not eager itself); a non-exact one (int8) changes the predictions, so its
 accuracy is scored apart (`MODEL@RUNTIME` rows). A runtime that does not apply to a model (no
 torch module; nothing to quantise; a device it does not run on) raises `RuntimeUnavailable`.
+
+A new runtime is a module that calls `@register_runtime`: built in, listed in `BUILTIN_MODULES`;
+from an installed package, named in the `mpbench.runtimes` entry-point group
+(`mpbench.core.plugins`), registered after the built-in ones.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from typing import TYPE_CHECKING
 
 from mpbench.core.contract import TorchPredictor
 from mpbench.core.errors import MpbenchError
+from mpbench.core.plugins import RUNTIMES, load_entry_points
 
 if TYPE_CHECKING:
     import torch
@@ -50,10 +55,17 @@ BUILTIN_MODULES = (
 )
 
 
+_plugins_loaded = False
+
+
 def _load() -> dict[str, RuntimeSpec]:
-    """The registered runtimes, the built-in ones imported first."""
+    """The registered runtimes: the built-in ones first, then those of installed plug-ins."""
+    global _plugins_loaded
     for module in BUILTIN_MODULES:
         importlib.import_module(module)
+    if not _plugins_loaded:
+        _plugins_loaded = True
+        load_entry_points(RUNTIMES)
     return _RUNTIMES
 
 
