@@ -15,10 +15,12 @@ import difflib
 import fnmatch
 import importlib
 import inspect
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from mpbench.core.errors import MpbenchError
+from mpbench.core.errors import MpbenchError, first_line
 from mpbench.core.plugins import MODELS, load_entry_points
 
 #: "reference": the comparison systems of the paper's Table 2 (HOME, GOHOME, CtsConv, the
@@ -102,13 +104,30 @@ def register_model(
     return add
 
 
+def _cwd_on_path() -> None:
+    """Put the current folder first on `sys.path` where it is not there, as `python -m` does:
+    the `mpbench` script's own folder is on the path, the folder it is run from is not."""
+    cwd = os.getcwd()
+    if not any(os.path.abspath(p or os.curdir) == cwd for p in sys.path):
+        sys.path.insert(0, cwd)
+
+
+def _import(mod: str) -> None:
+    try:
+        importlib.import_module(mod)
+    except ImportError as e:
+        raise MpbenchError(f"--import {mod}: cannot import it ({e})") from None
+    except Exception as e:  # the module itself fails: one line, not a traceback
+        raise MpbenchError(f"--import {mod}: importing it failed ({first_line(e)})") from None
+
+
 def import_models(modules: list[str]) -> None:
-    """Import modules that register models (`--import MODULE`); a clear error if one fails."""
+    """Import modules that register models (`--import MODULE`), found in the current folder
+    too (as `python -m` finds them); a one-line error naming the module if one fails."""
+    if modules:
+        _cwd_on_path()
     for mod in modules:
-        try:
-            importlib.import_module(mod)
-        except ImportError as e:
-            raise MpbenchError(f"--import {mod}: cannot import it ({e})") from None
+        _import(mod)
 
 
 def _load() -> None:
@@ -117,7 +136,8 @@ def _load() -> None:
     if _loaded:
         return
     _loaded = True
-    import_models(list(BUILTIN_MODULES))
+    for mod in BUILTIN_MODULES:
+        _import(mod)
     load_entry_points(ENTRY_POINT_GROUP)
 
 

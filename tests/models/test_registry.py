@@ -117,3 +117,27 @@ def test_import_models():
     import_models(["baselines.constant_velocity"])  # already imported: fine
     with pytest.raises(MpbenchError, match=r"--import no\.such\.module: cannot import it"):
         import_models(["no.such.module"])
+
+
+def test_import_models_finds_a_module_in_the_current_folder(tmp_path, monkeypatch):
+    """As `python -m` does: the `mpbench` script's sys.path has its own folder, not the cwd."""
+    import sys
+
+    (tmp_path / "cwd_models_h4.py").write_text(
+        "from baselines.constant_velocity import ConstantVelocity\n"
+        "from mpbench.models.registry import register_model\n\n"
+        "@register_model(family='user', input_kind='Traj.', modes=1)\n"
+        "def cwd_model_h4():\n"
+        "    return ConstantVelocity()\n"
+    )
+    (tmp_path / "broken_h4.py").write_text("raise RuntimeError('no weights here')\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    monkeypatch.setattr(registry, "_MODELS", dict(registry._MODELS))
+    monkeypatch.delitem(sys.modules, "cwd_models_h4", raising=False)
+    import_models(["cwd_models_h4"])
+    assert "cwd_model_h4" in list_models()
+    assert sys.path[0] == str(tmp_path)
+    with pytest.raises(MpbenchError, match=r"^--import broken_h4: importing it failed \(Runtime"):
+        import_models(["broken_h4"])
+    sys.modules.pop("cwd_models_h4", None)
