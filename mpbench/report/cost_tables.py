@@ -64,7 +64,7 @@ def _raw_cell(recs: list[Record], model: str, counter: str, n: int) -> tuple[str
     return f"{macs / 1e6:.3f} ({share})", [macs, cov]
 
 
-def _bank_notes(run: RunFile) -> list[str]:
+def bank_notes(run: RunFile) -> list[str]:
     """What the models without parameters store instead (the nearest-neighbour banks)."""
     out = []
     for m, d in run.details.get("complexity", {}).items():
@@ -148,7 +148,7 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
         reported=published,
         reported_label=f"{EFFICIENCY_CITATION}; Argoverse 1 test set, published figures, not "
         "measured by mpbench (the paper gives FLOPs, as GFLOPs = 2 x GMACs of fvcore)",
-        notes=_bank_notes(run)
+        notes=bank_notes(run)
         + unstable_notes(run, (c for row in rows for c in row))
         + run_errors(run, ("complexity", "latency"), "not measured"),
         raw=raw,

@@ -10,6 +10,8 @@ from mpbench.core.errors import MpbenchError
 from mpbench.report import cost_tables, scene_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
+from mpbench.report.paper_style import DEFAULT_STYLE, STYLES
+from mpbench.report.paper_tables import Ask, paper_table
 from mpbench.report.runtime_table import runtimes_table
 from mpbench.report.training import training_table
 from mpbench.run.records import RunFile
@@ -27,13 +29,30 @@ TABLE_KINDS = (
 )
 
 
-def render(path: Path, kind: str = "accuracy", fmt: str = "md", reported: bool = False) -> str:
-    """`mpbench table RUN.json`: a table of a run file's records."""
+def render(
+    path: Path,
+    kind: str = "accuracy",
+    fmt: str = "md",
+    reported: bool = False,
+    style: str = DEFAULT_STYLE,
+    models: str | None = None,
+    columns: str | None = None,
+) -> str:
+    """`mpbench table RUN.json`: a table of a run file's records; in paper style (`--style
+    paper`) with the rows and columns chosen (`paper_tables`)."""
     if kind not in TABLE_KINDS:
         raise MpbenchError(f"--kind {kind!r}: choose one of {', '.join(TABLE_KINDS)}")
     if fmt not in FORMATS:
         raise MpbenchError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
+    if style not in STYLES:
+        raise MpbenchError(f"--style {style!r}: choose one of {', '.join(STYLES)}")
+    if style != "paper" and (models is not None or columns is not None):
+        option = "--models" if models is not None else "--columns"
+        raise MpbenchError(f"{option} chooses rows and columns of --style paper only")
     run = RunFile.load(path)
+    if style == "paper":
+        ask = Ask(path, kind, fmt, reported, models, columns)
+        return paper_table(run, ask)
     if kind == "accuracy":
         return accuracy_table(run, fmt, reported)
     if kind == "breakdown":

@@ -49,3 +49,17 @@ print("rc", rc, "torch", "torch" in sys.modules, "baselines", "baselines" in sys
     )
     assert out.returncode == 0, out.stderr
     assert out.stdout.splitlines()[-1] == "rc 0 torch False baselines False", out.stdout
+
+
+def test_table_paper_style(capsys, tmp_path):
+    file = _tiny_run(tmp_path)
+    argv = ["table", str(file), "--style", "paper", "--models", "m_*", "--columns", "k1_fde,ADE"]
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert_one_line_error(err, "--columns 'ADE'", "K=1 ADE (m) (K1_ADE)")
+    code, out, _ = run(capsys, *argv[:-1], "K1_FDE,K=1 ADE (m)")
+    assert code == 0 and "| Model   |   K=1 FDE (m) |   K=1 ADE (m) |" in out
+    assert out.startswith("<!--\n") and "content hash c0ffee" in out
+    code, _, err = run(capsys, "table", str(file), "--columns", "K1_ADE")
+    assert code == 2
+    assert_one_line_error(err, "--columns chooses rows and columns of --style paper only")

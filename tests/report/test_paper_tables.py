@@ -1,0 +1,150 @@
+"""`mpbench table --style paper`: rows and columns chosen, a short caption, provenance in
+comments, and every mark of the full table that applies kept as a footnote line."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from mpbench.core.errors import MpbenchError
+from mpbench.report.tables import render
+from mpbench.run.records import Record, RunError, RunFile, RunHeader
+from tests.report.helpers import balanced, columns, md_rows, tex_rows
+
+RESULTS = Path(__file__).resolve().parents[2] / "results"
+SEEDS_RUN = RESULTS / "av1_sample"  #: accuracy of 3-seed means, one session
+FULL_RUN = RESULTS / "synthetic_default"  #: every suite, two sessions, an unstable timing
+
+
+def paper(path: Path, kind: str = "accuracy", fmt: str = "md", **kw) -> str:
+    return render(path, kind, fmt, style="paper", **kw)
+
+
+def tiny_run(folder: Path) -> Path:
+    """A run of two models: `m` (6 modes, renormalised scenes, a re-measured and a fell-back
+    timing) and `m2` (3 modes), which failed."""
+    header = RunHeader(data="synthetic", split="test", content_hash="ab" * 20, map="auto",
+                       settings={"min_criterion": "fde"}, command="mpbench run --all",
+                       git_sha="1234567" * 5 + "89ab4")  # fmt: skip
+    run = RunFile.open(folder, header)
+    lat = dict(kind="latency", n_agents=10, threads=1, batch=1)
+    run.add(
+        [Record("m", "ADE", 1.0, 1, "test", 5), Record("m", "minFDE", 2.0, 6, "test", 5),
+         Record("m", "renormalised_scenes", 2.0, None, "test", 5),
+         Record("m", "params", 1.5e6, None, "", 1, "complexity"),
+         Record("m", "macs", 3e6, None, "", 1, "complexity", n_agents=10, counter="fvcore"),
+         Record("m", "latency_p50_ms", 1.25, None, "", 1, runtime="torch-eager", **lat),
+         Record("m", "latency_attempts", 2, None, "", 1, runtime="torch-eager", **lat),
+         Record("m", "latency_p50_ms", 0.5, None, "", 1, runtime="onnxruntime", **lat),
+         Record("m", "latency_fell_back", 1, None, "", 1, runtime="onnxruntime", **lat)],
+        model_meta={"m": {"modes": 6, "qualname": "plug.m", "input_kind": "Traj."}},
+    )  # fmt: skip
+    run.add([Record("m2", "ADE", 1.5, 1, "test", 5)], model_meta={"m2": {"modes": 3}})
+    run.add_error(RunError("m2", "s7", "NaN in its output", "accuracy"))
+    return folder / "run.json"
+
+
+def comment(md: str) -> str:
+    """The HTML comment a Markdown paper table opens with."""
+    assert md.startswith("<!--\n"), md[:80]
+    return md[: md.index("-->")]
+
+
+def test_accuracy_rows_and_columns_chosen_in_order():
+    md = paper(SEEDS_RUN, models="lstm*,baselines.vectornet", columns="k1_ade,K=6 minFDE (m)")
+    rows = md_rows(md)
+    assert rows[0] == ["Model", "K=1 ADE (m)", "K=6 minFDE (m)"]
+    assert [r[0] for r in rows[1:]] == [
+        "lstm_mhsa (3 seeds)",
+        "lstm_mhsa_goals (3 seeds)",
+        "vectornet (3 seeds)",
+    ]
+    full = {r[0]: r for r in md_rows(render(SEEDS_RUN))}
+    head = full["Model"]
+    for r in rows[1:]:  # the full table's own cells (bold among the rows shown)
+        assert r[1].strip("*") == full[r[0]][head.index("K=1 ADE (m)")].strip("*")
+        assert r[2] == full[r[0]][head.index("K=6 minFDE (m)")].strip("*")
+    assert rows[2][1].startswith("**") and not rows[3][2].startswith("**")  # one K=6 value
+    caption = next(ln for ln in md.splitlines() if ln.startswith("Table: "))
+    assert caption.count(". ") == 0 and caption.endswith(".")  # one sentence
+    assert "3 training seeds, ± their standard deviation" in caption and "K=6:" in caption
+    assert "— at K=6: fewer modes than 6: lstm_mhsa, lstm_mhsa_goals (1 mode)" in md
+    assert "git (session)" not in md
+
+
+def test_provenance_in_comments_not_columns():
+    run = RunFile.load(FULL_RUN)
+    md = paper(FULL_RUN, models="vectornet,lstm_mhsa")
+    note = comment(md)
+    assert run.header.content_hash in note
+    for s in run.sessions:
+        assert f"git {s['git_sha']}" in note and s["command"] in note
+    assert "session 0 wrote: vectornet" in note and "session 1 wrote: lstm_mhsa" in note
+    assert "rendered by: mpbench table" in note and "--models vectornet,lstm_mhsa" in note
+    tex = paper(FULL_RUN, fmt="tex", models="vectornet,lstm_mhsa")
+    top = tex[: tex.index(r"\begin{table}")].splitlines()
+    assert top and all(ln.startswith("% ") for ln in top)
+    assert any(run.header.content_hash in ln for ln in top)
+    body = tex[tex.index(r"\begin{table}") :]
+    assert run.sessions[0]["git_sha"][:7] not in body and "%" not in body.replace(r"\%", "")
+    assert balanced(tex) and r"\toprule" in tex and r"\bottomrule" in tex
+    rows = tex_rows(body)
+    assert len({columns(r) for r in rows if r"\multicolumn" not in r}) == 1
+
+
+def test_efficiency_marks_survive_as_footnotes(tmp_path):
+    md = paper(FULL_RUN, "efficiency", models="nearest_neighbour_map", columns="predict p50 (ms)")
+    assert md_rows(md)[1] == ["nearest_neighbour_map", "4.081~"]
+    assert "- ~: unstable timing, not to be quoted" in md
+    quiet = paper(FULL_RUN, "efficiency", models="nearest_neighbour_map", columns="Params (M)")
+    assert "~" not in quiet and "no parameters; a bank of 7,994" in quiet
+    file = tiny_run(tmp_path)
+    md = paper(file, "efficiency")
+    assert md_rows(md)[1][-2:] == ["1.250°", "0.500‡"]
+    assert "- °: re-measured" in md and "- ‡: torch.compile fell back" in md
+    tex = paper(file, "efficiency", "tex", reported=True)
+    assert r"\textit{reported}" in tex and "Table 2" in tex
+
+
+def test_accuracy_notes_of_the_rows_shown(tmp_path):
+    file = tiny_run(tmp_path)
+    md = paper(file)
+    assert "renormalised: m 2 of 5 scenes" in md
+    assert "— at K=6: fewer modes than 6: m2 (3 modes)" in md
+    assert "not measured: m2 failed on scene s7: NaN in its output" in md
+    assert "—: K=1 FDE, K=6 minADE, K=6 MR, K=6 brier-minFDE not measured for m\n" in md
+    only = paper(file, models="plug.*", columns="K1_ADE")
+    assert "m2" not in only and "renormalised: m 2 of 5" in only
+    assert "git 1234567" in comment(only)
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        (dict(columns="K1_ADE,speed"), "--columns 'speed': not a column of the accuracy table"),
+        (dict(models="nothing*"), "--models 'nothing*': matches no row of the table (rows: m, m2)"),
+        (dict(models=" , "), "--models: give one or more patterns"),
+        (dict(kind="latency"), "--style paper: for --kind accuracy or efficiency, not 'latency'"),
+        (dict(fmt="csv"), "--format 'csv' with --style paper: choose md or tex"),
+    ],
+)
+def test_paper_errors(tmp_path, kw, message):
+    file = tiny_run(tmp_path)
+    with pytest.raises(MpbenchError, match=re.escape(message)) as e:
+        render(file, kw.pop("kind", "accuracy"), kw.pop("fmt", "md"), style="paper", **kw)
+    assert "\n" not in str(e.value)
+
+
+def test_error_lists_the_valid_columns_and_full_style_refuses_choices(tmp_path):
+    file = tiny_run(tmp_path)
+    with pytest.raises(MpbenchError) as e:
+        paper(file, "efficiency", columns="MACs (M)")
+    assert "Params (M); ADE K=1 (m); MACs (M), N=10; GFLOPs, N=10" in str(e.value)
+    cut = paper(file, "efficiency", columns="macs (m), n=10,GFLOPs, N=10")  # commas in names
+    assert md_rows(cut)[0] == ["Model", "MACs (M)", "GFLOPs"]
+    with pytest.raises(MpbenchError, match="--models chooses rows and columns of --style paper"):
+        render(file, models="m")
+    with pytest.raises(MpbenchError, match="--style 'journal'"):
+        render(file, style="journal")
