@@ -58,6 +58,16 @@ def _git(*args: str) -> str | None:
     return out.stdout.strip()
 
 
+def git_revision() -> dict:
+    """mpbench's checkout: `git_sha` (None outside a git checkout) and `git_dirty`, whether the
+    code differs from that commit (outputs being written, results/ and runs/, do not count)."""
+    status = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":!results", ":!runs")
+    return {
+        "git_sha": _git("rev-parse", "HEAD"),
+        "git_dirty": bool(status) if status is not None else None,
+    }
+
+
 def usable_cores() -> int:
     """Cores this process may run on (its affinity mask, not the machine's total)."""
     if hasattr(os, "sched_getaffinity"):
@@ -84,11 +94,8 @@ def environment(command: str | None = None) -> dict:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             continue
-    # Dirty means the code differs from the commit; outputs being written (results/) do not count.
-    status = _git("status", "--porcelain", "--untracked-files=no", "--", ".", ":!results", ":!runs")
     return {
-        "git_sha": _git("rev-parse", "HEAD"),
-        "git_dirty": bool(status) if status is not None else None,
+        **git_revision(),
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "cpu": cpu_model(),

@@ -197,6 +197,17 @@ def create_model(name: str, task=None, **overrides):
     return model
 
 
+def model_provenance(name: str) -> dict:
+    """Where model `name`'s code came from, as the run records it beside its weights
+    (`mpbench.models.provenance`): mpbench's version and git revision for a built-in model, else
+    its distribution's name and version, or a digest of its module's source."""
+    from mpbench.models.provenance import code_provenance
+
+    info = model_info(name)
+    builtin = info.module.split(".")[0] in {m.split(".")[0] for m in BUILTIN_MODULES}
+    return code_provenance(info.module, builtin).to_json()
+
+
 def cost_only(name: str) -> bool:
     """Whether model `name` is an architecture for cost only (family in COST_ONLY_FAMILIES):
     random weights, so its accuracy means nothing."""

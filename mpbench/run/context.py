@@ -158,9 +158,10 @@ def resolve_models(patterns: Sequence[str] | None) -> list[str]:
 
 
 def model_meta(name: str, model: Any = None) -> dict:
-    """What the run records of a model: its registry entry, and where its weights came from
-    (`model.weights`, as torch models give it) if it has any."""
-    from mpbench.models.registry import model_info
+    """What the run records of a model: its registry entry, where its code came from
+    (`provenance`: its distribution and version, or its source's digest) and where its weights
+    came from (`model.weights`, as torch models give it) if it has any."""
+    from mpbench.models.registry import model_info, model_provenance
 
     i = model_info(name)
     meta = {
@@ -170,6 +171,7 @@ def model_meta(name: str, model: Any = None) -> dict:
         "needs_map": i.needs_map,
         "qualname": i.qualname,
         "summary": i.summary,
+        "provenance": model_provenance(name),
     }
     weights = getattr(model, "weights", None)
     if isinstance(weights, dict):
