@@ -83,6 +83,8 @@ def choose_columns(
     `default` when not given. A name that is none of them is a one-line error listing them."""
     if text is None:
         return list(default)
+    if not split_list(text):
+        raise MpbenchError("--columns: give one or more column names, comma-separated")
     words = [w.strip() for w in text.split(LIST_SEPARATOR)]
     chosen: list[Choice] = []
     i = 0
@@ -141,7 +143,9 @@ def escape(text: str, fmt: str) -> str:
 
 # --- rendering ------------------------------------------------------------------------------
 def _comment_text(line: str) -> str:
-    return " ".join(str(line).split())  # a newline would end a LaTeX comment
+    """A line safe in a comment: no line break (which would end a LaTeX comment), and no `^^`
+    (TeX reads `^^M` as one, before it sees the comment)."""
+    return " ".join(str(line).split()).replace("^^", "^ ^")
 
 
 def to_md(t: PaperTable) -> str:

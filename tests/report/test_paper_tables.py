@@ -9,6 +9,9 @@ from pathlib import Path
 import pytest
 
 from mpbench.core.errors import MpbenchError
+from mpbench.report import sessions
+from mpbench.report.cost_tables import efficiency_table
+from mpbench.report.layout import render_table
 from mpbench.report.tables import render
 from mpbench.run.records import Record, RunError, RunFile, RunHeader
 from tests.report.helpers import balanced, columns, md_rows, tex_rows
@@ -23,8 +26,8 @@ def paper(path: Path, kind: str = "accuracy", fmt: str = "md", **kw) -> str:
 
 
 def tiny_run(folder: Path) -> Path:
-    """A run of two models: `m` (6 modes, renormalised scenes, a re-measured and a fell-back
-    timing) and `m2` (3 modes), which failed."""
+    """A run of two models: `m` (6 modes, renormalised scenes, a re-measured, a fell-back and
+    an unstable timing) and `m2` (3 modes), which failed."""
     header = RunHeader(data="synthetic", split="test", content_hash="ab" * 20, map="auto",
                        settings={"min_criterion": "fde"}, command="mpbench run --all",
                        git_sha="1234567" * 5 + "89ab4")  # fmt: skip
@@ -38,7 +41,9 @@ def tiny_run(folder: Path) -> Path:
          Record("m", "latency_p50_ms", 1.25, None, "", 1, runtime="torch-eager", **lat),
          Record("m", "latency_attempts", 2, None, "", 1, runtime="torch-eager", **lat),
          Record("m", "latency_p50_ms", 0.5, None, "", 1, runtime="onnxruntime", **lat),
-         Record("m", "latency_fell_back", 1, None, "", 1, runtime="onnxruntime", **lat)],
+         Record("m", "latency_fell_back", 1, None, "", 1, runtime="onnxruntime", **lat),
+         Record("m", "latency_p50_ms", 2.5, None, "", 1, runtime="predict", **lat),
+         Record("m", "latency_unstable", 1, None, "", 1, runtime="predict", **lat)],
         model_meta={"m": {"modes": 6, "qualname": "plug.m", "input_kind": "Traj."}},
     )  # fmt: skip
     run.add([Record("m2", "ADE", 1.5, 1, "test", 5)], model_meta={"m2": {"modes": 3}})
@@ -56,17 +61,16 @@ def test_accuracy_rows_and_columns_chosen_in_order():
     md = paper(SEEDS_RUN, models="lstm*,baselines.vectornet", columns="k1_ade,K=6 minFDE (m)")
     rows = md_rows(md)
     assert rows[0] == ["Model", "K=1 ADE (m)", "K=6 minFDE (m)"]
-    assert [r[0] for r in rows[1:]] == [
-        "lstm_mhsa (3 seeds)",
-        "lstm_mhsa_goals (3 seeds)",
-        "vectornet (3 seeds)",
-    ]
-    full = {r[0]: r for r in md_rows(render(SEEDS_RUN))}
+    full = {r[0].partition(" (")[0]: r for r in md_rows(render(SEEDS_RUN))}
+    order = [m for m in full if m.startswith("lstm")] + ["vectornet"]  # patterns, then rows
+    assert [r[0] for r in rows[1:]] == [full[m][0] for m in order] and len(order) == 3
     head = full["Model"]
     for r in rows[1:]:  # the full table's own cells (bold among the rows shown)
-        assert r[1].strip("*") == full[r[0]][head.index("K=1 ADE (m)")].strip("*")
-        assert r[2] == full[r[0]][head.index("K=6 minFDE (m)")].strip("*")
-    assert rows[2][1].startswith("**") and not rows[3][2].startswith("**")  # one K=6 value
+        row = full[r[0].partition(" (")[0]]
+        assert r[1].strip("*") == row[head.index("K=1 ADE (m)")].strip("*")
+        assert r[2].strip("*") == row[head.index("K=6 minFDE (m)")].strip("*")
+    ade = [float(r[1].strip("*").split(" ±")[0]) for r in rows[1:]]
+    assert [r[1].startswith("**") for r in rows[1:]] == [a == min(ade) for a in ade]
     caption = next(ln for ln in md.splitlines() if ln.startswith("Table: "))
     assert caption.count(". ") == 0 and caption.endswith(".")  # one sentence
     assert "3 training seeds, ± their standard deviation" in caption and "K=6:" in caption
@@ -81,7 +85,9 @@ def test_provenance_in_comments_not_columns():
     assert run.header.content_hash in note
     for s in run.sessions:
         assert f"git {s['git_sha']}" in note and s["command"] in note
-    assert "session 0 wrote: vectornet" in note and "session 1 wrote: lstm_mhsa" in note
+    for m in ("vectornet", "lstm_mhsa"):
+        (i,) = sessions.row_sessions(run.records, m, ("accuracy",))
+        assert re.search(rf"session {i} wrote: [^\n]*\b{m}\b", note)
     assert "rendered by: mpbench table" in note and "--models vectornet,lstm_mhsa" in note
     tex = paper(FULL_RUN, fmt="tex", models="vectornet,lstm_mhsa")
     top = tex[: tex.index(r"\begin{table}")].splitlines()
@@ -95,15 +101,20 @@ def test_provenance_in_comments_not_columns():
 
 
 def test_efficiency_marks_survive_as_footnotes(tmp_path):
+    full = render_table(efficiency_table(RunFile.load(FULL_RUN)), "md")
+    row = next(r for r in md_rows(full) if r[0] == "nearest_neighbour_map")
+    cell = row[md_rows(full)[0].index("predict p50 (ms)")]
     md = paper(FULL_RUN, "efficiency", models="nearest_neighbour_map", columns="predict p50 (ms)")
-    assert md_rows(md)[1] == ["nearest_neighbour_map", "4.081~"]
-    assert "- ~: unstable timing, not to be quoted" in md
+    assert md_rows(md)[1] == ["nearest_neighbour_map", cell]
+    assert ("- ~: unstable timing, not to be quoted" in md) == cell.endswith("~")
     quiet = paper(FULL_RUN, "efficiency", models="nearest_neighbour_map", columns="Params (M)")
-    assert "~" not in quiet and "no parameters; a bank of 7,994" in quiet
+    bank = next(n for n in full.splitlines() if n.startswith("- nearest_neighbour_map: no param"))
+    assert "~" not in quiet and bank in quiet
     file = tiny_run(tmp_path)
-    md = paper(file, "efficiency")
-    assert md_rows(md)[1][-2:] == ["1.250°", "0.500‡"]
-    assert "- °: re-measured" in md and "- ‡: torch.compile fell back" in md
+    md = paper(file, "efficiency", columns="eager p50 (ms),ORT p50 (ms),predict p50 (ms)")
+    assert md_rows(md)[1] == ["m", "1.250°", "0.500‡", "2.500~"]
+    for mark in ("- °: re-measured", "- ‡: torch.compile fell back", "- ~: unstable timing"):
+        assert mark in md
     tex = paper(file, "efficiency", "tex", reported=True)
     assert r"\textit{reported}" in tex and "Table 2" in tex
 
@@ -126,6 +137,7 @@ def test_accuracy_notes_of_the_rows_shown(tmp_path):
         (dict(columns="K1_ADE,speed"), "--columns 'speed': not a column of the accuracy table"),
         (dict(models="nothing*"), "--models 'nothing*': matches no row of the table (rows: m, m2)"),
         (dict(models=" , "), "--models: give one or more patterns"),
+        (dict(columns=","), "--columns: give one or more column names"),
         (dict(kind="latency"), "--style paper: for --kind accuracy or efficiency, not 'latency'"),
         (dict(fmt="csv"), "--format 'csv' with --style paper: choose md or tex"),
     ],
