@@ -65,7 +65,8 @@ class PaperTable:
     rows: list[list[str]]
     label: str  #: the LaTeX \\label
     reported: list[list[str]] = field(default_factory=list)
-    reported_label: str = ""
+    reported_label: str = "reported"  #: what the published block is, in italics
+    reported_source: str = ""  #: where its figures are from
     footnotes: list[str] = field(default_factory=list)
     provenance: list[str] = field(default_factory=list)
 
@@ -164,7 +165,8 @@ def to_md(t: PaperTable) -> str:
     if t.footnotes:
         parts += ["", *(f"- {md_escape(n)}" for n in t.footnotes)]
     if t.reported:
-        parts += ["", f"*reported*: {md_escape(t.reported_label)}", "", grid(t.reported)]
+        label = f"*{md_escape(t.reported_label)}*: {md_escape(t.reported_source)}"
+        parts += ["", label, "", grid(t.reported)]
     return "\n".join(parts) + "\n"
 
 
@@ -224,7 +226,7 @@ def to_tex(t: PaperTable) -> str:
     if t.reported:
         out += [r"    \midrule", f"    \\multicolumn{{{ncol}}}{{l}}{{\\textit{{reported}}}} \\\\"]
         out += [r"    \midrule", *(_tex_row(r) for r in t.reported)]
-        footnotes.append(f"reported: {t.reported_label}")
+        footnotes.append(f"{t.reported_label}: {t.reported_source}")
     out += [r"    \bottomrule", r"  \end{tabular}"]
     if footnotes:
         out += [r"  \par\smallskip", r"  {\footnotesize"]

@@ -281,6 +281,8 @@ def accuracy_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
         for c in chosen
     ]  # fmt: skip
     best_of = accuracy.best(rows)
+    published = accuracy.reported_rows() if ask.reported else []
+    spread = any(r.spread.get(c.key) is not None for r in published for c in cols)
     from mpbench.report.paper import CITATION, REPORTED_LABEL
 
     table = PaperTable(
@@ -289,9 +291,10 @@ def accuracy_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
         heads,
         [cells(r, best_of) for r in rows],
         label="tab:mpbench-accuracy",
-        reported=[cells(r, {}) for r in accuracy.reported_rows()] if ask.reported else [],
-        reported_label=f"{REPORTED_LABEL}: {CITATION}; published figures, not measured by "
-        "mpbench, not compared with the rows above",
+        reported=[cells(r, {}) for r in published],
+        reported_label=REPORTED_LABEL,
+        reported_source=f"{CITATION}; published figures, not measured by mpbench, not "
+        "compared with the rows above" + (", ± as the paper gives it" if spread else ""),
         footnotes=_accuracy_notes(run, rows, cols),
     )
     return table, list(dict.fromkeys(r.model for r in rows))
@@ -384,7 +387,7 @@ def efficiency_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
         [cells(full.rows[i]) for i in rows],
         label="tab:mpbench-efficiency",
         reported=[cells(r) for r in full.reported],
-        reported_label=f"{EFFICIENCY_CITATION}; Argoverse 1 test set, published figures, not "
+        reported_source=f"{EFFICIENCY_CITATION}; Argoverse 1 test set, published figures, not "
         "measured by mpbench",
         footnotes=_efficiency_notes(run, full, rows, cols),
     )
