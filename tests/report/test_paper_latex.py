@@ -1,4 +1,5 @@
-"""The paper-style LaTeX tables compile: each in a minimal document with booktabs, by pdflatex.
+"""The LaTeX tables compile: each paper-style one, and the full accuracy and efficiency tables,
+in a minimal document with booktabs, by pdflatex.
 
 Skipped where pdflatex is not on PATH (CI does not install TeX: texlive-latex-base and
 texlive-latex-recommended, which holds booktabs.sty, took 130 s and 151 MB to install here).
@@ -12,8 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from mpbench.report.tables import render
-from tests.report.test_paper_tables import FULL_RUN, SEEDS_RUN, tiny_run
+from mpbench.report.accuracy import accuracy_table
+from mpbench.report.cost_tables import efficiency_table
+from mpbench.report.layout import render_table
+from tests.report.test_paper_tables import FULL_RUN, SEEDS_RUN, load, paper, tiny_run
 
 PDFLATEX = shutil.which("pdflatex")
 pytestmark = pytest.mark.skipif(
@@ -56,6 +59,14 @@ def compile_tex(folder: Path, name: str, table: str) -> str:
 )
 def test_paper_table_compiles(tmp_path, run, kind, options):
     path = {"full": FULL_RUN, "seeds": SEEDS_RUN}.get(run) or tiny_run(tmp_path)
-    table = render(path, kind, "tex", style="paper", **options)
+    table = paper(path, kind, "tex", **options)
     log = compile_tex(tmp_path, f"{run}-{kind}", table)
     assert MISSING_CHARACTER not in log  # the marks (~ ° ‡), ±, — all set
+
+
+@pytest.mark.parametrize("kind", ["accuracy", "efficiency"])
+def test_full_table_compiles(tmp_path, kind):
+    run = load(FULL_RUN)
+    full = accuracy_table(run, "tex", True) if kind == "accuracy" else None
+    table = full or render_table(efficiency_table(run, True), "tex")
+    assert MISSING_CHARACTER not in compile_tex(tmp_path, f"full-style-{kind}", table)

@@ -4,14 +4,17 @@ comments, and every mark of the full table that applies kept as a footnote line.
 from __future__ import annotations
 
 import re
+from functools import cache
 from pathlib import Path
 
 import pytest
 
 from mpbench.core.errors import MpbenchError
 from mpbench.report import sessions
+from mpbench.report.accuracy import accuracy_table
 from mpbench.report.cost_tables import efficiency_table
 from mpbench.report.layout import render_table
+from mpbench.report.paper_tables import Ask, paper_table
 from mpbench.report.tables import render
 from mpbench.run.records import Record, RunError, RunFile, RunHeader
 from tests.report.helpers import balanced, columns, md_rows, tex_rows
@@ -21,8 +24,16 @@ SEEDS_RUN = RESULTS / "av1_sample"  #: accuracy of 3-seed means, one session
 FULL_RUN = RESULTS / "synthetic_default"  #: every suite, two sessions, an unstable timing
 
 
+@cache
+def load(path: Path) -> RunFile:
+    """A committed run, read once (the full one takes most of a second)."""
+    return RunFile.load(path)
+
+
 def paper(path: Path, kind: str = "accuracy", fmt: str = "md", **kw) -> str:
-    return render(path, kind, fmt, style="paper", **kw)
+    """`mpbench table PATH --style paper` of a committed run (read once), or of a tiny one."""
+    run = load(path) if path.parent == RESULTS else RunFile.load(path)
+    return paper_table(run, Ask(path, kind, fmt, **kw))
 
 
 def tiny_run(folder: Path) -> Path:
@@ -61,7 +72,7 @@ def test_accuracy_rows_and_columns_chosen_in_order():
     md = paper(SEEDS_RUN, models="lstm*,baselines.vectornet", columns="k1_ade,K=6 minFDE (m)")
     rows = md_rows(md)
     assert rows[0] == ["Model", "K=1 ADE (m)", "K=6 minFDE (m)"]
-    full = {r[0].partition(" (")[0]: r for r in md_rows(render(SEEDS_RUN))}
+    full = {r[0].partition(" (")[0]: r for r in md_rows(accuracy_table(load(SEEDS_RUN)))}
     order = [m for m in full if m.startswith("lstm")] + ["vectornet"]  # patterns, then rows
     assert [r[0] for r in rows[1:]] == [full[m][0] for m in order] and len(order) == 3
     head = full["Model"]
@@ -79,7 +90,7 @@ def test_accuracy_rows_and_columns_chosen_in_order():
 
 
 def test_provenance_in_comments_not_columns():
-    run = RunFile.load(FULL_RUN)
+    run = load(FULL_RUN)
     md = paper(FULL_RUN, models="vectornet,lstm_mhsa")
     note = comment(md)
     assert run.header.content_hash in note
@@ -101,7 +112,7 @@ def test_provenance_in_comments_not_columns():
 
 
 def test_efficiency_marks_survive_as_footnotes(tmp_path):
-    full = render_table(efficiency_table(RunFile.load(FULL_RUN)), "md")
+    full = render_table(efficiency_table(load(FULL_RUN)), "md")
     row = next(r for r in md_rows(full) if r[0] == "nearest_neighbour_map")
     cell = row[md_rows(full)[0].index("predict p50 (ms)")]
     md = paper(FULL_RUN, "efficiency", models="nearest_neighbour_map", columns="predict p50 (ms)")
