@@ -114,10 +114,21 @@ def _spaced(name: str) -> str:
     return name.replace(LIST_SEPARATOR, f"{LIST_SEPARATOR} ")
 
 
-def choose_rows(text: str | None, models: Sequence[str], qualnames: dict[str, str]) -> list[int]:
+def matches(model: str, pattern: str, qualnames: dict[str, str]) -> bool:
+    """Whether a wildcard pattern matches a model's name or its `package.name`, as in
+    `mpbench list`."""
+    return fnmatch.fnmatchcase(model, pattern) or fnmatch.fnmatchcase(
+        qualnames.get(model, ""), pattern
+    )
+
+
+def choose_rows(
+    text: str | None, models: Sequence[str], qualnames: dict[str, str], failed: Sequence[str] = ()
+) -> list[int]:
     """The indices of the rows (by model name, in table order) that `--models` patterns match,
-    pattern by pattern (a row once); every row when not given. A pattern matches a model's name
-    or its `package.name`, as in `mpbench list`; one matching no row is a one-line error."""
+    pattern by pattern (a row once); every row when not given. A pattern that matches no row is
+    a one-line error, unless it matches a model of `failed` (whose failure a footnote says) and
+    another gives a row."""
     if text is None:
         return list(range(len(models)))
     patterns = split_list(text)
@@ -125,15 +136,15 @@ def choose_rows(text: str | None, models: Sequence[str], qualnames: dict[str, st
         raise MpbenchError("--models: give one or more patterns, comma-separated")
     out: list[int] = []
     for p in patterns:
-        hits = [
-            i
-            for i, m in enumerate(models)
-            if fnmatch.fnmatchcase(m, p) or fnmatch.fnmatchcase(qualnames.get(m, ""), p)
-        ]
-        if not hits:
+        hits = [i for i, m in enumerate(models) if matches(m, p, qualnames)]
+        if not hits and not any(matches(m, p, qualnames) for m in failed):
             rows = ", ".join(dict.fromkeys(models)) or "none"
             raise MpbenchError(f"--models {p!r}: matches no row of the table (rows: {rows})")
         out += [i for i in hits if i not in out]
+    if not out:
+        raise MpbenchError(
+            f"--models {text!r}: matches only models that failed ({', '.join(failed)}), no row"
+        )
     return out
 
 

@@ -34,7 +34,9 @@ from mpbench.report.paper_style import (
     choose_columns,
     choose_rows,
     escape,
+    matches,
     render,
+    split_list,
 )
 from mpbench.run.records import RunFile, RunHeader
 
@@ -134,8 +136,21 @@ def _qualnames(run: RunFile) -> dict[str, str]:
     return {m: str(d.get("qualname") or "") for m, d in run.models.items()}
 
 
-def _errors(run: RunFile, models: list[str], kinds: tuple[str, ...]) -> list[str]:
-    return [f"not measured: {e}" for e in run.errors if e.kind in kinds and e.model in models]
+def _failed(run: RunFile, kinds: tuple[str, ...]) -> list[str]:
+    """The models that failed in the suites `kinds`."""
+    return list(dict.fromkeys(e.model for e in run.errors if e.kind in kinds))
+
+
+def _errors(run: RunFile, ask: Ask, kinds: tuple[str, ...]) -> list[str]:
+    """The failures in the suites `kinds` of the models --models asks for (all if not given),
+    with or without a row."""
+    patterns = split_list(ask.models) if ask.models is not None else ["*"]
+    names = _qualnames(run)
+    return [
+        f"not measured: {e}"
+        for e in run.errors
+        if e.kind in kinds and any(matches(e.model, p, names) for p in patterns)
+    ]
 
 
 def _missing_note(
@@ -215,7 +230,7 @@ def _accuracy_caption(run: RunFile, rows: list, cols: list) -> str:
     return "; ".join(parts) + "."
 
 
-def _accuracy_notes(run: RunFile, rows: list, cols: list) -> list[str]:
+def _accuracy_notes(run: RunFile, ask: Ask, rows: list, cols: list) -> list[str]:
     """Footnotes: models with fewer modes than a shown K, other empty cells, renormalised
     probabilities, the models' own notes, failures."""
     fewer: dict[int, list[tuple[str, int]]] = {}
@@ -239,7 +254,7 @@ def _accuracy_notes(run: RunFile, rows: list, cols: list) -> list[str]:
     out += [renormalised.strip()] if renormalised else []
     details = run.details.get("accuracy", {})
     out += [n for m in dict.fromkeys(names) for n in details.get(m, {}).get("notes", [])]
-    return out + _errors(run, names, ("accuracy",))
+    return out + _errors(run, ask, ("accuracy",))
 
 
 def _by_modes(models: list[tuple[str, int]]) -> str:
@@ -257,7 +272,9 @@ def accuracy_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
     """The accuracy table's paper style, and the models of its measured rows."""
     fmt = ask.fmt
     every = accuracy.measured_rows(run.select("accuracy"), run.models)
-    rows = [every[i] for i in choose_rows(ask.models, [r.model for r in every], _qualnames(run))]
+    names = [r.model for r in every]
+    chosen_rows = choose_rows(ask.models, names, _qualnames(run), _failed(run, ("accuracy",)))
+    rows = [every[i] for i in chosen_rows]
     by_choice = {Choice(f"K={c.k} {c.metric}{c.unit}", c.csv_name()): c for c in accuracy.COLUMNS}
     choices = [INPUT, *by_choice]
     chosen = choose_columns(ask.columns, choices, choices, "accuracy")
@@ -295,7 +312,7 @@ def accuracy_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
         reported_label=REPORTED_LABEL,
         reported_source=f"{CITATION}; published figures, not measured by mpbench, not "
         "compared with the rows above" + (", ± as the paper gives it" if spread else ""),
-        footnotes=_accuracy_notes(run, rows, cols),
+        footnotes=_accuracy_notes(run, ask, rows, cols),
     )
     return table, list(dict.fromkeys(r.model for r in rows))
 
@@ -344,7 +361,9 @@ def _efficiency_caption(run: RunFile, shown: list[str]) -> str:
     return f"Cost of one scene of {n} agents, {task_text(h)}: " + "; ".join(parts) + "."
 
 
-def _efficiency_notes(run: RunFile, full: Table, rows: list[int], cols: list[int]) -> list[str]:
+def _efficiency_notes(
+    run: RunFile, ask: Ask, full: Table, rows: list[int], cols: list[int]
+) -> list[str]:
     """Footnotes: the latency marks of the shown cells, the models without parameters (where
     Params is shown), empty cells, failures."""
     cells = [full.rows[i][j] for i in rows for j in cols]
@@ -362,7 +381,7 @@ def _efficiency_notes(run: RunFile, full: Table, rows: list[int], cols: list[int
         if isinstance(d, dict) and isinstance(d.get("macs"), str)
     }
     out += _missing_note(missing, why)
-    return out + _errors(run, models, EFFICIENCY_KINDS)
+    return out + _errors(run, ask, EFFICIENCY_KINDS)
 
 
 def efficiency_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
@@ -375,7 +394,7 @@ def efficiency_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
     chosen = choose_columns(ask.columns, choices, default, "efficiency")
     cols = [1 + choices.index(c) for c in chosen]
     models = [r[0] for r in full.rows]
-    rows = choose_rows(ask.models, models, _qualnames(run))
+    rows = choose_rows(ask.models, models, _qualnames(run), _failed(run, EFFICIENCY_KINDS))
 
     def cells(row: list[str]) -> list[str]:
         return [escape(row[j], ask.fmt) for j in (0, *cols)]
@@ -389,6 +408,6 @@ def efficiency_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
         reported=[cells(r) for r in full.reported],
         reported_source=f"{EFFICIENCY_CITATION}; Argoverse 1 test set, published figures, not "
         "measured by mpbench",
-        footnotes=_efficiency_notes(run, full, rows, cols),
+        footnotes=_efficiency_notes(run, ask, full, rows, cols),
     )
     return table, [models[i] for i in rows]

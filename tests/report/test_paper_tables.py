@@ -37,8 +37,8 @@ def paper(path: Path, kind: str = "accuracy", fmt: str = "md", **kw) -> str:
 
 
 def tiny_run(folder: Path) -> Path:
-    """A run of two models: `m` (6 modes, renormalised scenes, a re-measured, a fell-back and
-    an unstable timing) and `m2` (3 modes), which failed."""
+    """A run of `m` (6 modes, renormalised scenes, a re-measured, a fell-back and an unstable
+    timing), `m2` (3 modes), which failed on a scene, and `m3`, which failed with no row."""
     header = RunHeader(data="synthetic", split="test", content_hash="ab" * 20, map="auto",
                        settings={"min_criterion": "fde"}, command="mpbench run --all",
                        git_sha="1234567" * 5 + "89ab4")  # fmt: skip
@@ -59,6 +59,7 @@ def tiny_run(folder: Path) -> Path:
     )  # fmt: skip
     run.add([Record("m2", "ADE", 1.5, 1, "test", 5)], model_meta={"m2": {"modes": 3}})
     run.add_error(RunError("m2", "s7", "NaN in its output", "accuracy"))
+    run.add_error(RunError("m3", None, "it raised", "accuracy"))
     return folder / "run.json"
 
 
@@ -137,8 +138,10 @@ def test_accuracy_notes_of_the_rows_shown(tmp_path):
     assert "— at K=6: fewer modes than 6: m2 (3 modes)" in md
     assert "not measured: m2 failed on scene s7: NaN in its output" in md
     assert "—: K=1 FDE, K=6 minADE, K=6 MR, K=6 brier-minFDE not measured for m\n" in md
-    only = paper(file, models="plug.*", columns="K1_ADE")
-    assert "m2" not in only and "renormalised: m 2 of 5" in only
+    assert "not measured: m3 failed: it raised" in md
+    only = paper(file, models="plug.*,m3", columns="K1_ADE")
+    assert "m2" not in only and "renormalised: m 2 of 5" in only and "m3 failed" in only
+    assert [r[0] for r in md_rows(only)] == ["Model", "m"]
     assert "git 1234567" in comment(only)
 
 
@@ -148,6 +151,7 @@ def test_accuracy_notes_of_the_rows_shown(tmp_path):
         (dict(columns="K1_ADE,speed"), "--columns 'speed': not a column of the accuracy table"),
         (dict(models="nothing*"), "--models 'nothing*': matches no row of the table (rows: m, m2)"),
         (dict(models=" , "), "--models: give one or more patterns"),
+        (dict(models="m3"), "--models 'm3': matches only models that failed (m2, m3), no row"),
         (dict(columns=","), "--columns: give one or more column names"),
         (dict(kind="latency"), "--style paper: for --kind accuracy or efficiency, not 'latency'"),
         (dict(fmt="csv"), "--format 'csv' with --style paper: choose md or tex"),
