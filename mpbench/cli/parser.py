@@ -6,11 +6,11 @@ from __future__ import annotations
 import argparse
 
 from mpbench import __version__
-from mpbench.cli import cache, data, goals, predict, profile, run, score, table, train
+from mpbench.cli import cache, check, data, goals, predict, profile, run, score, table, train
 from mpbench.cli import list as list_command
 
 #: The command modules, in the order `mpbench --help` lists them.
-COMMANDS = (data, cache, run, profile, score, predict, list_command, table, train, goals)
+COMMANDS = (data, cache, check, run, profile, score, predict, list_command, table, train, goals)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,64 @@
+"""The checks in order: `contract_checks`, the cheap part that `run` also performs before any
+long work (predict's outputs, batch-first inputs, the module's outputs and scores), and
+`check_model`, all of them (`mpbench check`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mpbench.check.items import FAIL, WARN, Checklist
+from mpbench.check.settings import SETTINGS, CheckSettings
+from mpbench.check.subject import Subject, open_subject
+
+
+def contract_checks(s: Subject, out: Checklist) -> dict | None:
+    """The cheap checks, seconds for any model: "predict", "probabilities sum", then for torch
+    models "batch-first inputs", "module outputs" and "logits or probabilities"; `predict`'s
+    outputs by agent count (None if it failed)."""
+    from mpbench.check.outputs import check_predict, check_sums
+    from mpbench.check.torch_inputs import check_batch_first, check_module
+
+    preds = check_predict(s, out)
+    if preds is not None:
+        check_sums(s, preds, out)
+    if check_batch_first(s, out):
+        check_module(s, out)
+    return preds
+
+
+def full_checks(s: Subject, out: Checklist) -> Checklist:
+    """Every check: the contract's, then "deterministic", "predict matches module", "ONNX
+    export", "torch.compile" and "counter coverage" (the torch ones after batch-first inputs
+    passed: with other shapes the cost suites cannot run at all)."""
+    from mpbench.check.compiled import check_compile
+    from mpbench.check.coverage import check_coverage
+    from mpbench.check.export import check_export
+    from mpbench.check.outputs import check_deterministic
+    from mpbench.check.torch_inputs import check_agreement
+
+    for warned in s.warned:
+        out.add("weights", WARN, warned)
+    preds = contract_checks(s, out)
+    if preds is not None:
+        check_deterministic(s, preds, out)
+    if not s.torch or any(i.name == "batch-first inputs" and i.status == FAIL for i in out.items):
+        return out
+    check_agreement(s, out)
+    check_export(s, out)
+    check_compile(s, out)
+    check_coverage(s, out)
+    return out
+
+
+def check_model(
+    name: str,
+    task=None,
+    checkpoint: Path | None = None,
+    map_spec: str = "auto",
+    load_options=None,
+    settings: CheckSettings = SETTINGS,
+) -> Checklist:
+    """Every check of registered model `name` for `task` (None: the default task); MpbenchError
+    (one line) if it cannot even be created or fitted."""
+    s = open_subject(name, task, checkpoint, map_spec, load_options, settings)
+    return full_checks(s, Checklist(name, s.task.name))

@@ -1,0 +1,131 @@
+"""Checks of `predict` that every model gets: its output against the task (through the
+validator the runs use, `mpbench.run.chunks.check_prediction`, and the module-score one,
+`mpbench.core.contract.check_module_scores`, which `TorchModel.predict` calls), probabilities
+summing to 1, and two calls agreeing."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mpbench.check.items import FAIL, PASS, WARN, Checklist
+from mpbench.check.subject import Subject
+from mpbench.core.contract import PROBABILITY_SUM_TOL, Prediction, off_one
+from mpbench.core.errors import MpbenchError
+from mpbench.core.log import show_ids
+from mpbench.run.chunks import PredictionError, check_prediction
+
+#: What to change, by a phrase of the validators' messages (the first that matches).
+FIXES = (
+    ("steps predicted", "predict self.task.horizon steps ({horizon} here): create_model sets "
+     "model.task, read the horizon from it, not a constant"),
+    ("modes returned", "return `modes` trajectories per scene, or register the model with the "
+     "modes it returns (register_model(modes=K))"),
+    ("not a Prediction", "return mpbench.core.contract.Prediction(trajectories, probabilities, "
+     "scene_ids)"),
+    ("other scene ids", "give Prediction the ids of the scenes given, in their order"),
+    ("trajectories have shape", "return trajectories of shape (scenes, modes, horizon, 2)"),
+    ("probabilities have shape", "return probabilities of shape (scenes, modes), one per "
+     "trajectory"),
+    ("declared module_outputs = 'probabilities'", "make the module return probabilities (a "
+     "softmax), or declare module_outputs = LOGITS and let predict take their softmax"),
+    ("NaN or inf", "find where it starts: a softmax over attention with every key masked (a "
+     "scene of one agent), a division by a count of other agents, or padding left unmasked"),
+    ("negative probabilities", "return probabilities >= 0: the softmax of the scores"),
+)  # fmt: skip
+GENERIC_FIX = "see mpbench/core/contract.py for what predict returns"
+
+
+def fix_for(message: str, horizon: int) -> str:
+    """What to change for a validator's `message`."""
+    for phrase, fix in FIXES:
+        if phrase in message:
+            return fix.format(horizon=horizon)
+    return GENERIC_FIX
+
+
+def failure(what: str, message: str, horizon: int) -> str:
+    """`what: message; to fix: ...`, one line."""
+    return f"{what}: {message}; to fix: {fix_for(message, horizon)}"
+
+
+def _predict(s: Subject, n: int) -> Prediction:
+    """`predict` on the scenes of `n` agents, checked; PredictionError or MpbenchError with
+    the validators' messages, other exceptions as they are."""
+    scenes = s.scenes[n]
+    pred = s.model.predict(scenes, s.maps)
+    check_prediction(pred, [sc.scene_id for sc in scenes], s.modes, horizon=s.task.horizon)
+    return pred
+
+
+def check_predict(s: Subject, out: Checklist) -> dict[int, Prediction] | None:
+    """Item "predict": shapes, finiteness and probabilities at every agent count; the
+    predictions, or None if one failed."""
+    have = getattr(s.model, "modes", None)
+    if have != s.modes:
+        fix = f"set the model's modes to {s.modes}, or register it with modes={have}"
+        out.add(
+            "predict", FAIL, f"model.modes is {have!r}, registered modes={s.modes}; to fix: {fix}"
+        )
+        return None
+    preds = {}
+    for n in s.counts:
+        where = f"at {n} agent{'s' * (n != 1)}"
+        try:
+            preds[n] = _predict(s, n)
+        except (PredictionError, MpbenchError) as e:
+            out.add("predict", FAIL, failure(where, str(e), s.task.horizon))
+            return None
+        except Exception as e:
+            fix = "predict must take any agent count (1 included) and maps or None"
+            out.add(
+                "predict", FAIL, f"{where}: predict raised {type(e).__name__}: {e}; to fix: {fix}"
+            )
+            return None
+    shape = (s.modes, s.task.horizon, 2)
+    out.add(
+        "predict", PASS,
+        f"{s.settings.scenes_per_count} scenes at each of {s.counts_text()}: trajectories "
+        f"(S, {', '.join(map(str, shape))}), finite, probabilities >= 0",
+    )  # fmt: skip
+    return preds
+
+
+def check_sums(s: Subject, preds: dict[int, Prediction], out: Checklist) -> None:
+    """Item "probabilities sum": a warning where a scene's sum is off 1 (the metrics renormalise
+    it, and a run says so)."""
+    off = []
+    for p in preds.values():
+        off += [i for i, bad in zip(p.scene_ids, off_one(p.probabilities), strict=True) if bad]
+    if off:
+        fix = "normalise them (a softmax), or the runs score them renormalised and say so"
+        line = (
+            f"{len(off)} scene(s) sum off 1 by more than {PROBABILITY_SUM_TOL:g} "
+            f"({show_ids(off)}); to fix: {fix}"
+        )
+        out.add("probabilities sum", WARN, line)
+    else:
+        out.add("probabilities sum", PASS, f"each scene's sum to 1 within {PROBABILITY_SUM_TOL:g}")
+
+
+def check_deterministic(s: Subject, preds: dict[int, Prediction], out: Checklist) -> None:
+    """Item "deterministic": `predict` again on the same scenes gives the same arrays."""
+    for n, first in preds.items():
+        again = s.model.predict(s.scenes[n], s.maps)
+        t = np.abs(np.asarray(again.trajectories) - first.trajectories)
+        p = np.abs(np.asarray(again.probabilities) - first.probabilities)
+        if not (
+            np.array_equal(again.trajectories, first.trajectories)
+            and np.array_equal(again.probabilities, first.probabilities)
+        ):
+            fix = (
+                "draw any randomness from a seeded generator, keep dropout off in predict "
+                "(module.eval()), and keep no state between calls"
+            )
+            line = (
+                f"two predict calls on the same scenes of {n} agents differ (up to "
+                f"{np.nanmax(t, initial=0):.3g} m, probabilities {np.nanmax(p, initial=0):.3g}); "
+                f"to fix: {fix}"
+            )
+            out.add("deterministic", FAIL, line)
+            return
+    out.add("deterministic", PASS, "two predict calls give the same arrays, bit for bit")
