@@ -4,14 +4,10 @@ Both are cut from the full tables' own rows and cells (the same numbers, bold an
 rows and columns chosen, a one-sentence caption (task, data, what K and ± mean), footnote lines
 for what makes a shown number not to be trusted as it stands (a latency mark, a model with
 fewer modes than K, probabilities scored renormalised, a model's own fallbacks, failures, a
-model without parameters), and the provenance in comments (`paper_style`).
+model without parameters), and the provenance in comments (`paper_notes`, `paper_style`).
 """
 
 from __future__ import annotations
-
-import shlex
-from dataclasses import dataclass
-from pathlib import Path
 
 from mpbench.core.errors import MpbenchError
 from mpbench.report import accuracy, sessions
@@ -25,7 +21,16 @@ from mpbench.report.lookup import (
     has_mark,
     table_agents,
 )
-from mpbench.report.measured import SYNTHETIC, split_kind, split_text
+from mpbench.report.paper_notes import (
+    Ask,
+    data_text,
+    failed_models,
+    failure_notes,
+    missing_notes,
+    provenance,
+    qualnames,
+    task_text,
+)
 from mpbench.report.paper_style import (
     PAPER_FORMATS,
     Choice,
@@ -34,14 +39,11 @@ from mpbench.report.paper_style import (
     choose_columns,
     choose_rows,
     escape,
-    matches,
     render,
-    split_list,
 )
-from mpbench.run.records import RunFile, RunHeader
+from mpbench.run.records import RunFile
 
 PAPER_KINDS = ("accuracy", "efficiency")  #: the kinds `--style paper` renders
-SOURCE_NAMES = {"av1": "Argoverse 1", "av2": "Argoverse 2"}  #: data schemes in captions
 INPUT = Choice("Input", "input")
 #: The efficiency columns a paper table shows unless --columns says otherwise, by the start
 #: of their header (the agent count follows some): the paper's Table 2 and the two runtimes.
@@ -78,26 +80,6 @@ _BEST_MODE = {
 }
 
 
-@dataclass(frozen=True)
-class Ask:
-    """What `mpbench table --style paper` was asked for."""
-
-    path: Path
-    kind: str
-    fmt: str = "md"
-    reported: bool = False
-    models: str | None = None  #: --models, comma-separated patterns
-    columns: str | None = None  #: --columns, comma-separated names
-
-    def command(self) -> str:
-        """The `mpbench table` call that renders this table again."""
-        words = ["mpbench", "table", str(self.path), "--kind", self.kind, "--style", "paper"]
-        words += [w for o, v in (("--models", self.models), ("--columns", self.columns)) if v
-                  for w in (o, v)]  # fmt: skip
-        words += ["--format", self.fmt] + (["--reported"] if self.reported else [])
-        return shlex.join(words)
-
-
 def paper_table(run: RunFile, ask: Ask) -> str:
     """The paper style of `ask.kind`'s table, as Markdown or LaTeX."""
     if ask.kind not in PAPER_KINDS:
@@ -111,94 +93,9 @@ def paper_table(run: RunFile, ask: Ask) -> str:
         )
     build = accuracy_paper if ask.kind == "accuracy" else efficiency_paper
     table, models = build(run, ask)
-    table.provenance = provenance(run, ask, models)
-    return render(table)
-
-
-# --- shared ---------------------------------------------------------------------------------
-def task_text(header: RunHeader) -> str:
-    """ "AV1 task (2 s observed, 3 s predicted)"."""
-    label, _, seconds = header.task_obj().caption().partition(": ")
-    return f"{label} ({seconds})"
-
-
-def data_text(header: RunHeader) -> str:
-    """Where the scores are from, short: the source by name and the split."""
-    scheme, _, arg = header.data.partition(":")
-    where = split_text(header.split, split_kind(header))
-    if scheme == SYNTHETIC:
-        return where
-    name = SOURCE_NAMES.get(scheme, scheme)
-    return f"{name} ({Path(arg).name or arg}), {where}" if arg else f"{name}, {where}"
-
-
-def _qualnames(run: RunFile) -> dict[str, str]:
-    return {m: str(d.get("qualname") or "") for m, d in run.models.items()}
-
-
-def _failed(run: RunFile, kinds: tuple[str, ...]) -> list[str]:
-    """The models that failed in the suites `kinds`."""
-    return list(dict.fromkeys(e.model for e in run.errors if e.kind in kinds))
-
-
-def _errors(run: RunFile, ask: Ask, kinds: tuple[str, ...]) -> list[str]:
-    """The failures in the suites `kinds` of the models --models asks for (all if not given),
-    with or without a row."""
-    patterns = split_list(ask.models) if ask.models is not None else ["*"]
-    names = _qualnames(run)
-    return [
-        f"not measured: {e}"
-        for e in run.errors
-        if e.kind in kinds and any(matches(e.model, p, names) for p in patterns)
-    ]
-
-
-def _missing_note(
-    missing: dict[str, list[str]], reasons: dict[str, str] | None = None
-) -> list[str]:
-    """Footnotes for empty cells no other note explains (model -> the columns it lacks): one
-    per set of columns and reason (`reasons`: model -> what the run recorded about it)."""
-    groups: dict[tuple, list[str]] = {}
-    for m, cols in missing.items():
-        if cols:
-            groups.setdefault((tuple(cols), (reasons or {}).get(m, "")), []).append(m)
-    return [
-        f"{MISSING}: {', '.join(cols)} not measured for {', '.join(ms)}"
-        + (f" ({why})" if why else "")
-        for (cols, why), ms in groups.items()
-    ]
-
-
-def provenance(run: RunFile, ask: Ask, models: list[str]) -> list[str]:
-    """The comment lines above a paper table: how to render it again, the records, the data
-    and its content hash, and the git revision and command of each session that wrote the
-    shown rows (with the rows of each, where there are several)."""
-    h = run.header
-    lines = [
-        f"mpbench {h.mpbench_version}, paper style; rendered by: {ask.command()}",
-        f"data: {h.data}, split {h.split} ({split_kind(h)}), {h.n_scenes} scenes, "
-        f"content hash {h.content_hash}; maps {h.map}",
-    ]
-    if h.train_content_hash:
-        lines.append(
-            f"fitted on: {h.train_data or h.data}, split {h.train_split}, "
-            f"content hash {h.train_content_hash}"
-        )
     kinds = ("accuracy",) if ask.kind == "accuracy" else EFFICIENCY_KINDS
-    by_row = {m: sessions.row_sessions(run.records, m, kinds) for m in models}
-    used = sorted({i for s in by_row.values() for i in s})
-    for i in used:
-        s = run.sessions[i] if 0 <= i < len(run.sessions) else {}
-        sha = s.get("git_sha", h.git_sha if not run.sessions else None) or "not recorded"
-        dirty = s.get("git_dirty", h.git_dirty if not run.sessions else None)
-        started = s.get("started", h.created if not run.sessions else "")
-        command = s.get("command", h.command if not run.sessions else None) or "not recorded"
-        tree = " (dirty tree)" if dirty else ""
-        lines.append(f"session {i}: git {sha}{tree}, {started}: {command}")
-        if len(used) > 1:
-            rows = [m for m, s in by_row.items() if i in s]
-            lines.append(f"session {i} wrote: {', '.join(rows)}")
-    return lines
+    table.provenance = provenance(run, ask, models, kinds)
+    return render(table)
 
 
 # --- accuracy -------------------------------------------------------------------------------
@@ -248,13 +145,13 @@ def _accuracy_notes(run: RunFile, ask: Ask, rows: list, cols: list) -> list[str]
         f"{MISSING} at K={k}: fewer modes than {k}: {_by_modes(ms)}"
         for k, ms in sorted(fewer.items())
     ]
-    out += _missing_note(missing)
+    out += missing_notes(missing)
     names = [r.model for r in rows]
     renormalised = accuracy.renormalised_text([x for x in run.records if x.model in names])
     out += [renormalised.strip()] if renormalised else []
     details = run.details.get("accuracy", {})
     out += [n for m in dict.fromkeys(names) for n in details.get(m, {}).get("notes", [])]
-    return out + _errors(run, ask, ("accuracy",))
+    return out + failure_notes(run, ask, ("accuracy",))
 
 
 def _by_modes(models: list[tuple[str, int]]) -> str:
@@ -273,7 +170,7 @@ def accuracy_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
     fmt = ask.fmt
     every = accuracy.measured_rows(run.select("accuracy"), run.models)
     names = [r.model for r in every]
-    chosen_rows = choose_rows(ask.models, names, _qualnames(run), _failed(run, ("accuracy",)))
+    chosen_rows = choose_rows(ask.models, names, qualnames(run), failed_models(run, ("accuracy",)))
     rows = [every[i] for i in chosen_rows]
     by_choice = {Choice(f"K={c.k} {c.metric}{c.unit}", c.csv_name()): c for c in accuracy.COLUMNS}
     choices = [INPUT, *by_choice]
@@ -380,8 +277,8 @@ def _efficiency_notes(
         for m, d in found.items()
         if isinstance(d, dict) and isinstance(d.get("macs"), str)
     }
-    out += _missing_note(missing, why)
-    return out + _errors(run, ask, EFFICIENCY_KINDS)
+    out += missing_notes(missing, why)
+    return out + failure_notes(run, ask, EFFICIENCY_KINDS)
 
 
 def efficiency_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
@@ -394,7 +291,7 @@ def efficiency_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
     chosen = choose_columns(ask.columns, choices, default, "efficiency")
     cols = [1 + choices.index(c) for c in chosen]
     models = [r[0] for r in full.rows]
-    rows = choose_rows(ask.models, models, _qualnames(run), _failed(run, EFFICIENCY_KINDS))
+    rows = choose_rows(ask.models, models, qualnames(run), failed_models(run, EFFICIENCY_KINDS))
 
     def cells(row: list[str]) -> list[str]:
         return [escape(row[j], ask.fmt) for j in (0, *cols)]

@@ -10,8 +10,9 @@ from mpbench.core.errors import MpbenchError
 from mpbench.report import cost_tables, scene_tables
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.layout import FORMATS, render_table
+from mpbench.report.paper_notes import Ask
 from mpbench.report.paper_style import DEFAULT_STYLE, STYLES
-from mpbench.report.paper_tables import Ask, paper_table
+from mpbench.report.paper_tables import paper_table
 from mpbench.report.runtime_table import runtimes_table
 from mpbench.report.training import training_table
 from mpbench.run.records import RunFile

@@ -14,7 +14,8 @@ from mpbench.report import sessions
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.cost_tables import efficiency_table
 from mpbench.report.layout import render_table
-from mpbench.report.paper_tables import Ask, paper_table
+from mpbench.report.paper_notes import Ask
+from mpbench.report.paper_tables import paper_table
 from mpbench.report.tables import render
 from mpbench.run.records import Record, RunError, RunFile, RunHeader
 from tests.report.helpers import balanced, columns, md_rows, tex_rows
