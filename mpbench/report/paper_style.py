@@ -94,7 +94,7 @@ def choose_columns(
             i += 1
             continue
         for j in range(len(words), i, -1):
-            name = LIST_SEPARATOR.join(words[i:j]).replace(f"{LIST_SEPARATOR} ", LIST_SEPARATOR)
+            name = LIST_SEPARATOR.join(words[i:j])
             found = [c for c in choices if c.matches(name) or c.matches(_spaced(name))]
             if found:
                 chosen += [c for c in found[:1] if c not in chosen]
@@ -142,8 +142,9 @@ def choose_rows(
             raise MpbenchError(f"--models {p!r}: matches no row of the table (rows: {rows})")
         out += [i for i in hits if i not in out]
     if not out:
+        asked = [m for m in failed if any(matches(m, p, qualnames) for p in patterns)]
         raise MpbenchError(
-            f"--models {text!r}: matches only models that failed ({', '.join(failed)}), no row"
+            f"--models {text!r}: matches only models that failed ({', '.join(asked)}), no row"
         )
     return out
 

@@ -152,7 +152,7 @@ def test_accuracy_notes_of_the_rows_shown(tmp_path):
         (dict(columns="K1_ADE,speed"), "--columns 'speed': not a column of the accuracy table"),
         (dict(models="nothing*"), "--models 'nothing*': matches no row of the table (rows: m, m2)"),
         (dict(models=" , "), "--models: give one or more patterns"),
-        (dict(models="m3"), "--models 'm3': matches only models that failed (m2, m3), no row"),
+        (dict(models="m3"), "--models 'm3': matches only models that failed (m3), no row"),
         (dict(columns=","), "--columns: give one or more column names"),
         (dict(kind="latency"), "--style paper: for --kind accuracy or efficiency, not 'latency'"),
         (dict(fmt="csv"), "--format 'csv' with --style paper: choose md or tex"),
