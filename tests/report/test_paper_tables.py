@@ -37,11 +37,11 @@ def paper(path: Path, kind: str = "accuracy", fmt: str = "md", **kw) -> str:
     return paper_table(run, Ask(path, kind, fmt, **kw))
 
 
-def tiny_run(folder: Path) -> Path:
+def tiny_run(folder: Path, criterion: str = "fde") -> Path:
     """A run of `m` (6 modes, renormalised scenes, a re-measured, a fell-back and an unstable
     timing), `m2` (3 modes), which failed on a scene, and `m3`, which failed with no row."""
     header = RunHeader(data="synthetic", split="test", content_hash="ab" * 20, map="auto",
-                       settings={"min_criterion": "fde"}, command="mpbench run --all",
+                       settings={"min_criterion": criterion}, command="mpbench run --all",
                        git_sha="1234567" * 5 + "89ab4")  # fmt: skip
     run = RunFile.open(folder, header)
     lat = dict(kind="latency", n_agents=10, threads=1, batch=1)
@@ -176,3 +176,12 @@ def test_error_lists_the_valid_columns_and_full_style_refuses_choices(tmp_path):
         render(file, models="m")
     with pytest.raises(MpbenchError, match="--style 'journal'"):
         render(file, style="journal")
+
+
+def test_an_unofficial_best_mode_is_said_in_the_caption(tmp_path):
+    official = paper(tiny_run(tmp_path / "fde"), columns="K6_minFDE")
+    caption = next(ln for ln in official.splitlines() if ln.startswith("Table: "))
+    assert "K=6: the best of the 6 most probable modes by final error;" in caption
+    assert "official" not in caption
+    md = paper(tiny_run(tmp_path / "ade", "ade"), columns="K6_minFDE")
+    assert "by average error (--min-criterion ade, not the official rule)" in md
