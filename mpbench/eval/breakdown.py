@@ -11,8 +11,9 @@ the Waymo Open Motion metrics, whose thresholds are used), every scored scene ge
   else "left" or "right" by the sign of the heading change;
 - an **agent-count bucket** of the scene's tracks (`AGENT_BUCKETS`).
 
-`breakdown_records` turns per-scene scores into records of kind "breakdown": ADE / FDE / MR (and
-their min-over-K versions at K > 1) per group, with `group` = "class=left", "agents=11-30" and
+`breakdown_records` turns per-scene scores into records of kind "breakdown": the registry's
+breakdown metrics (`mpbench.eval.registry.breakdown_metrics`: ADE / FDE / MR, and their
+min-over-K versions at K > 1) per group, with `group` = "class=left", "agents=11-30" and
 `n` the scenes in it. `mpbench table --kind breakdown` renders them.
 """
 
@@ -25,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mpbench.core.scene import Scene
+from mpbench.eval.registry import breakdown_metrics
 from mpbench.run.records import Record
 
 KIND = "breakdown"
@@ -35,8 +37,6 @@ STRAIGHT_RAD = math.pi / 6  #: heading changes below this (30 degrees) are strai
 UTURN_BACK_M = 5.0  #: ending this far behind the start (metres, along its heading): U-turn
 #: Upper bounds of the agent-count buckets; the last bucket is open.
 AGENT_BUCKETS = (10, 30, 60)
-#: Per K, the metrics broken down (the scores' per-scene arrays `ade`, `fde`, `miss`).
-METRICS = {1: ("ADE", "FDE", "MR"), 6: ("minADE", "minFDE", "MR")}
 #: Below this many points the end heading is the heading of the whole displacement.
 _HEADING_STEPS = 5
 
@@ -95,15 +95,15 @@ def breakdown_records(
     """Records of kind "breakdown" from per-scene `scores` (`mpbench.eval.metrics.Scores` at one K)
     grouped by `groups` (`scene_groups`); `criterion` is the best-mode rule of K > 1. A group
     without scenes has no records."""
-    names = METRICS.get(scores.k, METRICS[6])
-    arrays = (scores.ade, scores.fde, scores.miss)
+    shown = breakdown_metrics(scores.k)
     out = []
     for axis in (0, 1):
         labels = np.array([g[axis] for g in groups])
         for label in dict.fromkeys(labels):
             sel = labels == label
-            for metric, values in zip(names, arrays, strict=True):
-                v = float(np.mean(values[sel]))
-                n, crit = int(sel.sum()), criterion if scores.k > 1 else None
-                out.append(Record(name, metric, v, scores.k, split, n, KIND, crit, group=label))
+            for m in shown:
+                v = m.aggregate(scores.terms[m.term][sel])
+                n, crit = int(sel.sum()), criterion if scores.k > 1 and m.best_of_k else None
+                rec = Record(name, m.name(scores.k), v, scores.k, split, n, KIND, crit, group=label)
+                out.append(rec)
     return out

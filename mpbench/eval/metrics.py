@@ -45,7 +45,7 @@ each a mean over scenarios. A submission's probabilities must sum to 1 over its 
 `mpbench run` and for files alike: the top min(K, M) modes, their probabilities renormalised to
 sum to 1 over them. That is argoverse-api's rule, and what av2-api scores for the six-mode
 submission `mpbench predict` writes of a model (its top six so renormalised,
-`mpbench.formats.write.top_modes`, since a submission must sum to 1), so `run` and scoring the
+`mpbench.formats.registry.top_modes`, since a submission must sum to 1), so `run` and scoring the
 written file agree for any number of modes. For a file of more than six modes av2-api's brier
 terms would take the six kept modes' probabilities as given (summing to less than 1); mpbench
 scores them as the six-mode submission they make. The two agree whenever K >= M.
@@ -71,6 +71,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mpbench.eval import registry
+from mpbench.eval.registry import ADE as ADE  # the names are declared in the registry
+from mpbench.eval.registry import BRIER_MIN_FDE as BRIER_MIN_FDE
+from mpbench.eval.registry import DAC as DAC
+from mpbench.eval.registry import FDE as FDE
+from mpbench.eval.registry import MIN_ADE as MIN_ADE
+from mpbench.eval.registry import MIN_FDE as MIN_FDE
+from mpbench.eval.registry import MR as MR
+from mpbench.eval.registry import P_MIN_ADE as P_MIN_ADE
+from mpbench.eval.registry import P_MIN_FDE as P_MIN_FDE
+from mpbench.eval.registry import P_MR as P_MR
+
 if TYPE_CHECKING:
     from mpbench.core.task import Task
     from mpbench.maps.raster import DrivableMap
@@ -86,13 +98,11 @@ MISS_THRESHOLD_M = 2.0
 #: "ade": the mode of minimum ADE; minFDE is its FDE (TrajNet++).
 CRITERIA = ("fde", "independent", "ade")
 
-#: Metric names in `Scores.summary()`.
-ADE, FDE, MIN_ADE, MIN_FDE, MR, DAC = "ADE", "FDE", "minADE", "minFDE", "MR", "DAC"
-P_MIN_ADE, P_MIN_FDE, P_MR, BRIER_MIN_FDE = "p-minADE", "p-minFDE", "p-MR", "brier-minFDE"
-NAMES_K1 = (ADE, FDE, MR, DAC)
-NAMES_K = (MIN_ADE, MIN_FDE, MR, P_MIN_ADE, P_MIN_FDE, P_MR, BRIER_MIN_FDE, DAC)
-#: The K > 1 names under rules without the p-metrics (Argoverse 2).
-NAMES_K_NO_P = (MIN_ADE, MIN_FDE, MR, BRIER_MIN_FDE, DAC)
+#: The built-in metrics' names in `Scores.summary()`, at K = 1, at K > 1 under AV1's rules and
+#: under rules without the p-metrics (AV2); a summary's names are `MetricSettings.names`.
+NAMES_K1 = tuple(m.name(1) for m in registry.summary_metrics(1, "av1"))
+NAMES_K = tuple(m.name(2) for m in registry.summary_metrics(2, "av1"))
+NAMES_K_NO_P = tuple(m.name(2) for m in registry.summary_metrics(2, "av2"))
 
 _CHUNK = 2048  # scenes per block of the distance computation: bounds its temporaries (~6 MB)
 
@@ -102,14 +112,20 @@ class Rules:
     """Where the two leaderboards' rules differ (module docstring; the kept modes'
     probabilities follow one rule under both, `rank_modes`).
 
-    p_metrics: p-minADE, p-minFDE and p-MR are reported (argoverse-api only).
+    name: the rule set's key in RULES; which metrics each reports is declared with the metric
+    (`mpbench.eval.registry.Metric.rules`).
     """
 
-    p_metrics: bool
+    name: str
+
+    @property
+    def p_metrics(self) -> bool:
+        """Whether p-minADE, p-minFDE and p-MR are reported (argoverse-api only)."""
+        return any(m.reported(2, self.name) for m in registry.metrics() if m.name_k == P_MIN_ADE)
 
 
 #: Rules by name: each built-in task's leaderboard. Other tasks are scored by DEFAULT_RULES.
-RULES = {"av1": Rules(p_metrics=True), "av2": Rules(p_metrics=False)}
+RULES = {name: Rules(name) for name in ("av1", "av2")}
 DEFAULT_RULES = "av1"
 
 
@@ -148,15 +164,15 @@ class MetricSettings:
         return RULES[self.rules]
 
     def names(self, k: int) -> tuple[str, ...]:
-        """The metric names `Scores.summary()` gives at this k."""
-        if k == 1:
-            return NAMES_K1
-        return NAMES_K if self.rule_set.p_metrics else NAMES_K_NO_P
+        """The metric names `Scores.summary()` gives at this k (the registry's, under these
+        rules)."""
+        return tuple(m.name(k) for m in registry.summary_metrics(k, self.rules))
 
 
 @dataclass(eq=False)
 class Scores:
-    """Per-scene terms, each (S,) float64, of the mode(s) chosen by `settings.min_criterion`.
+    """Per-scene terms, each (S,) float64, of the mode(s) chosen by `settings.min_criterion`:
+    one per registered metric (`mpbench.eval.registry`), read as attributes (`scores.fde`).
 
     ade, fde: metres (minADE / minFDE for k > 1). miss: 1.0 where fde > the miss threshold.
     p_ade, p_fde: ade / fde + min(-ln p, -ln p_floor), p the chosen mode's probability over the
@@ -168,41 +184,36 @@ class Scores:
     k: the K asked for; n_modes: the modes scored, min(k, M).
     """
 
-    ade: np.ndarray
-    fde: np.ndarray
-    miss: np.ndarray
-    p_ade: np.ndarray
-    p_fde: np.ndarray
-    p_miss: np.ndarray
-    brier_fde: np.ndarray
-    dac: np.ndarray
+    terms: dict[str, np.ndarray]
     k: int
     n_modes: int
     settings: MetricSettings
 
+    def __getattr__(self, name: str) -> np.ndarray:
+        """A term by name (`scores.ade`)."""
+        found = self.__dict__.get("terms", {})
+        if name in found:
+            return found[name]
+        raise AttributeError(f"{type(self).__name__} has no term or attribute {name!r}")
+
     def __len__(self) -> int:
-        return len(self.ade)
+        return len(next(iter(self.terms.values())))
 
     @classmethod
     def concat(cls, parts: list[Scores]) -> Scores:
-        """The scores of consecutive chunks of scenes as one (the same K and settings)."""
+        """The scores of consecutive chunks of scenes as one (the same K, settings and terms)."""
         first = parts[0]
-        same = (first.k, first.n_modes, first.settings)
-        if any((p.k, p.n_modes, p.settings) != same for p in parts):
-            raise ValueError("cannot join scores of different K, modes or settings")
-        terms = ("ade", "fde", "miss", "p_ade", "p_fde", "p_miss", "brier_fde", "dac")
-        joined = {t: np.concatenate([getattr(p, t) for p in parts]) for t in terms}
-        return cls(**joined, k=first.k, n_modes=first.n_modes, settings=first.settings)
+        same = (first.k, first.n_modes, first.settings, tuple(first.terms))
+        if any((p.k, p.n_modes, p.settings, tuple(p.terms)) != same for p in parts):
+            raise ValueError("cannot join scores of different K, modes, settings or terms")
+        joined = {t: np.concatenate([p.terms[t] for p in parts]) for t in first.terms}
+        return cls(joined, k=first.k, n_modes=first.n_modes, settings=first.settings)
 
     def summary(self) -> dict[str, float]:
-        """Means over scenes under `settings.names(k)`; DAC over scenes with a map (NaN if none
-        has one)."""
-        mapped = self.dac[~np.isnan(self.dac)]
-        terms = {ADE: self.ade, FDE: self.fde, MIN_ADE: self.ade, MIN_FDE: self.fde}
-        terms |= {MR: self.miss, P_MIN_ADE: self.p_ade, P_MIN_FDE: self.p_fde, P_MR: self.p_miss}
-        terms[BRIER_MIN_FDE] = self.brier_fde
-        out = {n: float(terms[n].mean()) for n in self.settings.names(self.k) if n != DAC}
-        return {**out, DAC: float(mapped.mean()) if len(mapped) else float("nan")}
+        """Each metric's aggregate over scenes under `settings.names(k)`, in the registry's
+        order (DAC: over scenes with a map, NaN if none has one)."""
+        shown = registry.summary_metrics(self.k, self.settings.rules)
+        return {m.name(self.k): m.aggregate(self.terms[m.term]) for m in shown}
 
 
 def _check_k(k: int) -> int:
@@ -288,22 +299,6 @@ def _errors(t: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ade, fde
 
 
-def _dac(t: np.ndarray, maps: list[DrivableMap | None]) -> np.ndarray:
-    """(S,) share of the modes of t (S, k, T, 2) with every point drivable; NaN where no map.
-    Scenes sharing one map object are looked up together, in blocks of _CHUNK scenes."""
-    dac = np.full(len(t), np.nan)
-    groups: dict[int, list[int]] = {}
-    for i, m in enumerate(maps):
-        if m is not None:
-            groups.setdefault(id(m), []).append(i)
-    for idx in groups.values():
-        for a in range(0, len(idx), _CHUNK):
-            rows = np.asarray(idx[a : a + _CHUNK])
-            inside = maps[idx[0]].contains(t[rows])  # (n, k, T) bool
-            dac[rows] = inside.all(axis=2).mean(axis=1)
-    return dac
-
-
 def score(
     trajectories,
     probabilities,
@@ -347,24 +342,17 @@ def score(
         i_ade = i_fde = np.argmin(ade_k, axis=1)
     else:
         i_ade, i_fde = np.argmin(ade_k, axis=1), np.argmin(fde_k, axis=1)
-    ade, fde = ade_k[rows, i_ade], fde_k[rows, i_fde]
-    p_of_ade, p_of_fde = probs[rows, i_ade], probs[rows, i_fde]
-
-    # min(-ln p, -ln floor) == -ln max(p, floor), without log(0) warnings
-    miss = fde > settings.miss_threshold_m
-    return Scores(
-        ade=ade,
-        fde=fde,
-        miss=miss.astype(np.float64),
-        p_ade=ade - np.log(np.maximum(p_of_ade, settings.p_floor)),
-        p_fde=fde - np.log(np.maximum(p_of_fde, settings.p_floor)),
-        p_miss=np.where(miss, 1.0, 1.0 - p_of_fde),
-        brier_fde=fde + (1.0 - p_of_fde) ** 2,
-        dac=np.full(s, np.nan) if maps is None else _dac(kept, maps),
-        k=k,
-        n_modes=kk,
+    chosen = registry.Chosen(
+        ade=ade_k[rows, i_ade],
+        fde=fde_k[rows, i_fde],
+        p_ade=probs[rows, i_ade],
+        p_fde=probs[rows, i_fde],
+        modes=kept,
+        maps=maps,
         settings=settings,
     )
+    terms = {m.term: m.compute(chosen) for m in registry.metrics()}
+    return Scores(terms, k=k, n_modes=kk, settings=settings)
 
 
 def mode_hits(trajectories, probabilities, truth) -> np.ndarray:

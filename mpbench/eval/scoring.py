@@ -28,10 +28,9 @@ from mpbench.core.scene import Scene
 from mpbench.core.task import Task
 from mpbench.data.evalset import maps_of
 from mpbench.eval.metrics import MetricSettings, Scores
+from mpbench.eval.registry import best_of_k_names
 from mpbench.run.records import Record
 
-#: Metrics of k > 1 whose value depends on how the best mode is chosen (all but DAC).
-MIN_METRICS = ("minADE", "minFDE", "MR", "p-minADE", "p-minFDE", "p-MR", "brier-minFDE")
 #: The record of how many scored scenes had their probabilities renormalised (`off_one`).
 RENORMALISED = "renormalised_scenes"
 
@@ -97,10 +96,10 @@ def terms_records(name: str, terms: Terms, split: str, settings: MetricSettings)
     scenes, `mode_top1` for several modes, and RENORMALISED (the scenes renormalised)."""
     from mpbench.eval.breakdown import breakdown_records
 
-    n, out = len(terms), []
+    n, out, best_of_k = len(terms), [], best_of_k_names()
     for k, s in terms.scores.items():
         for metric, value in s.summary().items():
-            crit = settings.min_criterion if k > 1 and metric in MIN_METRICS else None
+            crit = settings.min_criterion if k > 1 and metric in best_of_k else None
             out.append(Record(name, metric, value, k, split, n, "accuracy", crit))
         out += breakdown_records(name, s, terms.groups, split, settings.min_criterion)
     if terms.top1 is not None:

@@ -1,10 +1,11 @@
 """Accuracy tables like the paper's Table 1, rendered from run records (never recomputed).
 
-Rows per model: Model, Input, K=1 ADE and FDE, K=6 minADE, minFDE, MR and brier-minFDE, two
-decimals, the best (lowest) measured value of each column in bold when at least two models have
-one (ties all bold). Formats: Markdown (via tabulate), LaTeX (booktabs, written here; needs
-`\\usepackage{booktabs}`; every user string escaped) and CSV (full precision, one `source` column
-saying "measured" or "reported").
+Rows per model: Model, Input, then per K the metric registry's table columns
+(`mpbench.eval.registry.table_metrics`: K=1 ADE and FDE, K=6 minADE, minFDE, MR and
+brier-minFDE), two decimals, the best (lowest, or highest where higher is better) measured value
+of each column in bold when at least two models have one (ties all bold). Formats: Markdown
+(via tabulate), LaTeX (booktabs, written here; needs `\\usepackage{booktabs}`; every user string
+escaped) and CSV (full precision, one `source` column saying "measured" or "reported").
 
 The paper's published rows (`mpbench.report.paper`) are added with `reported=True`, only as a
 separate block labelled REPORTED_LABEL: never bolded, never compared with measured rows.
@@ -23,6 +24,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from mpbench.core.errors import MpbenchError
+from mpbench.core.task import K_VALUES
+from mpbench.eval.registry import table_metrics
 from mpbench.report import sessions
 from mpbench.report.layout import FORMATS, md_escape, tex_escape, tex_notes
 from mpbench.report.lookup import find, pick, run_errors
@@ -35,23 +38,32 @@ EMPTY = {"md": "—", "tex": "--", "csv": ""}  #: the cell of a value not measur
 
 @dataclass(frozen=True)
 class Column:
-    key: str  #: ReportedRow field, and the CSV column's stem
+    key: str  #: the registry's column key (ReportedRow field), "@K" added off the default Ks
     k: int
     metric: str  #: the record's metric name
-    unit: str
+    unit: str  #: the header's unit, " (m)" or ""
+    lower_is_better: bool = True
 
     def csv_name(self) -> str:
         return f"K{self.k}_{self.metric}"
 
 
-COLUMNS = (
-    Column("ade", 1, "ADE", " (m)"),
-    Column("fde", 1, "FDE", " (m)"),
-    Column("min_ade", 6, "minADE", " (m)"),
-    Column("min_fde", 6, "minFDE", " (m)"),
-    Column("mr", 6, "MR", ""),
-    Column("brier", 6, "brier-minFDE", ""),
-)
+def columns(ks: Sequence[int] = K_VALUES) -> tuple[Column, ...]:
+    """The table's columns: for each K in order, the registry's table metrics at it."""
+    out = []
+    for k in ks:
+        for m in table_metrics(k):
+            key = m.column(k) if k in K_VALUES else f"{m.column(k)}@{k}"
+            unit = f" ({m.unit})" if m.unit else ""
+            out.append(Column(key, k, m.name(k), unit, m.lower_is_better))
+    return tuple(out)
+
+
+def __getattr__(name: str):
+    """`COLUMNS`: the columns at the tasks' default Ks, derived from the registry when read."""
+    if name == "COLUMNS":
+        return columns()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass
@@ -77,8 +89,14 @@ def seeds_label(model: str, seeds: int | None) -> str:
 
 
 # --- rows -----------------------------------------------------------------------------------
-def measured_rows(records: list[Record], models: dict[str, dict] | None = None) -> list[Row]:
-    """One row per model of the accuracy records, in the order they were recorded."""
+def measured_rows(
+    records: list[Record],
+    models: dict[str, dict] | None = None,
+    cols: Sequence[Column] | None = None,
+) -> list[Row]:
+    """One row per model of the accuracy records, in the order they were recorded, with a
+    value per column of `cols` (default `columns()`)."""
+    cols = columns() if cols is None else cols
     acc = [r for r in records if r.kind == "accuracy"]
     names = list(dict.fromkeys(r.model for r in acc if r.k is not None))
     meta = models or {}
@@ -86,8 +104,8 @@ def measured_rows(records: list[Record], models: dict[str, dict] | None = None) 
         Row(
             model=n,
             input_kind=meta.get(n, {}).get("input_kind"),
-            values={c.key: pick(acc, n, c.metric, k=c.k) for c in COLUMNS},
-            spread=_spread(acc, n),
+            values={c.key: pick(acc, n, c.metric, k=c.k) for c in cols},
+            spread=_spread(acc, n, cols),
             sessions=sessions.row_sessions(acc, n, ("accuracy",)),
             seeds=max((r.n_seeds for r in _seed_records(acc, n)), default=None),
         )
@@ -99,20 +117,22 @@ def _seed_records(acc: list[Record], model: str) -> list[Record]:
     return [r for r in acc if r.model == model and r.n_seeds is not None and r.group is None]
 
 
-def _spread(acc: list[Record], model: str) -> dict[str, float]:
+def _spread(acc: list[Record], model: str, cols: Sequence[Column]) -> dict[str, float]:
     """Column key -> std over seeds, for a row that is a mean over seeds."""
     std = {(r.metric, r.k): r.std for r in _seed_records(acc, model) if r.std is not None}
-    return {c.key: std[c.metric, c.k] for c in COLUMNS if (c.metric, c.k) in std}
+    return {c.key: std[c.metric, c.k] for c in cols if (c.metric, c.k) in std}
 
 
-def reported_rows() -> list[Row]:
+def reported_rows(cols: Sequence[Column] | None = None) -> list[Row]:
+    """The paper's Table 1 rows, a value per column of `cols` (default `columns()`) it has."""
     from mpbench.report.paper import REPORTED_ROWS
 
+    cols = columns() if cols is None else cols
     return [
         Row(
             r.model,
             r.input_kind,
-            {c.key: r.values().get(c.key) for c in COLUMNS},  # the paper has no MR, brier
+            {c.key: r.values().get(c.key) for c in cols},  # the paper has no MR, brier
             dict(r.spread),
             reported=True,
         )
@@ -120,14 +140,15 @@ def reported_rows() -> list[Row]:
     ]
 
 
-def best(rows: list[Row]) -> dict[str, float]:
-    """Column key -> the lowest value shown (2 decimals) among `rows`, for columns where at
-    least two rows have a value."""
+def best(rows: list[Row], cols: Sequence[Column] | None = None) -> dict[str, float]:
+    """Column key -> the best value shown (2 decimals; the lowest, or the highest where higher
+    is better) among `rows`, for the columns of `cols` (default `columns()`) where at least two
+    rows have a value."""
     out = {}
-    for c in COLUMNS:
+    for c in columns() if cols is None else cols:
         vals = [round(r.values[c.key], 2) for r in rows if r.values[c.key] is not None]
         if len(vals) >= 2:
-            out[c.key] = min(vals)
+            out[c.key] = min(vals) if c.lower_is_better else max(vals)
     return out
 
 
@@ -233,12 +254,13 @@ class View:
     criterion: str
     notes: list[str] = field(default_factory=list)
     provenance: list[str] | None = None  #: a session cell per measured row; None: one session
+    columns: tuple[Column, ...] = field(default_factory=columns)  #: after Model and Input
 
 
 def _headers(v: View) -> list[str]:
     note = "" if v.criterion == OFFICIAL_CRITERION else f" [best by {v.criterion}, unofficial]"
     out = ["Model", "Input"]
-    for c in COLUMNS:
+    for c in v.columns:
         out.append(f"K={c.k} {c.metric}{c.unit}" + (note if c.k > 1 else ""))
     return out + ([sessions.HEADER] if v.provenance is not None else [])
 
@@ -249,7 +271,7 @@ def _cells(v: View, rs: list[Row], fmt: str, best_of: dict) -> list[list[str]]:
     out = []
     for i, r in enumerate(rs):
         cells = [esc(r.label), esc(r.input_kind or EMPTY["md"])]
-        cells += [_cell(r, c, fmt, best_of) for c in COLUMNS]
+        cells += [_cell(r, c, fmt, best_of) for c in v.columns]
         if v.provenance is not None:
             cells.append("" if r.reported else esc(v.provenance[i]))
         out.append(cells)
@@ -259,10 +281,8 @@ def _cells(v: View, rs: list[Row], fmt: str, best_of: dict) -> list[list[str]]:
 def _md(v: View) -> str:
     from tabulate import tabulate
 
-    headers = _headers(v)
-    align = (
-        ["left", "left"] + ["right"] * len(COLUMNS) + ["left"] * (len(headers) - 2 - len(COLUMNS))
-    )
+    headers, n = _headers(v), len(v.columns)
+    align = ["left", "left"] + ["right"] * n + ["left"] * (len(headers) - 2 - n)
 
     def table(rs: list[Row], best_of: dict) -> str:
         if not rs:
@@ -275,7 +295,7 @@ def _md(v: View) -> str:
             colalign=align,
         )
 
-    parts = [v.caption, "", table(v.rows, best(v.rows))]
+    parts = [v.caption, "", table(v.rows, best(v.rows, v.columns))]
     if v.notes:
         parts += ["", *(f"- {md_escape(x)}" for x in v.notes)]
     if v.reported:
@@ -291,16 +311,40 @@ def _md(v: View) -> str:
     return "\n".join(parts) + "\n"
 
 
+def _k_groups(cols: Sequence[Column]) -> list[tuple[int, int]]:
+    """(K, columns) of each run of consecutive columns of one K, in order."""
+    out: list[tuple[int, int]] = []
+    for c in cols:
+        if out and out[-1][0] == c.k:
+            out[-1] = (c.k, out[-1][1] + 1)
+        else:
+            out.append((c.k, 1))
+    return out
+
+
+def _tex_head(v: View, extra: int) -> list[str]:
+    """The header lines: a \\multicolumn per K over its columns, their rules, the metrics."""
+    spans, rules, start = [], [], 3
+    for k, n in _k_groups(v.columns):
+        label = f"K={k}"
+        if k > 1 and v.criterion != OFFICIAL_CRITERION:
+            label += f", best by {v.criterion} (unofficial)"
+        spans.append(f"\\multicolumn{{{n}}}{{c}}{{{tex_escape(label)}}}")
+        rules.append(f"\\cmidrule(lr){{{start}-{start + n - 1}}}")
+        start += n
+    arrow = {True: r" $\downarrow$", False: r" $\uparrow$"}
+    sub = [tex_escape(f"{c.metric}{c.unit}") + arrow[c.lower_is_better] for c in v.columns]
+    sub += [tex_escape(sessions.HEADER)] * extra
+    return [
+        f"    Model & Input & {' & '.join(spans)}{' & ' * extra} \\\\",
+        f"    {' '.join(rules)}",
+        f"     &  & {' & '.join(sub)} \\\\",
+    ]
+
+
 def _tex(v: View) -> str:
     extra = int(v.provenance is not None)
-    ncol = 2 + len(COLUMNS) + extra
-    k1 = sum(c.k == 1 for c in COLUMNS)
-    k6 = len(COLUMNS) - k1
-    k6_label = (
-        "K=6" if v.criterion == OFFICIAL_CRITERION else f"K=6, best by {v.criterion} (unofficial)"
-    )
-    sub = [tex_escape(f"{c.metric}{c.unit}") + r" $\downarrow$" for c in COLUMNS]
-    sub += [tex_escape(sessions.HEADER)] * extra
+    ncol = 2 + len(v.columns) + extra
 
     def lines(rs: list[Row], best_of: dict) -> list[str]:
         return ["    " + " & ".join(cells) + r" \\" for cells in _cells(v, rs, "tex", best_of)]
@@ -310,15 +354,12 @@ def _tex(v: View) -> str:
         r"\begin{table}[t]",
         r"  \centering",
         f"  \\caption{{{tex_escape(v.caption)}}}",
-        f"  \\begin{{tabular}}{{ll{'r' * len(COLUMNS)}{'l' * extra}}}",
+        f"  \\begin{{tabular}}{{ll{'r' * len(v.columns)}{'l' * extra}}}",
         r"    \toprule",
-        f"    Model & Input & \\multicolumn{{{k1}}}{{c}}{{K=1}} & "
-        f"\\multicolumn{{{k6}}}{{c}}{{{tex_escape(k6_label)}}}{' & ' * extra} \\\\",
-        f"    \\cmidrule(lr){{3-{2 + k1}}} \\cmidrule(lr){{{3 + k1}-{2 + k1 + k6}}}",
-        f"     &  & {' & '.join(sub)} \\\\",
+        *_tex_head(v, extra),
         r"    \midrule",
     ]
-    out += lines(v.rows, best(v.rows))
+    out += lines(v.rows, best(v.rows, v.columns))
     if not v.rows:
         out.append(f"    \\multicolumn{{{ncol}}}{{l}}{{(no model scored)}} \\\\")
     if v.reported:
@@ -334,18 +375,24 @@ def _tex(v: View) -> str:
     return "\n".join(out) + "\n"
 
 
-def _csv(rows: list[Row], report: list[Row], run: RunFile | None, records: list[Record]) -> str:
+def _csv(
+    rows: list[Row],
+    report: list[Row],
+    run: RunFile | None,
+    records: list[Record],
+    cols: Sequence[Column],
+) -> str:
     from mpbench.report.paper import CITATION
 
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    cols = [c.csv_name() for c in COLUMNS]
-    w.writerow(["source", "model", "input", *cols, "split", "n", "note", *sessions.CSV_HEADERS])
+    names = [c.csv_name() for c in cols]
+    w.writerow(["source", "model", "input", *names, "split", "n", "note", *sessions.CSV_HEADERS])
     crit = _criterion(run, records)
     split = run.header.split if run is not None else ""
     for r in rows:
         ns = {x.n for x in records if x.model == r.model and x.k is not None}
-        vals = ["" if r.values[c.key] is None else repr(r.values[c.key]) for c in COLUMNS]
+        vals = ["" if r.values[c.key] is None else repr(r.values[c.key]) for c in cols]
         note = "" if crit == OFFICIAL_CRITERION else f"K=6 best by {crit} (unofficial)"
         if r.seeds:
             spread = ", ".join(f"{k} ± {v!r}" for k, v in r.spread.items())
@@ -357,7 +404,7 @@ def _csv(rows: list[Row], report: list[Row], run: RunFile | None, records: list[
         measured = ["measured", r.model, r.input_kind or "", *vals, split, n, note]
         w.writerow([*measured, *sessions.csv_cells(run, r.sessions)])
     for r in report:
-        vals = ["" if r.values[c.key] is None else repr(r.values[c.key]) for c in COLUMNS]
+        vals = ["" if r.values[c.key] is None else repr(r.values[c.key]) for c in cols]
         spread = ", ".join(f"{k} ± {v}" for k, v in r.spread.items())
         note = CITATION + (f"; {spread}" if spread else "")
         w.writerow(["reported", r.model, r.input_kind or "", *vals, "", "", note, "", "", ""])
@@ -372,15 +419,22 @@ def accuracy_table(run: RunFile | Sequence[Record], fmt: str = "md", reported: b
         raise MpbenchError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
     file = run if isinstance(run, RunFile) else None
     records = file.select("accuracy") if file is not None else [r for r in run]
-    rows = measured_rows(records, file.models if file is not None else None)
-    report = reported_rows() if reported else []
+    cols = columns()
+    rows = measured_rows(records, file.models if file is not None else None, cols)
+    report = reported_rows(cols) if reported else []
     if fmt == "csv":
-        return _csv(rows, report, file, records)
+        return _csv(rows, report, file, records, cols)
     cells, origin = (
         sessions.provenance(file, [r.sessions for r in rows]) if file is not None else (None, [])
     )
     view = View(
-        rows, report, caption(file, records), _criterion(file, records), run_errors(file), cells
+        rows,
+        report,
+        caption(file, records),
+        _criterion(file, records),
+        run_errors(file),
+        cells,
+        cols,
     )
     view.notes += origin + (_model_notes(file, rows) if file is not None else [])
     if any(r.seeds for r in rows):

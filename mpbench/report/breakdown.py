@@ -20,12 +20,20 @@ from mpbench.run.records import Record, RunFile
 
 #: (axis label, group prefix, group names in order)
 AXES = (("trajectory class", "class", CLASSES), ("agents in the scene", "agents", None))
-#: The error each row shows at its K: (FDE metric, miss metric).
-SHOWN = {1: ("FDE", "MR"), 6: ("minFDE", "MR")}
+#: The per-scene terms (`mpbench.eval.registry`) each cell shows at its row's K: "FDE (MR)".
+SHOWN_TERMS = ("fde", "miss")
+
+
+def shown(k: int) -> tuple[str, str]:
+    """The (FDE metric, miss metric) names a row at K shows, from the metric registry."""
+    from mpbench.eval.registry import name_of_term
+
+    fde, miss = (name_of_term(t, k) for t in SHOWN_TERMS)
+    return fde, miss
 
 
 def _k_of(recs: list[Record], model: str) -> int:
-    ks = {r.k for r in recs if r.model == model and r.k in SHOWN}
+    ks = {r.k for r in recs if r.model == model and r.k is not None}
     return max(ks) if ks else 1
 
 
@@ -53,18 +61,19 @@ def breakdown_table(run: RunFile, axis: int = 0) -> Table:
     values: dict[tuple[str, str], tuple[float | None, float | None, float | None]] = {}
     for m in models:
         k = _k_of(recs, m)
-        fde_m, mr_m = SHOWN[k]
+        fde_m, mr_m = shown(k)
         for g, _ in groups:
             fde = pick(recs, m, fde_m, k=k, group=g)
             mr = pick(recs, m, mr_m, k=k, group=g)
             values[m, g] = (fde, mr, _std(find(recs, m, fde_m, k=k, group=g)))
             if fde is not None and fde < best.get((k, g), float("inf")):
                 best[k, g] = fde
-    per_k = {k: sum(_k_of(recs, m) == k for m in models) for k in SHOWN}
+    row_ks = {m: _k_of(recs, m) for m in models}
+    per_k = {k: sum(v == k for v in row_ks.values()) for k in set(row_ks.values())}
     for m in models:
         k = _k_of(recs, m)
         seeds = max((r.n_seeds for r in recs if r.model == m and r.n_seeds), default=None)
-        cells, full = [seeds_label(m, seeds), f"{SHOWN[k][0]}@{k}"], [m, str(k)]
+        cells, full = [seeds_label(m, seeds), f"{shown(k)[0]}@{k}"], [m, str(k)]
         for g, _ in groups:
             fde, mr, std = values[m, g]
             spread = "" if std is None else f" ± {std:.2f}"
