@@ -62,6 +62,7 @@ from mpbench.core.contract import MapLookup
 from mpbench.core.errors import MpbenchError
 from mpbench.core.scene import AgentFrame, Scene
 from mpbench.core.task import DEFAULT_TASK, Task
+from mpbench.maps.polyline import resample
 from mpbench.maps.raster import DrivableMap
 from mpbench.models.base import Batch, TorchModel, as_tensors
 from mpbench.models.blocks import attention, per_real_row, skips_padding
@@ -107,16 +108,6 @@ def agent_vectors(xy: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.nda
     out[..., 8] = np.arange(t) / max(t - 1, 1)
     out[~valid] = 0.0
     return out, valid.copy()
-
-
-def resample(line: np.ndarray, spacing: float) -> np.ndarray:
-    """A polyline (N, 2) -> points every `spacing` metres along it, its end included."""
-    seg = np.hypot(*np.diff(line, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= 0:
-        return line[:1]
-    want = np.append(np.arange(0.0, s[-1], spacing), s[-1])
-    return np.stack([np.interp(want, s, line[:, 0]), np.interp(want, s, line[:, 1])], -1)
 
 
 def boundary_lines(crop: DrivableMap, cfg: MapSettings) -> list[np.ndarray]:

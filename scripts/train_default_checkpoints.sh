@@ -51,12 +51,13 @@ if [[ "$DATA" != synthetic* && "$(realpath -m "$OUT")" == "$(realpath -m mpbench
 fi
 
 # Every torch model of the registry must be listed above (a new one would ship untrained), but
-# the architectures for cost only (family reference: random weights by design).
+# the architectures for cost only (family reference: random weights by design) and plug-ins'
+# models (family user: not shipped here).
 "$PYTHON" - "${MODELS[@]}" <<'EOF'
 import sys
 
 from mpbench.core.errors import MpbenchError
-from mpbench.models.registry import cost_only, create_model, list_models
+from mpbench.models.registry import cost_only, create_model, list_models, model_info
 
 
 def is_torch(name: str) -> bool:
@@ -67,7 +68,8 @@ def is_torch(name: str) -> bool:
 
 
 listed = set(sys.argv[1:])
-missing = sorted(n for n in list_models() if n not in listed and not cost_only(n) and is_torch(n))
+shipped = [n for n in list_models() if model_info(n).family != "user"]  # not plug-ins' models
+missing = sorted(n for n in shipped if n not in listed and not cost_only(n) and is_torch(n))
 if missing:
     sys.exit(f"train_default_checkpoints.sh: add {', '.join(missing)} to MODELS")
 EOF
@@ -83,7 +85,7 @@ for m in "${MODELS[@]}"; do
     echo "+ $m: ${args[*]}" >&2
     if [[ "$PROCS" -gt 1 ]]; then
       OMP_NUM_THREADS="$THREADS" "$PYTHON" -m torch.distributed.run --standalone \
-        --nproc_per_node="$PROCS" -m mpbench.train "${args[@]}"
+        --nproc_per_node="$PROCS" -m mpbench train "${args[@]}"
     else
       "$MPBENCH" train "${args[@]}"
     fi

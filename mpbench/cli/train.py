@@ -1,4 +1,4 @@
-"""`mpbench train` (and `python -m mpbench.train` under torchrun): a torch model trained on the
+"""`mpbench train` (`torchrun -m mpbench train` for data-parallel): a torch model trained on the
 train split, the best epoch on val kept as a checkpoint with its sidecar."""
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ DESCRIPTION = (
     "The paper's recipe: loss 0.75 NLL + ADE + 0.5 FDE, Adam, LR halved on "
     "plateaus, dropped points, quarter turns and 0.2 m noise. Validates on val each epoch "
     "and keeps the best at CKPT (with CKPT.json beside it). Under torchrun (gloo), "
-    "`torchrun --nproc_per_node=W -m mpbench.train MODEL ...` trains data-parallel, the "
+    "`torchrun --nproc_per_node=W -m mpbench train MODEL ...` trains data-parallel, the "
     "global batch split across the W processes."
 )
 

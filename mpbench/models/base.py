@@ -61,7 +61,7 @@ from mpbench.core.errors import MpbenchError
 from mpbench.core.scene import Scene
 from mpbench.core.task import AV1, DEFAULT_TASK, TASKS, Task
 from mpbench.data.files import digest_file
-from mpbench.train.checkpoint import training_summary
+from mpbench.models.checkpoint import training_summary
 
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
 PREDICT_BATCH = 64  #: scenes per forward pass in `predict`

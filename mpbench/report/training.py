@@ -1,5 +1,5 @@
 """The training table: how each checkpoint behind a run's learned rows was trained, from what
-the run recorded of it (`weights`, with `training` from `mpbench.train.checkpoint.
+the run recorded of it (`weights`, with `training` from `mpbench.models.checkpoint.
 training_summary`), so it renders from the run file alone, also where the checkpoints are gone.
 
 One row per checkpoint: a model scored over several (`--checkpoints DIR` with DIR/MODEL/*.pt)

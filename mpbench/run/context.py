@@ -396,7 +396,7 @@ class RunContext:
         """Why `model`'s checkpoint may not be scored on the evaluated split (it was trained
         or selected on some of its scenes, by content: the digests `mpbench train` keeps), or
         None. A checkpoint that keeps no digests is not checked."""
-        from mpbench.train.checkpoint import seen_scenes
+        from mpbench.models.checkpoint import seen_scenes
 
         path = getattr(model, "weights", {}).get("path")
         if not path:

@@ -20,7 +20,7 @@ import torch
 
 from mpbench.core.atomic import atomic_write
 from mpbench.core.errors import MpbenchError, first_line
-from mpbench.train.checkpoint import jsonable
+from mpbench.models.checkpoint import jsonable
 
 #: Settings that may change between a run and its resumption: they do not change what is
 #: computed, only how fast (float rounding aside).

@@ -30,11 +30,17 @@ import torch
 from mpbench.core.device import place
 from mpbench.core.errors import MpbenchError
 from mpbench.core.task import Task
+from mpbench.models.checkpoint import (
+    SEEN,
+    jsonable,
+    save_with_model,
+    without_weights,
+    write_sidecar,
+)
 from mpbench.run.distributed import Group
 from mpbench.train import augment as aug
 from mpbench.train import resume
 from mpbench.train.build import load_scenes, make_model, seen_digests
-from mpbench.train.checkpoint import SEEN, jsonable, save_with_model, without_weights, write_sidecar
 from mpbench.train.data import EncodedSplit, Shards, check_collation, encode_split
 from mpbench.train.loss import loss
 from mpbench.train.settings import TrainSettings

@@ -489,8 +489,8 @@ def test_model_args_shape_the_model_and_are_recorded(tmp_path, cache):
 
 
 def test_a_checkpoint_is_refused_on_the_scenes_it_was_trained_or_selected_on(tmp_path, cache):
+    from mpbench.models.checkpoint import seen_scenes
     from mpbench.run.suites import run_accuracy
-    from mpbench.train.checkpoint import seen_scenes
 
     ckpt = tmp_path / "ck" / "standin_train.pt"
     train_standin(ckpt, cache, max_scenes=16)

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.vectornet import resample
 from mpbench.core.scene import AgentFrame
+from mpbench.maps.polyline import resample
 from mpbench.maps.raster import DrivableMap
 from mpbench.models.features import example_lane_layout
 

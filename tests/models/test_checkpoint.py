@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mpbench.train.checkpoint import training_summary
+from mpbench.models.checkpoint import training_summary
 
 
 def _ckpt(epochs: int, cap: int, stopped: str | None) -> dict:
