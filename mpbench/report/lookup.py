@@ -65,9 +65,12 @@ def runtime_settings(run: RunFile, metric: str = "latency_p50_ms") -> list[tuple
 def run_errors(
     run: RunFile | None, kinds: tuple[str, ...] = ("accuracy",), prefix: str = "not scored"
 ) -> list[str]:
-    """The run's failures in the suites `kinds`, as table notes."""
+    """The run's failures in the suites `kinds`, and those of the checks before every suite
+    (`mpbench.check.before_run`: those models are in no suite), as table notes."""
+    from mpbench.check.before_run import KIND as CHECKED
+
     errors = run.errors if run is not None else []
-    return [f"{prefix}: {e}" for e in errors if e.kind in kinds]
+    return [f"{prefix}: {e}" for e in errors if e.kind in (*kinds, CHECKED)]
 
 
 UNSTABLE_MARK = "~"  #: after a latency cell the suite marked unstable (`latency_unstable` 1)

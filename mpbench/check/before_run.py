@@ -1,0 +1,69 @@
+"""The cheap part of `mpbench check` inside `mpbench run`, before any suite: every model with
+work left in the run is checked (`contract_checks`: predict's outputs against the task, batch-
+first example inputs, the module's outputs and scores) on the check's synthetic scenes with the
+run's maps. A model that fails is recorded as a RunError of kind "check" with the checklist's
+line and left out of every suite, so a broken model fails in seconds, not after the accuracy
+suite or after the latency suite has prepared its runtimes."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from mpbench.check.items import Checklist
+from mpbench.check.settings import SETTINGS, CheckSettings
+from mpbench.check.subject import Subject, check_scenes
+
+KIND = "check"  #: the RunError kind of a model that failed the checks before the suites
+
+
+def _pending(ctx, name: str, kinds: Sequence[str]) -> bool:
+    """Whether `name` has work left in the run: a suite's records missing (accuracy not counted
+    for an architecture for cost only, which that suite skips)."""
+    from mpbench.models.registry import cost_only
+
+    todo = [k for k in kinds if not (k == "accuracy" and cost_only(name))]
+    return any(not ctx.run.done(name, k) for k in todo)
+
+
+def _subject(ctx, name: str, scenes: dict, settings: CheckSettings) -> Subject | None:
+    """The run's own instance of `name`, fitted as the suites fit it; None if it cannot be
+    created or fitted (the suites record that themselves)."""
+    from mpbench.models.registry import model_info
+
+    try:
+        model = ctx.create(name)
+        ctx.fit(model, name)
+    except Exception:
+        return None
+    modes = model_info(name).modes
+    return Subject(name, model, ctx.task, modes, ctx.maps, scenes, settings)
+
+
+def check_before_run(
+    ctx, names: Sequence[str], kinds: Sequence[str], settings: CheckSettings = SETTINGS
+) -> list[str]:
+    """Those of `names` that pass the contract checks (or have nothing left to run, or cannot
+    be created: their suites say so); each failure is recorded in `ctx`'s run, and said."""
+    from mpbench.check.model import contract_checks
+    from mpbench.core.log import say
+    from mpbench.run.records import RunError
+
+    todo = [n for n in names if _pending(ctx, n, kinds)]
+    if not todo:
+        return list(names)
+    scenes = check_scenes(ctx.task, settings, ctx.load_options)
+    failed = set()
+    for name in todo:
+        s = _subject(ctx, name, scenes, settings)
+        if s is None:
+            continue
+        out = Checklist(name, ctx.task.name)
+        contract_checks(s, out)
+        if out.ok:
+            ctx.run.forget({name}, (KIND,))
+            continue
+        failed.add(name)
+        ctx.fail(RunError(name, None, out.first_failure() or "", KIND))
+    if failed:
+        say(f"left out of every suite: {', '.join(sorted(failed))} (`mpbench check MODEL` for all)")
+    return [n for n in names if n not in failed]
