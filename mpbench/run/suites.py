@@ -1,12 +1,13 @@
 """`mpbench run`: the suites accuracy, complexity, latency and latency-data into one run folder.
 
 The dispatcher above the suites: it opens the run (`mpbench.run.context`), which every suite
-shares, and calls each suite asked for. Every suite writes records into the same `run.json`
-after each model and skips models it has already recorded, so a killed `run --all` resumes where
-it stopped. The complexity and latency suites do not read the evaluated scenes (they profile
-one scene of N agents; latency-data times the evaluated scenes themselves), but share the
-run's header and task, its training scenes (for models that learn a bank) and its maps (for
-`predict` on synthetic scenes).
+shares, checks each model's contract in seconds (`mpbench.check.before_run`: a model that fails
+is recorded and left out), and calls each suite asked for. Every suite writes records into the
+same `run.json` after each model and skips models it has already recorded, so a killed `run
+--all` resumes where it stopped. The complexity and latency suites do not read the evaluated
+scenes (they profile one scene of N agents; latency-data times the evaluated scenes
+themselves), but share the run's header and task, its training scenes (for models that learn a
+bank) and its maps (for `predict` on synthetic scenes).
 """
 
 from __future__ import annotations
@@ -69,6 +70,7 @@ def run_suites(
     run) whose records of these suites in `out` are dropped and measured again. Under torchrun
     every rank scores its share of the scenes and rank 0 writes the run; the cost suites run on
     rank 0 alone."""
+    from mpbench.check.before_run import check_before_run
     from mpbench.models.registry import import_models
     from mpbench.profile.complexity_suite import complexity_suite
     from mpbench.profile.latency_data import latency_data_suite
@@ -91,6 +93,7 @@ def run_suites(
     )  # fmt: skip
     ctx.run.forget(again, tuple(k for s in suites for k in SUITE_KINDS[s]))
     ctx.check_weights([n for n in names if n not in again])
+    names = check_before_run(ctx, names, [SUITE_KINDS[s][0] for s in suites])
     if "accuracy" in suites:
         accuracy_suite(ctx, names, batch)
         runtime_accuracy_suite(ctx, names, runtimes)
