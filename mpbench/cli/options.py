@@ -114,7 +114,45 @@ def add_eval_options(p: argparse.ArgumentParser) -> None:
     p.set_defaults(split="test")
 
 
+def add_cost_options(p: argparse.ArgumentParser) -> None:
+    """`--agents` and `--onnx-shapes`: which scene sizes the cost suites measure, and how the
+    ONNX runtimes export."""
+    p.add_argument(
+        "--agents",
+        metavar="N,N,...",
+        help="agent counts the complexity and latency suites measure, e.g. 1,8,64 (with the "
+        "efficiency table's 10; default: the sweep, 1 to 512, or 1,4,16,64,256 with --quick); "
+        "a run resumed with others measures the counts it lacks",
+    )
+    p.add_argument(
+        "--onnx-shapes",
+        choices=("dynamic", "static"),
+        default="dynamic",
+        help="dynamic (default): one ONNX graph with the agent and batch axes dynamic; static: "
+        "one graph per agent count (and batch), for a module that exports with fixed shapes only",
+    )
+
+
 # --- reading them -----------------------------------------------------------------------------
+def agents_of(args: argparse.Namespace) -> tuple[int, ...] | None:
+    """The `--agents` given, as sorted distinct counts, or None (the suites' sweep); a
+    one-line error naming --agents for anything but positive integers joined by commas."""
+    text = getattr(args, "agents", None)
+    if text is None:
+        return None
+    parts = [p.strip() for p in str(text).split(",")]
+    if not all(p.isdigit() for p in parts):
+        bad = next(p for p in parts if not p.isdigit())
+        raise MpbenchError(
+            f"--agents {text}: {bad!r} is not an agent count (positive integers joined by "
+            "commas, e.g. 1,8,64)"
+        )
+    counts = sorted({int(p) for p in parts})
+    if counts[0] < 1:
+        raise MpbenchError(f"--agents {text}: agent counts must be at least 1")
+    return tuple(counts)
+
+
 def task_of(args: argparse.Namespace):
     """The `--task` given (a Task), or None for the source's own."""
     from mpbench.core.task import parse_task

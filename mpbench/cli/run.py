@@ -8,9 +8,11 @@ from pathlib import Path
 
 from mpbench.cli.options import (
     DEFAULT_OUT,
+    add_cost_options,
     add_device_option,
     add_eval_options,
     add_import_option,
+    agents_of,
     device_of,
     load_options_of,
     metric_settings_of,
@@ -132,6 +134,7 @@ def _add_suite_options(run: argparse.ArgumentParser) -> None:
         "exact (repeatable; default: all of torch-eager, torch-compile, onnxruntime, "
         "onnxruntime-int8, torch-int8)",
     )
+    add_cost_options(run)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -160,7 +163,13 @@ def main(args: argparse.Namespace) -> int:
         load_options=load_options_of(args),
         quick=args.quick,
         train=args.train,
-        cost=CostSettings.of(args.quick, device=str(device), runtimes=args.runtime),
+        cost=CostSettings.of(
+            args.quick,
+            device=str(device),
+            runtimes=args.runtime,
+            agents=agents_of(args),
+            onnx_shapes=args.onnx_shapes,
+        ),
         runtimes=args.runtime,
         workers=args.workers or 1,
         batch=args.batch,

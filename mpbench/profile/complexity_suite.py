@@ -26,7 +26,7 @@ from mpbench.core.contract import TorchPredictor
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
 from mpbench.profile.map_sweep import map_complexity_records
-from mpbench.profile.settings import CostSettings
+from mpbench.profile.settings import REFERENCE_COUNTER, CostSettings
 from mpbench.run.context import RunContext, model_meta
 from mpbench.run.records import Record, RunError
 
@@ -38,13 +38,16 @@ def _agents(counter: str, settings: CostSettings) -> tuple[int, ...]:
     return settings.raw_sweep() if counter in RAW_COUNTERS else settings.sweep()
 
 
-def count_records(model, name: str, settings: CostSettings, split: str) -> tuple[list, dict]:
-    """The MAC records of a torch model over the sweep, and their details."""
+def count_records(
+    model, name: str, settings: CostSettings, split: str, have: frozenset = frozenset()
+) -> tuple[list, dict]:
+    """The MAC records of a torch model over the sweep but the (counter, N) pairs of `have`
+    (counted already), and their details."""
     from mpbench.profile.counting import COUNTERS, count_macs, paper_method_gflops
 
     records, details = [], {}
     for counter in COUNTERS:
-        for n in _agents(counter, settings):
+        for n in (n for n in _agents(counter, settings) if (counter, n) not in have):
             try:
                 c = count_macs(model, n, counter)
             except MpbenchError as e:  # e.g. no analytic form for this model
@@ -68,14 +71,44 @@ def count_records(model, name: str, settings: CostSettings, split: str) -> tuple
     return records, details
 
 
+def counted(run, name: str) -> frozenset:
+    """The (counter, N) pairs the run has MAC counts of `name` for (one scene, no map sweep)."""
+    return frozenset(
+        (r.counter, r.n_agents)
+        for r in run.records
+        if r.model == name and r.kind == KIND and r.metric == "macs" and r.n_polylines is None
+    )
+
+
+def _count_more(ctx: RunContext, name: str, settings: CostSettings, have: frozenset) -> None:
+    """Count `name` at the agent counts of the sweep it lacks (a resumed run asking for other
+    `--agents`): counts are exact, so those already there stand."""
+    model = ctx.create(name)
+    try:
+        counts, more = count_records(model, name, settings, "", have)
+    except Exception as e:
+        ctx.fail(RunError(name, None, f"counting failed: {type(e).__name__}: {e}", KIND))
+        return
+    details = dict(ctx.run.details.get(KIND, {}).get(name, {}))
+    for counter, entries in more.items():
+        details[counter] = {**details.get(counter, {}), **entries}
+    ctx.run.add(counts, {name: model_meta(name, model)}, details={KIND: {name: details}})
+
+
 def complexity_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings) -> None:
-    """Count each of `names` not yet counted in the run."""
+    """Count each of `names` not yet counted in the run, or not at every count of the sweep."""
     from mpbench.profile.params import parameter_summary
 
     run = ctx.run
     for name in names:
         if run.done(name, KIND):
-            say(f"{name}: complexity already in {run.path}, skipped")
+            have = counted(run, name)
+            lack = [n for n in settings.sweep() if (REFERENCE_COUNTER, n) not in have]
+            if have and lack:
+                say(f"{name}: counting MACs at the N it lacks: {', '.join(map(str, lack))}")
+                _count_more(ctx, name, settings, have)
+            else:
+                say(f"{name}: complexity already in {run.path}, skipped")
             continue
         try:
             model = ctx.create(name)

@@ -20,7 +20,10 @@ p99 / IQR / mean / min (ms) and the peak resident memory one call adds (MB); for
 `latency_fell_back` (1 where a frame of the compiled module has run in eager: never quoted as
 compiled) and `latency_recompiles` (graphs compiled while timed: the cell is then unstable), and
 per thread count dynamo's `compile_graphs`, `compile_graph_breaks`, `compile_failed_frames`
-and `compile_limit_hits` (their reasons and torch's warnings in the details). Per model and
+and `compile_limit_hits` (their reasons and torch's warnings in the details), and per model
+`compile_warnings`, the warnings torch gave, which go to `OUT/compile.log`, not the output
+(`mpbench.profile.compile_log`). A model timed at fewer agent counts than asked (a run resumed
+with other `--agents`) is timed again at all of them (`_sweeps`). Per model and
 runtime: batched throughput (`throughput_sps`, scenes per second at `THROUGHPUT_BATCH` scenes of
 `TABLE_AGENTS` agents, fewer for a slow module: `throughput_batch`), the fit of p50 against N
 (c0 + c1 N + c2 N^2) and, for torch models, against FLOPs (overhead + FLOPs / rate), and per N
@@ -43,13 +46,17 @@ from mpbench.core.device import device_label, place, resolve_device
 from mpbench.core.env import usable_cores
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
+from mpbench.profile.compile_log import log_warnings
 from mpbench.profile.map_sweep import map_latency_records
 from mpbench.profile.settings import (
+    MIN_FIT_POINTS,
     REFERENCE_COUNTER,
     SCENE_SEED,
+    STATIC,
     THROUGHPUT_BATCH,
     THROUGHPUT_CALL_S,
     CostSettings,
+    ExportShapes,
 )
 from mpbench.run.context import RunContext, model_meta
 from mpbench.run.records import Record, RunError
@@ -81,8 +88,11 @@ class _Model:
     """One model prepared for timing: an engine per runtime that applies to it. A runtime that
     fails or does not apply costs its own rows only: `errors` says why, per runtime."""
 
-    def __init__(self, ctx: RunContext, name: str, workdir: Path, settings: CostSettings):
+    def __init__(self, ctx: RunContext, name: str, workdir: Path, settings: CostSettings, sweep=()):
         from mpbench.profile.runtimes import RuntimeUnavailable, check_runtimes, prepare_runtime
+
+        static = settings.onnx_shapes == STATIC  # a graph per agent count of the sweep
+        shapes = ExportShapes(settings.onnx_shapes, tuple(sweep) if static else ())
 
         self.name, self.ctx = name, ctx
         self.model = ctx.create(name)
@@ -98,7 +108,7 @@ class _Model:
             say(f"{name}: preparing {runtime}")
             try:
                 self.engines[runtime] = prepare_runtime(
-                    runtime, self.model, workdir / name, device, _threads()
+                    runtime, self.model, workdir / name, device, _threads(), shapes
                 )
             except Exception as e:
                 why = _why(e).removeprefix(f"{runtime}: ")
@@ -228,7 +238,7 @@ def _fit_records(name: str, per_n: dict, flops: dict[int, float]) -> list:
     out = []
     for (runtime, threads), by_n in per_n.items():
         ns = sorted(by_n)
-        if len(ns) < 4:
+        if len(ns) < MIN_FIT_POINTS:  # the latency tables say so (`report.cost_tables`)
             continue
         p50 = [by_n[n].p50_ms for n in ns]
         common = dict(k=None, split="", n=len(ns), kind=KIND, runtime=runtime, threads=threads)
@@ -344,8 +354,37 @@ def _time_model(m: _Model, sweep, scenes: dict, settings, timing, peak) -> list:
     return records + m.prepare_records() + m.parity_records() + m.compile_records()
 
 
+def timed_counts(run, name: str) -> set[int]:
+    """The agent counts at which the run has timed `name` (one scene, the synthetic sweep)."""
+    return {
+        r.n_agents
+        for r in run.records
+        if r.model == name and r.kind == KIND and r.metric == "latency_p50_ms" and r.batch == 1
+        and r.n_polylines is None and r.n_agents is not None
+    }  # fmt: skip
+
+
+def _sweeps(ctx: RunContext, names: Sequence[str], sweep: tuple[int, ...]) -> dict:
+    """Per model to time, its agent counts: `sweep` for one not yet timed; for one timed at
+    fewer counts than `sweep` (a resumed run with other `--agents`), every count old and new,
+    its earlier latency records dropped, so that its cells and fits come from one sitting."""
+    out = {}
+    for name in names:
+        have = timed_counts(ctx.run, name)
+        if not ctx.run.done(name, KIND):
+            out[name] = sweep
+        elif set(sweep) - have:
+            more = sorted(set(sweep) - have)
+            say(f"{name}: latency lacks N = {', '.join(map(str, more))}, timed again at all")
+            ctx.run.forget({name}, (KIND,))
+            out[name] = tuple(sorted(have | set(sweep)))
+        else:
+            say(f"{name}: {KIND} already in {ctx.run.path}, skipped")
+    return out
+
+
 def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings) -> None:
-    """Time each of `names` not yet timed in the run."""
+    """Time each of `names` not yet timed in the run at every count of its sweep."""
     from mpbench.profile.floor import gemm_peak
     from mpbench.profile.inputs import scenes_of
     from mpbench.profile.stability import mark_thread_collapse
@@ -353,7 +392,7 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
 
     run = ctx.run
     timing = QUICK if settings.quick else FULL
-    todo = ctx.todo(names, KIND)
+    todo = _sweeps(ctx, names, settings.latency_sweep())
     if not todo:
         return
     device = resolve_device(settings.device, "CostSettings.device")
@@ -366,14 +405,15 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
         "memory_method": memory_method(),
         "loadavg_start": load_average(),
     }
-    sweep = settings.latency_sweep()
-    scenes = {n: scenes_of(n, 1, SCENE_SEED, task=ctx.task)[0] for n in sweep}
+    every = sorted({n for sweep in todo.values() for n in sweep})
+    scenes = {n: scenes_of(n, 1, SCENE_SEED, task=ctx.task)[0] for n in every}
     with tempfile.TemporaryDirectory(prefix="mpbench-onnx-") as workdir:
-        for name in todo:
+        for name, sweep in todo.items():
             say(f"{name}: timing at {len(sweep)} agent counts")
             try:
-                m = _Model(ctx, name, Path(workdir), settings)
+                m = _Model(ctx, name, Path(workdir), settings, sweep)
                 records = _time_model(m, sweep, scenes, settings, timing, peak)
+                records += log_warnings(run.path.parent, name, m.engines)
                 records = mark_thread_collapse(records, timing.thread_collapse_ratio)
                 records += map_latency_records(m.model, name, settings)
             except Exception as e:

@@ -31,7 +31,7 @@ from pathlib import Path
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
 from mpbench.profile.latency_data import Bind, RuntimeFactory, eager_runtime
-from mpbench.profile.settings import EXPORT_AGENTS, PARITY_TOLERANCE, CostSettings
+from mpbench.profile.settings import EXPORT_AGENTS, PARITY_TOLERANCE, STATIC, CostSettings
 from mpbench.run.records import Record
 
 #: Counters of the grid: the reference and the closed form it is checked against.
@@ -129,6 +129,9 @@ def map_latency_records(
         return []
     timing = replace(QUICK if settings.quick else FULL, memory_calls=0)
     agents, polylines = settings.map_grid()
+    if settings.onnx_shapes == STATIC and ORT in runtimes:  # a graph per grid point: not here
+        say(f"{name}: {ORT} not timed over the map grid: --onnx-shapes static")
+        runtimes = {rt: f for rt, f in runtimes.items() if rt != ORT}
     binds = _binds(model, runtimes)
     grid = f"{len(agents)} x {len(polylines)} agents x polylines"
     say(f"{name}: timing {grid} on {len(binds)} runtimes")

@@ -8,11 +8,18 @@ the contract (`inputs.agent_axes`, `inputs.map_axes`) and exported as
 at `EXPORT_AGENTS` agents (the exporter specialises sizes 0 and 1), and the written graph is
 checked to keep every one of those axes symbolic. `check_parity` then runs the session at other
 agent counts, 1 included, against torch eager.
+
+With `shapes="static"` (`--onnx-shapes static`) every axis is fixed at the inputs traced, so one
+graph serves one input shape: for modules whose export with dynamic axes fails (a per-scene
+Python loop over the batch, a shape read as a Python int, data-dependent sizes);
+`runtimes.ort_static` keeps a graph per shape. A failed export is one line naming what to change
+(`export_failure`): the construct torch's message points at, and the static option.
 """
 
 from __future__ import annotations
 
 import logging
+import re
 import time
 import warnings
 from collections.abc import Callable
@@ -24,7 +31,7 @@ import numpy as np
 
 from mpbench.core.errors import MpbenchError, first_line
 from mpbench.profile.inputs import agent_axes, batched, dynamic_axes, randomised
-from mpbench.profile.settings import EXPORT_AGENTS, PARITY_TOLERANCE
+from mpbench.profile.settings import DYNAMIC, EXPORT_AGENTS, ONNX_SHAPES, PARITY_TOLERANCE, STATIC
 
 if TYPE_CHECKING:
     from torch import Tensor
@@ -78,6 +85,7 @@ class ExportInfo:
     export_s: float  #: wall time of the export, seconds
     size_bytes: int
     warnings: tuple[str, ...]
+    shapes: str = DYNAMIC  #: "dynamic" (the axes above symbolic) or "static" (every axis fixed)
 
 
 def _name(model) -> str:
@@ -98,24 +106,55 @@ def _graph_shapes(path: Path) -> tuple[tuple[str, ...], tuple[tuple[str, ...], .
     return names, shapes, opset
 
 
-def export_onnx(
-    model, path: str | Path, n_agents_export: int = EXPORT_AGENTS, dynamic_batch: bool = False
-) -> ExportInfo:
-    """Export `model.module` to `path` with its agent axes dynamic (and axis 0, the batch, if
-    `dynamic_batch`), traced on `example_inputs(n_agents_export)`. MpbenchError (one line,
-    naming the model) if the export fails or a dynamic axis came out fixed."""
-    import torch
-    from torch.export import Dim
+#: What to change, by a phrase of torch's export error (lower case) -> the construct it means.
+EXPORT_CAUSES = (
+    (
+        "fake tensor in the exported program constant",
+        "a fake tensor in the exported program's constants: a tensor made in forward from "
+        "Python data (torch.tensor(...)/a per-scene loop)",
+    ),
+    (
+        "data-dependent",
+        "control flow or a size from a tensor's values (if/int()/float()/.item() of a tensor "
+        "in forward)",
+    ),
+)
+#: torch's account of a dynamic axis that tracing fixed: its size, input and axis.
+_FIXED = re.compile(
+    r"inferred a static shape of (\d+) for dimension inputs\['(\w+)'\]\.shape\[(\d+)\]"
+)
+STATIC_HINT = "or use --onnx-shapes static"
 
-    name, path = _name(model), Path(path)
-    axes = dynamic_axes(model, n_agents_export)
-    inputs = model.example_inputs(n_agents_export)
-    if dynamic_batch:
-        inputs = batched(inputs, _TRACE_BATCH)
-        axes = tuple(tuple(sorted({0, *a})) for a in axes)
-    dynamic = tuple({a: Dim.DYNAMIC for a in ax} or None for ax in axes)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    module = model.module.eval()
+
+def export_failure(e: BaseException, dynamic_batch: bool) -> str:
+    """What to change, in words, for an export that failed with `e`: the construct torch's
+    message shows (a fake tensor in the constants, data-dependent control flow, an axis that
+    tracing fixed: mpbench's dynamic batch axis or an agent axis), else torch's first line."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(e))
+    low = text.lower()
+    for phrase, construct in EXPORT_CAUSES:
+        if phrase in low:
+            return construct
+    fixed = _FIXED.search(text)
+    if fixed is None:
+        return first_line(e)
+    size, name, axis = fixed.group(1), fixed.group(2), int(fixed.group(3))
+    if axis == 0 and dynamic_batch:
+        return (
+            f"mpbench exports axis 0 (the batch of scenes) dynamic, and tracing fixed it at "
+            f"{size} in input {name!r}: a per-scene Python loop (for b in range(x.shape[0])) "
+            "or a batch size read as a Python int"
+        )
+    return (
+        f"tracing fixed axis {axis} of input {name!r} at {size}, an axis that follows the "
+        "agent count: a loop over agents or a shape read as a Python int in forward"
+    )
+
+
+def _export_quietly(module, inputs: tuple, path: Path, dynamic) -> tuple[float, list]:
+    """`torch.onnx.export` (dynamo) of `module` on `inputs`: (seconds, warnings caught)."""
+    import torch
+
     quiet = logging.getLogger("torch.onnx")
     level = quiet.level
     start = time.perf_counter()
@@ -126,18 +165,60 @@ def export_onnx(
             torch.onnx.export(
                 module, inputs, str(path), dynamo=True, dynamic_shapes=dynamic, verbose=False
             )
-    except Exception as e:
-        raise MpbenchError(f"model {name}: ONNX export failed ({first_line(e)})") from None
     finally:
         quiet.setLevel(level)
-    seconds = time.perf_counter() - start
-    names, shapes, opset = _graph_shapes(path)
+    return time.perf_counter() - start, caught
+
+
+def export_onnx(
+    model,
+    path: str | Path,
+    n_agents_export: int = EXPORT_AGENTS,
+    dynamic_batch: bool = False,
+    shapes: str = DYNAMIC,
+    inputs: tuple | None = None,
+) -> ExportInfo:
+    """Export `model.module` to `path`, traced on `inputs` (default `example_inputs(
+    n_agents_export)`): with its agent axes dynamic (and axis 0, the batch, if `dynamic_batch`),
+    or with `shapes="static"` every axis fixed at `inputs`' sizes. MpbenchError (one line,
+    naming the model and what to change) if the export fails or a dynamic axis came out fixed."""
+    from torch.export import Dim
+
+    if shapes not in ONNX_SHAPES:
+        raise MpbenchError(f"ONNX shapes {shapes!r}: choose one of {', '.join(ONNX_SHAPES)}")
+    name, path = _name(model), Path(path)
+    inputs = model.example_inputs(n_agents_export) if inputs is None else inputs
+    if shapes == STATIC:
+        axes: tuple = tuple(() for _ in inputs)
+        n_agents_export = _agents_in(model, inputs)
+    else:
+        axes = dynamic_axes(model, n_agents_export)
+        if dynamic_batch:
+            inputs = batched(inputs, _TRACE_BATCH)
+            axes = tuple(tuple(sorted({0, *a})) for a in axes)
+    dynamic = (
+        None if shapes == STATIC else tuple({a: Dim.DYNAMIC for a in ax} or None for ax in axes)
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        seconds, caught = _export_quietly(model.module.eval(), inputs, path, dynamic)
+    except Exception as e:
+        what = (
+            "static shapes"
+            if shapes == STATIC
+            else "dynamic agent" + (" and batch axes" if dynamic_batch else " axes")
+        )
+        hint = "" if shapes == STATIC else f"; change that in the module's forward, {STATIC_HINT}"
+        raise MpbenchError(
+            f"model {name}: ONNX export ({what}) failed: {export_failure(e, dynamic_batch)}{hint}"
+        ) from None
+    names, dims, opset = _graph_shapes(path)
     for i, ax in enumerate(axes):
-        fixed = [a for a in ax if shapes[i][a].isdigit()]
+        fixed = [a for a in ax if dims[i][a].isdigit()]
         if fixed:
             raise MpbenchError(
                 f"model {name}: the exporter fixed axis {fixed[0]} of input {names[i]!r} "
-                f"at {shapes[i][fixed[0]]} instead of keeping it dynamic"
+                f"at {dims[i][fixed[0]]} instead of keeping it dynamic; {STATIC_HINT}"
             )
     seen = dict.fromkeys(
         f"{w.category.__name__}: {str(w.message).splitlines()[0][:200]}" for w in caught
@@ -148,12 +229,20 @@ def export_onnx(
         n_agents_export=n_agents_export,
         input_names=names,
         dynamic_axes=axes,
-        input_shapes=shapes,
+        input_shapes=dims,
         opset=opset,
         export_s=seconds,
         size_bytes=path.stat().st_size,
         warnings=tuple(seen),
+        shapes=shapes,
     )
+
+
+def _agents_in(model, inputs: tuple) -> int:
+    """The agent count of `inputs`: the size of the first axis that follows it."""
+    axes = agent_axes(model)
+    i, ax = next((i, ax) for i, ax in enumerate(axes) if ax)
+    return int(inputs[i].shape[ax[0]])
 
 
 class OrtSession:
@@ -274,29 +363,36 @@ def _max_abs(a: np.ndarray, b: Tensor) -> tuple[float, float]:
     return diff, float(max(1.0, np.max(np.abs(ref), initial=0.0)))
 
 
-def check_parity(
-    model, session: OrtSession, n_agents_list: tuple[int, ...] | list[int], seed: int = 0
-) -> ParityResult:
-    """ONNX Runtime against torch eager (eval, `inference_mode`) on the same inputs, at each
-    agent count: the model's example inputs and seeded random ones with padded masks
-    (`inputs.randomised`)."""
+def parity_point(
+    model, session: Callable, inputs: tuple, seed: int, n_agents: int | None = None
+) -> ParityPoint:
+    """ONNX Runtime (`session(inputs)` -> numpy outputs) against torch eager (eval,
+    `inference_mode`) on `inputs` and on seeded random ones of the same shapes with padded
+    masks (`inputs.randomised`), at `n_agents` (default: the agent count of `inputs`)."""
     import torch
 
     name = _name(model)
-    axes = agent_axes(model)
+    n = _agents_in(model, inputs) if n_agents is None else n_agents
     module = model.module.eval()
-    points = []
-    for n in n_agents_list:
-        example = model.example_inputs(n)
-        diffs = []
-        for inputs in (example, randomised(example, axes, seed + n)):
-            with torch.inference_mode():
-                ref = module(*inputs)
-            try:
-                out = session(inputs)
-                diffs.append([_max_abs(o, r) for o, r in zip(out, ref, strict=True)])
-            except MpbenchError as e:
-                raise MpbenchError(f"model {name} at {n} agents: {e}") from None
-        (traj, traj_scale), (logits, logits_scale) = np.max(diffs, axis=0)
-        points.append(ParityPoint(n, *map(float, (traj, logits, traj_scale, logits_scale))))
-    return ParityResult(name, tuple(points))
+    diffs = []
+    for given in (inputs, randomised(inputs, agent_axes(model), seed)):
+        with torch.inference_mode():
+            ref = module(*given)
+        try:
+            out = session(given)
+            diffs.append([_max_abs(o, r) for o, r in zip(out, ref, strict=True)])
+        except MpbenchError as e:
+            raise MpbenchError(f"model {name} at {n} agents: {e}") from None
+    (traj, traj_scale), (logits, logits_scale) = np.max(diffs, axis=0)
+    return ParityPoint(n, *map(float, (traj, logits, traj_scale, logits_scale)))
+
+
+def check_parity(
+    model, session: OrtSession, n_agents_list: tuple[int, ...] | list[int], seed: int = 0
+) -> ParityResult:
+    """ONNX Runtime against torch eager on the same inputs, at each agent count: the model's
+    example inputs and seeded random ones with padded masks (`parity_point`)."""
+    points = [
+        parity_point(model, session, model.example_inputs(n), seed + n, n) for n in n_agents_list
+    ]
+    return ParityResult(_name(model), tuple(points))

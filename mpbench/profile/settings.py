@@ -23,6 +23,12 @@ THROUGHPUT_CALL_S = 0.25
 PARITY_AGENTS: tuple[int, ...] = (1, 3, 37, 200)
 #: Agents of the scene an ONNX model is exported with (its agent axis stays dynamic).
 EXPORT_AGENTS = 16
+#: How ONNX graphs are exported (`--onnx-shapes`): the agent and batch axes symbolic, one graph
+#: for every scene size (the default), or every axis fixed, one graph per input shape.
+DYNAMIC, STATIC = "dynamic", "static"
+ONNX_SHAPES = (DYNAMIC, STATIC)
+#: Agent counts a latency fit (c0 + c1 N + c2 N^2) needs at least: fewer are not fitted.
+MIN_FIT_POINTS = 4
 #: Largest |ONNX Runtime - torch| accepted, metres (and logits), relative to the output's
 #: largest magnitude where that is over 1 (`ParityResult.ok`).
 PARITY_TOLERANCE = 1e-4
@@ -49,6 +55,20 @@ QUICK_MAP_AGENT_COUNTS: tuple[int, ...] = (1, 10, 64)
 
 
 @dataclass(frozen=True)
+class ExportShapes:
+    """How an ONNX runtime exports a module: `kind` one of ONNX_SHAPES; for "static", the
+    agent counts whose graphs are made when it is prepared (a graph for any other input shape
+    is made when that shape is first met, outside the timed calls)."""
+
+    kind: str = DYNAMIC
+    agents: tuple[int, ...] = ()
+
+
+#: The default export: dynamic agent (and batch) axes.
+DYNAMIC_SHAPES = ExportShapes()
+
+
+@dataclass(frozen=True)
 class CostSettings:
     """What the complexity and latency suites measure; `of(quick=True)` the CI-sized variant."""
 
@@ -61,17 +81,29 @@ class CostSettings:
     #: agent counts the latency suite times (with `table_agents`); None: the whole sweep. The
     #: paper's Table 2 times its scene size alone; MACs are counted over the sweep regardless.
     latency_agents: tuple[int, ...] | None = None
+    #: the agent counts asked for (`--agents`): both suites measure these and `table_agents`
+    #: instead of the sweep. Not part of the identity: a resumed run asking for others measures
+    #: the counts a model lacks (each session records what it asked for)
+    agents: tuple[int, ...] | None = None
+    onnx_shapes: str = DYNAMIC  #: how the ONNX runtimes export (ONNX_SHAPES, `--onnx-shapes`)
 
     @classmethod
     def of(
-        cls, quick: bool = False, device: str = "cpu", runtimes: tuple[str, ...] | None = None
+        cls,
+        quick: bool = False,
+        device: str = "cpu",
+        runtimes: tuple[str, ...] | None = None,
+        agents: tuple[int, ...] | None = None,
+        onnx_shapes: str = DYNAMIC,
     ) -> CostSettings:
         """The default settings of a full run, or of a quick one, on `device`, timing
-        `runtimes` (None: all)."""
+        `runtimes` (None: all) at `agents` (None: the sweep), exporting ONNX `onnx_shapes`."""
         runtimes = None if runtimes is None else tuple(runtimes)
+        agents = None if agents is None else tuple(sorted(set(agents)))
+        more = dict(device=device, runtimes=runtimes, agents=agents, onnx_shapes=onnx_shapes)
         if quick:
-            return cls(QUICK_AGENT_COUNTS, quick=True, device=device, runtimes=runtimes)
-        return cls(device=device, runtimes=runtimes)
+            return cls(QUICK_AGENT_COUNTS, quick=True, **more)
+        return cls(**more)
 
     def identity(self) -> dict:
         """What makes two cost runs comparable (a run folder never mixes two of these)."""
@@ -89,15 +121,28 @@ class CostSettings:
         }
 
     def sweep(self) -> tuple[int, ...]:
-        """Every agent count measured: the sweep and the table's column."""
-        return tuple(sorted(set(self.agent_counts) | {self.table_agents}))
+        """Every agent count measured: the sweep (or the counts asked for) and the table's
+        column."""
+        counts = self.agent_counts if self.agents is None else self.agents
+        return tuple(sorted(set(counts) | {self.table_agents}))
 
     def latency_sweep(self) -> tuple[int, ...]:
         """The agent counts the latency suite times: `latency_agents` and the table's column,
-        or the whole sweep."""
-        if self.latency_agents is None:
+        or the whole sweep (the counts asked for, where given)."""
+        if self.latency_agents is None or self.agents is not None:
             return self.sweep()
         return tuple(sorted(set(self.latency_agents) | {self.table_agents}))
+
+    def export_shapes(self) -> ExportShapes:
+        """How the latency suite's ONNX runtimes export: static graphs at its sweep."""
+        agents = self.latency_sweep() if self.onnx_shapes == STATIC else ()
+        return ExportShapes(self.onnx_shapes, agents)
+
+    def asked(self) -> dict:
+        """What this session asked for beyond the identity (`--agents`, `--onnx-shapes`), as
+        the run's session entry records it; {} for the defaults."""
+        out: dict = {"agents": list(self.agents)} if self.agents is not None else {}
+        return out | ({"onnx_shapes": self.onnx_shapes} if self.onnx_shapes != DYNAMIC else {})
 
     def data_sample(self) -> int:
         """Scenes of the evaluated split the latency-data suite times, at most."""
@@ -110,7 +155,13 @@ class CostSettings:
         return MAP_AGENT_COUNTS, POLYLINE_COUNTS
 
     def raw_sweep(self) -> tuple[int, ...]:
-        """The agent counts of the raw library counters (their gaps, not a curve)."""
+        """The agent counts of the raw library counters (their gaps, not a curve): of
+        RAW_AGENT_COUNTS, those asked for where counts are given."""
         if self.quick:
             return (self.table_agents,)
-        return tuple(sorted(set(RAW_AGENT_COUNTS) | {self.table_agents}))
+        raw = (
+            set(RAW_AGENT_COUNTS)
+            if self.agents is None
+            else set(RAW_AGENT_COUNTS) & set(self.agents)
+        )
+        return tuple(sorted(raw | {self.table_agents}))

@@ -150,7 +150,8 @@ def efficiency_table(run: RunFile, reported: bool = True) -> Table:
         "measured by mpbench (the paper gives FLOPs, as GFLOPs = 2 x GMACs of fvcore)",
         notes=bank_notes(run)
         + unstable_notes(run, (c for row in rows for c in row))
-        + run_errors(run, ("complexity", "latency"), "not measured"),
+        + run_errors(run, ("complexity", "latency"), "not measured")
+        + static_notes(run),
         raw=raw,
         csv_headers=csv_headers,
     )
@@ -173,16 +174,57 @@ def latency_table(run: RunFile) -> Table:
                 continue
             rows.append([m, runtime, str(threads), *cells])
             origin.append(sessions.row_sessions(recs, m, ("latency",), **f))
+    counts = ", ".join(map(str, ns))
     caption = (
-        "Latency of one scene of N agents (p50, ms; p90 / p99 / IQR / peak memory in run.json), "
+        f"Latency of one scene of N agents, N = {counts} (p50, ms; p90 / p99 / IQR / peak "
+        "memory in run.json), "
         "the model's module on each runtime (torch eager under inference_mode, torch.compile, "
         "ONNX Runtime fp32 and int8, torch int8), 'predict' the whole contract call on a "
         "synthetic scene (features and goal points included). " + _models_text(run)
     )
     headers = ["Model", "Runtime", "Threads", *(f"N={n}" for n in ns)]
     notes = _parity_notes(run) + unstable_notes(run, (c for row in rows for c in row))
-    notes += run_errors(run, ("latency",), "not measured")
+    notes += static_notes(run) + run_errors(run, ("latency",), "not measured")
     return sessions.attach(Table(caption, headers, rows, notes=notes), run, origin)
+
+
+def static_notes(run: RunFile) -> list[str]:
+    """A line naming the models and runtimes whose ONNX graphs had static shapes (one per
+    agent count, `--onnx-shapes static`), as the latency suite recorded them; [] for none."""
+    from mpbench.profile.runtimes.ort_static import STATIC_NOTE
+
+    which: dict[str, list[str]] = {}
+    for m in models_of(run, "latency"):
+        found = (run.details.get("latency", {}).get(m) or {}).get("runtimes") or {}
+        for runtime, d in found.items():
+            if isinstance(d, dict) and d.get("onnx_shapes") == "static":
+                which.setdefault(runtime, []).append(m)
+    if not which:
+        return []
+    parts = "; ".join(f"{rt} of {', '.join(ms)}" for rt, ms in which.items())
+    return [f"{STATIC_NOTE} (--onnx-shapes static): {parts}"]
+
+
+def few_points_notes(run: RunFile) -> list[str]:
+    """A line per model timed at fewer agent counts than a fit of p50 against N needs."""
+    from mpbench.profile.settings import MIN_FIT_POINTS
+
+    out = []
+    for m in models_of(run, "latency"):
+        ns = sorted(
+            {
+                r.n_agents
+                for r in run.records
+                if r.model == m and r.kind == "latency" and r.metric == "latency_p50_ms"
+                and r.batch == 1 and r.n_polylines is None
+            }
+        )  # fmt: skip
+        if 0 < len(ns) < MIN_FIT_POINTS:
+            out.append(
+                f"{m}: not fitted, timed at N = {', '.join(map(str, ns))} only; a fit needs "
+                f"at least {MIN_FIT_POINTS} agent counts (--agents)"
+            )
+    return out
 
 
 def _models_text(run: RunFile) -> str:
@@ -280,5 +322,6 @@ def latency_terms_table(run: RunFile) -> Table:
         "p50 / floor is how far a call is from the hardware limit (per-operator overhead "
         "dominates where it is large). " + _models_text(run)
     )
-    notes = unstable_notes(run, (c for row in rows for c in row))
+    notes = unstable_notes(run, (c for row in rows for c in row)) + few_points_notes(run)
+    notes += static_notes(run)
     return sessions.attach(Table(caption, headers, rows, notes=notes), run, origin)

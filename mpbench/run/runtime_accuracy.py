@@ -47,16 +47,20 @@ def scored_runtimes(runtimes: Sequence[str] | None = None) -> list[str]:
     return [s.name for s in chosen if not s.exact and "cpu" in s.devices]
 
 
-def _variant(ctx: RunContext, name: str, model, runtime: str, workdir: Path):
-    """Prepare `runtime` for `model` and score the split through it: (records, meta, details)
-    of the variant, or None if it does not apply or failed (said, or recorded as a RunError)."""
+def _variant(ctx: RunContext, name: str, model, runtime: str, workdir: Path, shapes: str):
+    """Prepare `runtime` for `model` (ONNX exported `shapes`: static, a graph per chunk shape)
+    and score the split through it: (records, meta, details) of the variant, or None if it
+    does not apply or failed (said, or recorded as a RunError)."""
     from mpbench.core.env import usable_cores
     from mpbench.profile.runtimes import RuntimeUnavailable, prepare_runtime
     from mpbench.profile.runtimes.as_module import through_engine
+    from mpbench.profile.settings import ExportShapes
 
     ev, vname = ctx.ev, variant_name(name, runtime)
     try:
-        engine = prepare_runtime(runtime, model, workdir / name, threads=(usable_cores(),))
+        engine = prepare_runtime(
+            runtime, model, workdir / name, threads=(usable_cores(),), shapes=ExportShapes(shapes)
+        )
     except RuntimeUnavailable as e:
         say(f"{vname}: not scored, {e}")
         return None
@@ -105,7 +109,7 @@ def unchanged(module, details: dict, runtime: str) -> str | None:
     return None
 
 
-def _score_variant(ctx: RunContext, name: str, runtime: str, workdir: Path) -> None:
+def _score_variant(ctx: RunContext, name: str, runtime: str, workdir: Path, shapes: str) -> None:
     """Record `MODEL@RUNTIME`: of the run's model, or, for a model with several checkpoints
     (`RunContext.replicates`), the mean and std over them as its accuracy row is."""
     from mpbench.run.accuracy import over_checkpoints
@@ -113,14 +117,16 @@ def _score_variant(ctx: RunContext, name: str, runtime: str, workdir: Path) -> N
     vname = variant_name(name, runtime)
     checkpoints = ctx.replicates(name)
     if not checkpoints:
-        done = _variant(ctx, name, ctx.create(name), runtime, workdir)
+        done = _variant(ctx, name, ctx.create(name), runtime, workdir, shapes)
         if done is not None:
             records, meta, details = done
             ctx.run.add(records, {vname: meta}, details={DETAILS: {vname: details}})
         return
     done = over_checkpoints(
         checkpoints,
-        lambda ckpt: _variant(ctx, name, ctx.create(name, ckpt), runtime, workdir / ckpt.stem),
+        lambda ckpt: _variant(
+            ctx, name, ctx.create(name, ckpt), runtime, workdir / ckpt.stem, shapes
+        ),
     )
     if done is not None:
         records, meta, per_seed = done
@@ -128,10 +134,13 @@ def _score_variant(ctx: RunContext, name: str, runtime: str, workdir: Path) -> N
 
 
 def runtime_accuracy_suite(
-    ctx: RunContext, names: Sequence[str], runtimes: Sequence[str] | None = None
+    ctx: RunContext,
+    names: Sequence[str],
+    runtimes: Sequence[str] | None = None,
+    onnx_shapes: str = "dynamic",
 ) -> None:
     """Score `MODEL@RUNTIME` for each torch model of `names` and each non-exact runtime of
-    `runtimes` (None: all) not yet in the run."""
+    `runtimes` (None: all) not yet in the run, ONNX runtimes exporting `onnx_shapes`."""
     from mpbench.models.registry import cost_only
 
     chosen = scored_runtimes(runtimes)
@@ -152,4 +161,4 @@ def runtime_accuracy_suite(
             if not isinstance(model, TorchPredictor):
                 continue
             for runtime in todo:
-                _score_variant(ctx, name, runtime, Path(workdir))
+                _score_variant(ctx, name, runtime, Path(workdir), onnx_shapes)

@@ -91,12 +91,14 @@ def run_suites(
         data, split, map_spec, out, settings, load_options, checkpoints, extra, task, train,
         workers,
     )  # fmt: skip
+    if cost.asked() and ctx.run.sessions:  # `--agents`, `--onnx-shapes`: this session's own
+        ctx.run.sessions[-1]["cost"] = cost.asked()
     ctx.run.forget(again, tuple(k for s in suites for k in SUITE_KINDS[s]))
     ctx.check_weights([n for n in names if n not in again])
     names = check_before_run(ctx, names, [SUITE_KINDS[s][0] for s in suites])
     if "accuracy" in suites:
         accuracy_suite(ctx, names, batch)
-        runtime_accuracy_suite(ctx, names, runtimes)
+        runtime_accuracy_suite(ctx, names, runtimes, cost.onnx_shapes)
     ctx.group.close()
     if not ctx.group.lead:
         return ctx.run

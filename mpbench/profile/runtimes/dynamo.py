@@ -12,13 +12,16 @@ counter moving, which is why a compiled module's first fallback is kept for good
 (`torch_runtimes.CompiledEngine`).
 
 `quiet_logs()` collects the WARNING records of torch's loggers (dynamo's recompile and
-graph-break warnings print some 30 lines a model) into a list for the run's details.
+graph-break warnings print some 30 lines a model) into a list for the run's details, and every
+warning in full, Python `warnings` too, into another for the run's `compile.log`
+(`mpbench.profile.compile_log`).
 """
 
 from __future__ import annotations
 
 import contextlib
 import logging
+import warnings
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 
@@ -113,17 +116,22 @@ class DynamoCounts:
 
 
 class _Collect(logging.Filter):
-    """A handler filter that keeps WARNING records' text and lets none through."""
+    """A handler filter that keeps WARNING records' text (lines, at most MAX_LOGS, in `out`;
+    each record whole, named by its logger, in `every`) and lets none through."""
 
-    def __init__(self, out: list[str]):
+    def __init__(self, out: list[str], every: list[str]):
         super().__init__()
-        self.out = out
+        self.out, self.every = out, every
+        self.seen: dict[int, logging.LogRecord] = {}  #: held, so that no id is reused
 
     def filter(self, record: logging.LogRecord) -> bool:
-        if record.levelno >= logging.WARNING and len(self.out) < MAX_LOGS:
-            for line in record.getMessage().splitlines():
-                if line.strip() and len(self.out) < MAX_LOGS:
-                    self.out.append(line.strip()[:LINE_CHARS])
+        if record.levelno < logging.WARNING or id(record) in self.seen:
+            return False  # a record may reach several handlers: each is kept once
+        self.seen[id(record)] = record
+        self.every.append(f"{record.name}: {record.getMessage()}")
+        for line in record.getMessage().splitlines():
+            if line.strip() and len(self.out) < MAX_LOGS:
+                self.out.append(line.strip()[:LINE_CHARS])
         return False
 
 
@@ -138,19 +146,24 @@ def _torch_handlers() -> list[logging.Handler]:
 
 
 @contextlib.contextmanager
-def quiet_logs() -> Iterator[list[str]]:
-    """Within it, torch's log records are not printed; the lines of its warnings are
-    collected into the list yielded (at most MAX_LOGS)."""
+def quiet_logs(every: list[str] | None = None) -> Iterator[list[str]]:
+    """Within it, torch's log records and Python warnings are not printed; the lines of
+    torch's warnings are collected into the list yielded (at most MAX_LOGS), and each warning
+    whole into `every` where given."""
     lines: list[str] = []
-    collect = _Collect(lines)
+    every = [] if every is None else every
+    collect = _Collect(lines, every)
     handlers = _torch_handlers()
     for h in handlers:
         h.addFilter(collect)
     try:
-        yield lines
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            yield lines
     finally:
         for h in handlers:
             h.removeFilter(collect)
+        every += [f"{w.category.__name__}: {w.message}" for w in caught]
 
 
 @dataclass
@@ -160,6 +173,7 @@ class Watched:
 
     counts: DynamoCounts = field(default_factory=DynamoCounts)
     logs: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  #: every warning, whole (`quiet_logs`)
 
 
 @contextlib.contextmanager
@@ -167,7 +181,7 @@ def watch() -> Iterator[Watched]:
     """The counters' change over the block, and its torch warnings, kept not printed."""
     seen = Watched()
     before = DynamoCounts.now()
-    with quiet_logs() as lines:
+    with quiet_logs(seen.warnings) as lines:
         try:
             yield seen
         finally:

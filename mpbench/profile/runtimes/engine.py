@@ -8,7 +8,8 @@
 - `prepare_s`: seconds spent preparing (export, compile, quantise), reported apart from latency;
 - `details`: a JSON-able account of the preparation (export, parity, warnings, compile times);
 - `timed(inputs, threads)` and `account()`: what the runtime did during the timed calls and
-  over all calls (torch-compile: dynamo's graphs, graph breaks and fallbacks to eager).
+  over all calls (torch-compile: dynamo's graphs, graph breaks and fallbacks to eager);
+- `warnings()`: the warnings it kept from printing, for the run's `compile.log`.
 """
 
 from __future__ import annotations
@@ -57,6 +58,11 @@ class Engine:
     def account(self) -> dict:
         """What the runtime did over all its calls so far, as details ({}: nothing to say)."""
         return {}
+
+    def warnings(self) -> list[str]:
+        """The warnings it kept from printing (torch.compile's), each whole, for the run's
+        `compile.log`."""
+        return []
 
 
 class TorchEngine(Engine):

@@ -3,6 +3,10 @@
 `onnxruntime-int8` (that fp32 export through `onnxruntime.quantization.quantize_dynamic`, QInt8
 weights, after ONNX Runtime's `quant_pre_process`; unavailable where no node quantises; its
 difference from torch eager is recorded as information, not a gate: it is not exact).
+
+With `shapes.kind == "static"` (`--onnx-shapes static`) each exports one graph per input shape
+instead (`runtimes.ort_static`): the agent counts of `shapes.agents` when prepared, each checked
+against torch at its own count; `details["onnx_shapes"]` says which was used.
 """
 
 from __future__ import annotations
@@ -14,15 +18,22 @@ from pathlib import Path
 
 from mpbench.core.errors import MpbenchError, first_line
 from mpbench.profile.runtimes.engine import OrtEngine, parity, parity_details, require_parity
+from mpbench.profile.runtimes.ort_static import GraphMaker, static_engine
 from mpbench.profile.runtimes.registry import RuntimeUnavailable, register_runtime
-from mpbench.profile.settings import PARITY_AGENTS, PARITY_TOLERANCE
+from mpbench.profile.settings import (
+    DYNAMIC,
+    DYNAMIC_SHAPES,
+    PARITY_AGENTS,
+    PARITY_TOLERANCE,
+    STATIC,
+)
 
 ORT, ORT_INT8 = "onnxruntime", "onnxruntime-int8"
 #: Words in the op types `quantize_dynamic` writes (MatMulInteger, DynamicQuantizeLinear, ...).
 QUANTISED_OPS = ("Integer", "Quant")
 
 
-def _sessions(path: Path, threads: tuple[int, ...]) -> tuple[dict, object]:
+def sessions_of(path: Path, threads: tuple[int, ...]) -> tuple[dict, object]:
     """Sessions of `path` per thread count, and one without the memory arena for memory."""
     from mpbench.profile.onnx import ort_session
 
@@ -30,24 +41,43 @@ def _sessions(path: Path, threads: tuple[int, ...]) -> tuple[dict, object]:
     return sessions, ort_session(path, 1, cpu_mem_arena=False)
 
 
-def _export(model, workdir: Path, stem: str) -> dict:
-    """The fp32 export of `model` (dynamic agents and batch) as details."""
+def _export(model, workdir: Path, stem: str, inputs: tuple | None = None) -> dict:
+    """The fp32 export of `model` as details: dynamic agents and batch, or, given `inputs`,
+    static at their shapes."""
     from dataclasses import asdict
 
     from mpbench.profile.onnx import export_onnx
 
     name = getattr(model, "name", type(model).__name__)
-    return asdict(export_onnx(model, workdir / f"{name}{stem}.onnx", dynamic_batch=True))
+    path = workdir / f"{name}{stem}.onnx"
+    if inputs is not None:
+        return asdict(export_onnx(model, path, shapes=STATIC, inputs=inputs))
+    return asdict(export_onnx(model, path, dynamic_batch=True))
 
 
-@register_runtime(ORT, exact=True, description="ONNX Runtime (fp32) on the dynamo export")
-def onnxruntime(model, workdir, device, threads) -> OrtEngine:
+def _static_fp32(model, workdir: Path) -> GraphMaker:
+    """Makes a static fp32 graph of given inputs' shapes."""
+
+    def make(inputs: tuple, stem: str) -> tuple[Path, dict]:
+        export = _export(model, workdir, stem, inputs)
+        return Path(export["path"]), {"export": export}
+
+    return make
+
+
+@register_runtime(
+    ORT, exact=True, description="ONNX Runtime (fp32) on the dynamo export", onnx=True
+)
+def onnxruntime(model, workdir, device, threads, shapes=DYNAMIC_SHAPES) -> OrtEngine:
+    if shapes.kind == STATIC:
+        make = _static_fp32(model, workdir)
+        return static_engine(ORT, True, model, make, threads, shapes.agents)
     start = time.perf_counter()
     export = _export(model, workdir, "")
-    sessions, memory = _sessions(Path(export["path"]), threads)
+    sessions, memory = sessions_of(Path(export["path"]), threads)
     engine = OrtEngine(ORT, True, sessions, memory, prepare_s=time.perf_counter() - start)
     result = parity(model, engine, PARITY_AGENTS)
-    engine.details.update(export=export, parity=parity_details(result))
+    engine.details.update(onnx_shapes=DYNAMIC, export=export, parity=parity_details(result))
     require_parity(ORT, result, PARITY_TOLERANCE)
     return engine
 
@@ -100,21 +130,43 @@ def _quantised_nodes(path: Path) -> int:
     return sum(any(w in n.op_type for w in QUANTISED_OPS) for n in graph.node)
 
 
-@register_runtime(
-    ORT_INT8,
-    exact=False,
-    description="ONNX Runtime on the export's dynamic int8 quantisation (QInt8 weights)",
-)
-def onnxruntime_int8(model, workdir, device, threads) -> OrtEngine:
-    start = time.perf_counter()
-    export = _export(model, workdir, "-fp32")
+def _int8(model, workdir: Path, stem: str, inputs: tuple | None = None) -> tuple[dict, dict]:
+    """(the fp32 export, its quantisation) as details; RuntimeUnavailable where no node of the
+    graph quantises."""
+    export = _export(model, workdir, f"{stem}-fp32", inputs)
     src = Path(export["path"])
     quant = quantise(src, src.with_name(src.stem.removesuffix("-fp32") + "-int8.onnx"))
     if not quant["quantised_nodes"]:
         name = getattr(model, "name", type(model).__name__)
         raise RuntimeUnavailable(f"{ORT_INT8}: nothing in model {name}'s graph quantises")
-    sessions, memory = _sessions(Path(quant["path"]), threads)
+    return export, quant
+
+
+def _static_int8(model, workdir: Path) -> GraphMaker:
+    """Makes a static int8 graph of given inputs' shapes."""
+
+    def make(inputs: tuple, stem: str) -> tuple[Path, dict]:
+        export, quant = _int8(model, workdir, stem, inputs)
+        return Path(quant["path"]), {"export": export, "quantisation": quant}
+
+    return make
+
+
+@register_runtime(
+    ORT_INT8,
+    exact=False,
+    description="ONNX Runtime on the export's dynamic int8 quantisation (QInt8 weights)",
+    onnx=True,
+)
+def onnxruntime_int8(model, workdir, device, threads, shapes=DYNAMIC_SHAPES) -> OrtEngine:
+    if shapes.kind == STATIC:
+        make = _static_int8(model, workdir)
+        return static_engine(ORT_INT8, False, model, make, threads, shapes.agents)
+    start = time.perf_counter()
+    export, quant = _int8(model, workdir, "")
+    sessions, memory = sessions_of(Path(quant["path"]), threads)
     engine = OrtEngine(ORT_INT8, False, sessions, memory, prepare_s=time.perf_counter() - start)
     result = parity(model, engine, PARITY_AGENTS)
-    engine.details.update(export=export, quantisation=quant, vs_eager=parity_details(result))
+    engine.details.update(onnx_shapes=DYNAMIC, export=export, quantisation=quant)
+    engine.details["vs_eager"] = parity_details(result)
     return engine

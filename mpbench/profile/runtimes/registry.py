@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 from mpbench.core.contract import TorchPredictor
 from mpbench.core.errors import MpbenchError
 from mpbench.core.plugins import RUNTIMES, load_entry_points
+from mpbench.profile.settings import DYNAMIC_SHAPES, ExportShapes
 
 if TYPE_CHECKING:
     import torch
@@ -44,6 +45,8 @@ class RuntimeSpec:
     description: str
     devices: tuple[str, ...]  #: torch device types it runs on ("cpu", "cuda")
     factory: Callable
+    #: exports to ONNX: its factory takes `shapes=` (`settings.ExportShapes`, `--onnx-shapes`)
+    onnx: bool = False
 
 
 _RUNTIMES: dict[str, RuntimeSpec] = {}
@@ -70,14 +73,20 @@ def _load() -> dict[str, RuntimeSpec]:
 
 
 def register_runtime(
-    name: str, *, exact: bool, description: str, devices: tuple[str, ...] = ("cpu",)
+    name: str,
+    *,
+    exact: bool,
+    description: str,
+    devices: tuple[str, ...] = ("cpu",),
+    onnx: bool = False,
 ) -> Callable[[Callable], Callable]:
-    """Register `factory(model, workdir, device, threads) -> Engine` as runtime `name`."""
+    """Register `factory(model, workdir, device, threads) -> Engine` as runtime `name`; with
+    `onnx`, the factory takes `shapes=` too (how to export: `settings.ExportShapes`)."""
 
     def add(fn: Callable) -> Callable:
         if name in _RUNTIMES and _RUNTIMES[name].factory is not fn:
             raise ValueError(f"runtime {name!r} is already registered; pick another name")
-        _RUNTIMES[name] = RuntimeSpec(name, exact, description, tuple(devices), fn)
+        _RUNTIMES[name] = RuntimeSpec(name, exact, description, tuple(devices), fn, onnx)
         return fn
 
     return add
@@ -109,10 +118,12 @@ def prepare_runtime(
     workdir: str | Path,
     device: torch.device | None = None,
     threads: tuple[int, ...] | None = None,
+    shapes: ExportShapes | None = None,
 ) -> Engine:
     """Model `model`'s module prepared on runtime `name` (files, if any, under `workdir`), for
-    calls at each of `threads` (default: 1 and every usable core) on `device` (default: CPU).
-    RuntimeUnavailable where it does not apply."""
+    calls at each of `threads` (default: 1 and every usable core) on `device` (default: CPU);
+    an ONNX runtime exports as `shapes` says (default: dynamic axes). RuntimeUnavailable where
+    it does not apply."""
     import torch
 
     from mpbench.core.env import usable_cores
@@ -128,4 +139,6 @@ def prepare_runtime(
         )
     threads = tuple(sorted(set(threads or (1, usable_cores()))))
     Path(workdir).mkdir(parents=True, exist_ok=True)
+    if spec.onnx:
+        return spec.factory(model, Path(workdir), device, threads, shapes=shapes or DYNAMIC_SHAPES)
     return spec.factory(model, Path(workdir), device, threads)

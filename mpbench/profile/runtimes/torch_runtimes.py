@@ -78,6 +78,7 @@ class Region:
     counts: DynamoCounts = field(default_factory=DynamoCounts)
     limit_hit_at: str | None = None
     logs: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  #: every warning whole, for compile.log
 
     def to_json(self) -> dict:
         return {"counts": self.counts.to_json(), "limit_hit_at": self.limit_hit_at,
@@ -107,6 +108,7 @@ class CompiledEngine(TorchEngine):
         """Add what dynamo did at `where` to `region`'s account."""
         region.counts = region.counts.plus(seen.counts)
         region.logs = (region.logs + seen.logs)[:MAX_LOGS]
+        region.warnings += [f"{where}: {w}" for w in seen.warnings]
         if seen.counts.limit_hits and region.limit_hit_at is None:
             region.limit_hit_at = where
         if seen.counts.failed_frames > seen.counts.limit_hits and self.skipped_at is None:
@@ -150,6 +152,10 @@ class CompiledEngine(TorchEngine):
             yield account
         self._note(region, seen, f"{threads} threads: {_shape_key(inputs)}, timed")
         account.update(fell_back=self.fell_back(threads), recompiles=seen.counts.graphs)
+
+    def warnings(self) -> list[str]:
+        """Every warning torch gave while compiling and running, each whole, named by where."""
+        return [w for region in self.regions.values() for w in region.warnings]
 
     def account(self) -> dict:
         """Per thread count, what dynamo did; where a frame first fell back to eager."""

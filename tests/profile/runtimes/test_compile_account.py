@@ -72,5 +72,6 @@ def test_the_recompile_limit_is_a_fallback_from_that_shape_on(prepared, capsys):
     assert engine.skipped_at is None and engine.fell_back(1)
     assert region.counts.limit_hits >= 1
     assert any("recompile_limit" in line for line in region.logs)  # kept in the details
+    assert any("recompile_limit" in w for w in engine.warnings())  # whole, for compile.log
     assert "recompile_limit" not in capsys.readouterr().err  # not printed
     assert said["fell_back"] is True
