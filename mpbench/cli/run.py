@@ -19,7 +19,7 @@ from mpbench.cli.options import (
     run_folder,
 )
 from mpbench.core.errors import MpbenchError
-from mpbench.run.predicting import BATCH
+from mpbench.run.chunks import BATCH
 from mpbench.run.suites import SUITES
 
 QUICK_OUT = Path("runs/quick")  #: quick timings never share a folder with full ones

@@ -144,6 +144,27 @@ def off_one(probabilities: np.ndarray) -> np.ndarray:
     return np.abs(total - 1.0) > PROBABILITY_SUM_TOL
 
 
+#: The faults of a prediction's values, in the order `value_faults` checks them.
+NONFINITE_TRAJECTORIES = "non-finite trajectories"
+NONFINITE_PROBABILITIES = "non-finite probabilities"
+NEGATIVE_PROBABILITIES = "negative probabilities"
+
+
+def value_faults(
+    trajectories: np.ndarray, probabilities: np.ndarray
+) -> list[tuple[str, np.ndarray]]:
+    """The one rule on a prediction's values, which a model's output (`mpbench.run.chunks`) and a
+    file (`mpbench.formats`) both obey: for each fault in order (non-finite trajectories, non-finite
+    probabilities, negative probabilities), the (S,) bool of the scenes that have it.
+    trajectories (S, ...) and probabilities (S, K) numbers; each caller words the faults."""
+    t, p = np.asarray(trajectories), np.asarray(probabilities)
+    return [
+        (NONFINITE_TRAJECTORIES, ~np.isfinite(t).reshape(len(p), -1).all(axis=1)),
+        (NONFINITE_PROBABILITIES, ~np.isfinite(p).all(axis=1)),
+        (NEGATIVE_PROBABILITIES, (p < 0).any(axis=1)),
+    ]
+
+
 def focal_truth(scenes: list[Scene], horizon: int) -> np.ndarray:
     """(S, horizon, 2) float64: the focal agents' true futures (the first `horizon` steps),
     city frame."""

@@ -19,7 +19,7 @@ in `--workers` processes or across torchrun ranks (`RunContext.score`, `mpbench.
 
 A model that raises (or returns NaN, inf, a wrong shape, the wrong horizon or negative
 probabilities) is predicted again scene by scene to find the scene it fails on
-(`mpbench.run.predicting`); the failure is recorded in the run file's errors with that scene id,
+(`mpbench.run.chunks`); the failure is recorded in the run file's errors with that scene id,
 and the run goes on with the next model.
 Records are written after each model, and models already in the run file are skipped, so a
 killed run resumes where it stopped (`mpbench.run.records`).
@@ -37,8 +37,8 @@ from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
 from mpbench.data.evalset import EvalSet
 from mpbench.eval.scoring import Terms, chunk_terms, renormalised_note, terms_records
+from mpbench.run.chunks import BATCH
 from mpbench.run.context import RunContext, model_meta
-from mpbench.run.predicting import BATCH
 from mpbench.run.records import Record, RunError
 
 

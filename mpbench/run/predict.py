@@ -1,5 +1,6 @@
 """`mpbench predict`: a model's predictions for a split, futures or not, in the task's submission
-format (`mpbench.formats.write`), ready to upload.
+format (`mpbench.formats.registry`), ready to upload. Its scenes are predicted a chunk at a time
+by `mpbench.run.chunks`.
 
 A scene is predicted if it has at least the task's observed steps and its focal agent is observed
 in the last `task.t_obs` of them, the rule scoring applies (`mpbench.data.evalset.exclusion_reason`
@@ -25,8 +26,8 @@ from mpbench.core.log import say, show_ids
 from mpbench.core.scene import Scene
 from mpbench.core.task import Task, resolve_task
 from mpbench.data.evalset import load_eval_set, select_scenes
-from mpbench.formats.write import DESCRIPTIONS, submission_format, write_submission
-from mpbench.run.predicting import BATCH, predict_all
+from mpbench.formats.registry import format_named, submission_format, write_submission
+from mpbench.run.chunks import BATCH, predict_all
 
 
 @dataclass
@@ -54,7 +55,7 @@ class PredictResult:
     """What `predict_split` wrote."""
 
     path: Path
-    fmt: str  #: a key of `mpbench.formats.write.DESCRIPTIONS`
+    fmt: str  #: the name of a format of `mpbench.formats.registry.FORMATS`
     model: str
     task: Task
     split: str
@@ -66,8 +67,8 @@ class PredictResult:
 
     def text(self) -> str:
         lines = [
-            f"{self.path}: {DESCRIPTIONS[self.fmt]}, {self.n_scenes} scenes x {self.modes} modes "
-            f"of {self.model} on split {self.split} ({self.task.caption()})"
+            f"{self.path}: {format_named(self.fmt).description}, {self.n_scenes} scenes x "
+            f"{self.modes} modes of {self.model} on split {self.split} ({self.task.caption()})"
         ]
         if self.fitted_on is not None:
             lines.append(f"fitted on {self.fitted_on} train scenes")

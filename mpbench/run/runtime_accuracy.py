@@ -25,8 +25,8 @@ from mpbench.core.contract import TorchPredictor
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
 from mpbench.eval.scoring import terms_records
+from mpbench.run.chunks import BATCH
 from mpbench.run.context import RunContext, model_meta
-from mpbench.run.predicting import BATCH
 from mpbench.run.records import Record, RunError
 
 SEPARATOR = "@"

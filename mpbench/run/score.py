@@ -1,7 +1,7 @@
 """Predictions made outside mpbench, scored as `mpbench run` scores a model: `mpbench score`.
 
 `score_predictions` scores a file of someone else's predictions (npz, mpbench's parquet, or
-av2-api's challenge parquet: `mpbench.formats.read`) for the scenes of a source, on a task
+av2-api's challenge parquet: `mpbench.formats.registry`) for the scenes of a source, on a task
 (default: the source's own) with that task's metric settings (`MetricSettings.for_task`).
 
 The file must name every evaluated scene of the split exactly once (scenes the run excludes, such
@@ -25,7 +25,8 @@ from mpbench.core.task import Task, resolve_task
 from mpbench.data.evalset import EvalSet, load_eval_set
 from mpbench.data.files import digest_file
 from mpbench.eval.scoring import renormalised_note, terms_records
-from mpbench.formats.read import PredictionFile, read_predictions
+from mpbench.formats.common import PredictionFile
+from mpbench.formats.registry import read_predictions
 from mpbench.run.accuracy import prediction_terms
 from mpbench.run.context import DEFAULT_OUT, DEFAULT_SPLIT, run_header
 from mpbench.run.records import RunFile

@@ -2,7 +2,7 @@
 (`--workers N`) or across torchrun ranks.
 
 `score_split` cuts the evaluated scenes into chunks of `batch` scenes, predicts and scores each
-(`mpbench.run.predicting.predict_chunk`, `mpbench.eval.scoring.chunk_terms`) and joins the terms in
+(`mpbench.run.chunks.predict_chunk`, `mpbench.eval.scoring.chunk_terms`) and joins the terms in
 scene order, so the records are the same however the chunks were shared out:
 
 - one worker (the default): in this process, with a progress bar;
@@ -28,8 +28,8 @@ from mpbench.core.scene import Scene
 from mpbench.core.task import Task
 from mpbench.eval.metrics import MetricSettings
 from mpbench.eval.scoring import Terms, chunk_terms
+from mpbench.run.chunks import BATCH, predict_chunk
 from mpbench.run.distributed import Group
-from mpbench.run.predicting import BATCH, predict_chunk
 from mpbench.run.records import RunError
 
 IDLE = -1  #: a worker's slot when it holds no chunk

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from mpbench.run.accuracy import accuracy_suite
+from mpbench.run.chunks import BATCH
 from mpbench.run.context import (
     DEFAULT_DATA,
     DEFAULT_OUT,
@@ -24,7 +25,6 @@ from mpbench.run.context import (
     redo_models,
     resolve_models,
 )
-from mpbench.run.predicting import BATCH
 
 SUITES = ("accuracy", "complexity", "latency", "latency-data")
 #: The record (and details) kinds each suite writes: what `redo` replaces.

@@ -1,4 +1,4 @@
-"""`mpbench predict`'s AV2 challenge parquet (`mpbench.formats.write`) read by av2-api's
+"""`mpbench predict`'s AV2 challenge parquet (`mpbench.formats.av2_challenge`) read by av2-api's
 `ChallengeSubmission.from_parquet`: the scenarios, focal tracks, trajectories and probabilities
 the model gave (its six most probable of eight modes, renormalised), and av2-api's terms on that
 reading equal to what `mpbench run` and `mpbench score` report."""

@@ -1,11 +1,13 @@
-"""A model's predictions for chunks of scenes, checked before anything is scored.
+"""A model's predictions for chunks of scenes, checked before anything is scored (`predict`'s
+work and the accuracy suite's: `mpbench.run.predict` is the `predict` command).
 
 `predict_chunk` calls a model's `predict` on one chunk and checks what comes back
 (`check_prediction`: a Prediction for exactly these scenes, of the task's shape, finite, with
-non-negative probabilities). A chunk that fails is predicted again scene by scene to find the
-scene at fault, so the run's error names it. `predict_all` predicts a whole split with a
-progress bar (for `mpbench predict`, which writes every prediction); the accuracy suite scores a
-chunk at a time instead (`mpbench.run.shards`).
+non-negative probabilities, the value rule files obey too: `mpbench.core.contract.value_faults`).
+A chunk that fails is predicted again scene by scene to find the scene at fault, so the run's
+error names it. `predict_all` predicts a whole split with a progress bar (for `mpbench predict`,
+which writes every prediction); the accuracy suite scores a chunk at a time instead
+(`mpbench.run.shards`).
 """
 
 from __future__ import annotations
@@ -15,12 +17,24 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mpbench.core.contract import Prediction
+from mpbench.core.contract import (
+    NEGATIVE_PROBABILITIES,
+    NONFINITE_PROBABILITIES,
+    NONFINITE_TRAJECTORIES,
+    Prediction,
+    value_faults,
+)
 from mpbench.core.log import show_ids
 from mpbench.core.scene import Scene
 from mpbench.run.records import RunError
 
 BATCH = 256  #: scenes per predict call
+#: How a model's output's value faults (`mpbench.core.contract.value_faults`) are worded.
+OUTPUT_FAULTS = {
+    NONFINITE_TRAJECTORIES: "trajectories with NaN or inf",
+    NONFINITE_PROBABILITIES: "probabilities with NaN or inf",
+    NEGATIVE_PROBABILITIES: "negative probabilities",
+}
 
 
 class PredictionError(ValueError):
@@ -58,14 +72,12 @@ def check_prediction(
         raise PredictionError(f"probabilities have shape {p.shape}, need {t.shape[:2]}")
     if t.dtype.kind not in "fiu" or p.dtype.kind not in "fiu":
         raise PredictionError(f"non-numeric output (dtypes {t.dtype}, {p.dtype})")
-    for bad, what in (
-        (~np.isfinite(t).reshape(len(ids), -1).all(axis=1), "trajectories with NaN or inf"),
-        (~np.isfinite(p).all(axis=1), "probabilities with NaN or inf"),
-        ((p < 0).any(axis=1), "negative probabilities"),
-    ):
+    for fault, bad in value_faults(t, p):
         if bad.any():
             at = [ids[i] for i in np.flatnonzero(bad)]
-            raise PredictionError(f"{what} for {len(at)} scene(s): {show_ids(at)}", at)
+            raise PredictionError(
+                f"{OUTPUT_FAULTS[fault]} for {len(at)} scene(s): {show_ids(at)}", at
+            )
 
 
 def _predict_one_by_one(model, name, scenes, maps, modes, horizon, first: Exception) -> RunError:
