@@ -25,10 +25,10 @@ from tabulate import tabulate
 
 from mpbench.bench import bench_command, publish
 from mpbench.core.atomic import umask_mode
+from mpbench.core.cache_keys import default_cache_dir
 from mpbench.core.env import usable_cores
 from mpbench.data.av1 import parse_av1_batch
 from mpbench.data.bulk import LoadOptions, parse_items
-from mpbench.data.cache import default_cache_dir
 from mpbench.data.files import digest_file, is_archive, list_files
 from mpbench.data.sources import load_source
 

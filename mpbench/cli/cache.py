@@ -47,7 +47,7 @@ def add_arguments(sub) -> None:
 
 
 def _cache_root(args: argparse.Namespace) -> Path:
-    from mpbench.data.cache import default_cache_dir
+    from mpbench.core.cache_keys import default_cache_dir
 
     return args.cache_dir or default_cache_dir()
 

@@ -20,11 +20,12 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from mpbench.core.cache_keys import cache_key, content_key
 from mpbench.core.env import usable_cores
 from mpbench.core.errors import DataError, MpbenchError
 from mpbench.core.scene import Scene
 from mpbench.core.workers import process_pool
-from mpbench.data.cache import SceneCache, cache_key, content_key
+from mpbench.data.cache import SceneCache
 from mpbench.data.dataset import Dataset
 from mpbench.data.files import content_digest, is_archive, iter_archive, list_names
 from mpbench.data.manifest import Manifest, Snapshot, changed_file, digests_of
@@ -43,7 +44,7 @@ MAX_IN_FLIGHT_PER_WORKER = 4  #: bounds memory while streaming an archive
 class LoadOptions:
     strict: bool = False  #: the first bad file is fatal instead of skipped and counted
     cache: bool = True
-    cache_dir: Path | None = None  #: None: `cache.default_cache_dir()`
+    cache_dir: Path | None = None  #: None: `mpbench.core.cache_keys.default_cache_dir()`
     workers: int | None = None  #: parser processes; None: every core this process may use
     progress: bool = True  #: a progress bar on stderr when it is a terminal
     #: The task scenes are loaded for (`mpbench.core.task.Task`); None: the source's own. Real

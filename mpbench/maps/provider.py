@@ -6,6 +6,10 @@ synthetic world's, or an Argoverse 2 scenario's `log_map_archive_*.json`; Argove
 none. A map serves a scene when it is of the scene's city and its raster covers the focal agent's
 last observed position; otherwise the scene has no map, and the lookup says why.
 
+A source whose scenes carry a map of their own names it in `Scene.map_ref` and registers, for
+the prefix of its refs, how to get that map (`register_own_map`): the synthetic world does for
+`synthetic:seed=N`; an Argoverse 2 scenario's ref is its map archive's path.
+
 Memory stays bounded on datasets where every scene has a map of its own (Argoverse 2): their
 map archives load when a chunk of scenes is scored, behind an LRU of `AV2_MAP_CACHE` maps.
 """
@@ -13,6 +17,8 @@ map archives load when a chunk of scenes is scored, behind an LRU of `AV2_MAP_CA
 from __future__ import annotations
 
 import hashlib
+import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -20,9 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from mpbench.core.atomic import atomic_write
+from mpbench.core.cache_keys import cache_key, default_cache_dir
 from mpbench.core.errors import MpbenchError
 from mpbench.core.scene import Scene
-from mpbench.data.cache import cache_key, default_cache_dir
 from mpbench.maps.cities import city_code
 from mpbench.maps.raster import DrivableMap
 
@@ -30,6 +36,33 @@ SCHEMES = ("osm", "av1", "av2")
 UNKNOWN_CITY = city_code("unknown")
 #: Argoverse 2 map archives kept parsed at once (a scenario's is 0.1-0.5 MB parsed: raster, lines).
 AV2_MAP_CACHE = 64
+
+#: How a scene's own map is found, by the prefix of its `map_ref`: `fn(map_ref) -> DrivableMap`.
+_OWN_MAPS: dict[str, Callable[[str], DrivableMap]] = {}
+#: The built-in sources' own maps, registered by these modules when first needed.
+_BUILTIN_OWN_MAPS = {"synthetic:": "mpbench.data.synthetic.source"}
+
+
+def register_own_map(prefix: str) -> Callable:
+    """Register `fn(map_ref) -> DrivableMap` for the scenes whose `map_ref` starts with
+    `prefix`: `--map auto` then serves them their own map."""
+
+    def add(fn: Callable[[str], DrivableMap]) -> Callable[[str], DrivableMap]:
+        _OWN_MAPS[prefix] = fn
+        return fn
+
+    return add
+
+
+def _own_map(ref: str) -> DrivableMap | None:
+    """The map a registered source gives for `ref`, or None if no source claims its prefix."""
+    for prefix, module in _BUILTIN_OWN_MAPS.items():
+        if ref.startswith(prefix) and prefix not in _OWN_MAPS:
+            importlib.import_module(module)
+    for prefix, fn in _OWN_MAPS.items():
+        if ref.startswith(prefix):
+            return fn(ref)
+    return None
 
 
 @dataclass(frozen=True)
@@ -68,11 +101,9 @@ class AutoMaps:
 
     def lookup(self, scene: Scene) -> MapLookup:
         ref = scene.map_ref
-        if ref and ref.startswith("synthetic:"):
-            from mpbench.data.synthetic import world_map
-
-            m = world_map(int(ref.split("seed=", 1)[1]))
-            return MapLookup(m, m.source or "synthetic")
+        own = _own_map(ref) if ref else None
+        if own is not None:
+            return MapLookup(own, own.source or ref.split(":", 1)[0])
         if ref and scene.source == "av2":
             m = _av2_map(ref, city_code(scene.city))
             return MapLookup(m, m.source)

@@ -11,13 +11,14 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from mpbench.core.cache_keys import cache_key, default_cache_dir
 from mpbench.core.errors import DataError
 from mpbench.core.scene import Scene
 from mpbench.data import bulk
 from mpbench.data.av1 import parse_av1_csv
 from mpbench.data.av2 import T_FUT, T_OBS, parse_av2_parquet
 from mpbench.data.bulk import LoadOptions, LoadResult
-from mpbench.data.cache import SceneCache, cache_key, default_cache_dir
+from mpbench.data.cache import SceneCache
 from mpbench.data.manifest import MANIFESTS
 from mpbench.data.sources import load_source
 from mpbench.data.store import META, STORE_FORMAT
@@ -139,10 +140,10 @@ def test_cache_key():
 def test_a_code_edit_rebuilds_the_store_but_keeps_the_content_hash(folder, tmp_path, monkeypatch):
     """The store's key digests the parsing code; a run's content hash the files alone, so a run
     folder resumes after an edit of mpbench/data (its store is parsed again)."""
-    from mpbench.data import cache
+    from mpbench.core import cache_keys
 
     first = _load(folder, tmp_path / "c")
-    monkeypatch.setattr(cache, "code_digest", lambda: "edited")
+    monkeypatch.setattr(cache_keys, "code_digest", lambda: "edited")
     again = _load(folder, tmp_path / "c")
     assert again.cache == "miss" and len(_packs(tmp_path / "c")) == 2
     assert again.content_hash == first.content_hash

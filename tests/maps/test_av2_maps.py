@@ -4,7 +4,6 @@ scenario and sensor-log maps in ../shared."""
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -333,14 +332,13 @@ def test_real_scenario_focal_agent_on_drivable_area(i):
 
 
 @pytest.mark.shared
-def test_real_maps_load_fast():
+def test_real_maps_load():
+    """Every real map archive loads with a plausible drivable share and its centre lines (how
+    fast: tests/bench/test_maps_bench.py)."""
     files = _real_scenario_maps() + _real_sensor_maps()
     _need(files, "maps")
     for path in files:
-        t0 = time.perf_counter()
         m = load_av2_map(path)
-        dt = time.perf_counter() - t0
-        assert dt < 1.0, f"{path.name}: {dt:.2f} s"
         assert 0.05 < m.drivable_share() < 0.5 and m.centerlines
 
 

@@ -29,19 +29,22 @@ from dataclasses import dataclass
 
 from tqdm import tqdm
 
+from mpbench.core.cache_keys import cache_key, content_key
 from mpbench.core.env import usable_cores
 from mpbench.core.errors import MpbenchError
 from mpbench.core.scene import Scene
 from mpbench.core.task import Task, resolve_task
 from mpbench.core.workers import process_pool
 from mpbench.data.bulk import MAX_IN_FLIGHT_PER_WORKER, LoadOptions, LoadResult
-from mpbench.data.cache import SceneCache, cache_key, content_key
+from mpbench.data.cache import SceneCache
 from mpbench.data.dataset import concat
 from mpbench.data.sources import register_source
 from mpbench.data.splits import ALL, SPLITS, check_split
 from mpbench.data.synthetic.scenes import DEFAULT_SCENES, SceneSettings, make_scenes, settings_for
 from mpbench.data.synthetic.traffic import DEFAULT_DRIVERS
-from mpbench.data.synthetic.world import DEFAULT_WORLD, build_world
+from mpbench.data.synthetic.world import DEFAULT_WORLD, build_world, world_map
+from mpbench.maps.provider import register_own_map
+from mpbench.maps.raster import DrivableMap
 
 #: Bump when generation changes what a seed turns into (settings changes are keyed already).
 GENERATOR_VERSION = 1
@@ -212,3 +215,9 @@ def load_synthetic(arg: str, options: LoadOptions, split: str = ALL) -> LoadResu
         cache=state,
         content_hash=content_key(*_parts(opts, split, st)),
     )
+
+
+@register_own_map("synthetic:")
+def own_map(map_ref: str) -> DrivableMap:
+    """The world map a synthetic scene's `map_ref` (`synthetic:seed=N`) names: `--map auto`."""
+    return world_map(int(map_ref.split("seed=", 1)[1]))
