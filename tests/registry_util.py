@@ -36,6 +36,17 @@ ORT_NOT_EXACT: dict[str, str] = {
 }
 
 
+def shipped_models(pattern: str = "*", family: str | None = None) -> list[str]:
+    """`list_models(pattern, family)` less the models of installed plug-ins (examples/plugin's
+    `gru_mlp`, one in CI): only those registered by `BUILTIN_MODULES`. The registry-wide tests
+    check what the built-in models state (parameter counts, shipped weights, analytic counts);
+    a plug-in has its own tests and `mpbench check`, and installing one leaves this suite as is."""
+    from mpbench.models.registry import BUILTIN_MODULES, list_models, model_info
+
+    top = {m.split(".")[0] for m in BUILTIN_MODULES}  # whole names: mpbench_gru is not mpbench
+    return [n for n in list_models(pattern, family) if model_info(n).module.split(".")[0] in top]
+
+
 def create_for_test(name: str, short_rollout: bool = True, **kw):
     """`create_model(name, **kw)` with the model's TEST_OPTIONS and, with `short_rollout`, a
     SHORT_ROLLOUT horizon (the same observed steps)."""

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from mpbench.core.contract import TorchPredictor
-from mpbench.models.registry import create_model, list_models
-from tests.registry_util import create_for_test
+from mpbench.models.registry import create_model
+from tests.registry_util import create_for_test, shipped_models
 
 AGENTS = (1, 32, 256)
 TRAIN = "synthetic:scenes=120,seed=11"  #: a small bank for the nearest-neighbour baselines
@@ -75,7 +75,7 @@ def _cases() -> list[tuple[str, str]]:
     """(model, runtime) for every registered model: torch models on eager and ONNX Runtime, the
     others through `predict`."""
     out = []
-    for name in list_models():
+    for name in shipped_models():
         torch_model = isinstance(create_model(name), TorchPredictor)
         out += [
             (name, r) for r in (("torch-eager", "onnxruntime") if torch_model else ("predict",))

@@ -17,14 +17,14 @@ from mpbench.core.task import AV1
 from mpbench.data.bulk import LoadOptions
 from mpbench.data.sources import load_source
 from mpbench.maps.provider import open_maps
-from mpbench.models.registry import list_models, model_info
+from mpbench.models.registry import model_info
 from tests.models.helpers import EACH_TASK, task_scene
-from tests.registry_util import create_for_test
+from tests.registry_util import create_for_test, shipped_models
 
 SOURCE = "synthetic:scenes=80,seed=3"  #: 64 train, 8 val scenes
 NEAR_M = 300.0  #: predictions stay this close to the focal agent's last observed position
 
-MODELS = list_models()
+MODELS = shipped_models()
 
 
 @pytest.fixture(autouse=True, scope="module")

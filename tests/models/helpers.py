@@ -12,8 +12,8 @@ import pytest
 from mpbench.core.scene import Scene
 from mpbench.core.task import AV1, AV2, Task
 from mpbench.models.base import RandomWeightsWarning, TorchModel
-from mpbench.models.registry import cost_only, create_model, list_models, model_info
-from tests.registry_util import create_for_test
+from mpbench.models.registry import cost_only, create_model, model_info
+from tests.registry_util import create_for_test, shipped_models
 from tests.scenes import make_scene
 
 TASKS = (AV1, AV2)
@@ -27,7 +27,7 @@ def _is_torch(name: str) -> bool:
         return isinstance(create_model(name), TorchModel)
 
 
-TORCH = [n for n in list_models() if _is_torch(n)]
+TORCH = [n for n in shipped_models() if _is_torch(n)]
 GOALS = [n for n in TORCH if model_info(n).input_kind == "Map* + Traj."]
 #: The torch models with shipped weights (the reference architectures have none, by design).
 SHIPPED = [n for n in TORCH if not cost_only(n)]

@@ -15,11 +15,10 @@ import torch
 from mpbench.core.contract import TorchPredictor
 from mpbench.core.errors import MpbenchError
 from mpbench.models.base import RandomWeightsWarning
-from mpbench.models.registry import list_models
 from mpbench.profile.inputs import batched
 from mpbench.profile.onnx import ExportInfo, OrtSession, check_parity, export_onnx
 from mpbench.profile.settings import EXPORT_AGENTS, PARITY_AGENTS, PARITY_TOLERANCE
-from tests.registry_util import ORT_NOT_EXACT, create_for_test
+from tests.registry_util import ORT_NOT_EXACT, create_for_test, shipped_models
 
 
 def _model(name):
@@ -28,7 +27,7 @@ def _model(name):
         return create_for_test(name)
 
 
-TORCH_MODELS = [n for n in list_models() if isinstance(_model(n), TorchPredictor)]
+TORCH_MODELS = [n for n in shipped_models() if isinstance(_model(n), TorchPredictor)]
 
 
 def _eager(model, inputs):

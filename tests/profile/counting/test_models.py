@@ -12,11 +12,10 @@ import pytest
 
 from mpbench.core.contract import TorchPredictor
 from mpbench.core.task import AV1
-from mpbench.models.registry import list_models
 from mpbench.profile.counting import count_macs, paper_method_gflops
 from mpbench.profile.counting.analytic import analytic_count
 from tests.models.helpers import EACH_TASK
-from tests.registry_util import create_for_test
+from tests.registry_util import create_for_test, shipped_models
 
 
 @functools.cache
@@ -26,7 +25,7 @@ def model(name: str, task: str = AV1.name):
         return create_for_test(name, task=task)
 
 
-TORCH_MODELS = [n for n in list_models() if isinstance(model(n), TorchPredictor)]
+TORCH_MODELS = [n for n in shipped_models() if isinstance(model(n), TorchPredictor)]
 SWEEP = (1, 2, 4, 8, 16, 32, 64)
 #: Models whose multiply-adds do not depend on the agents: they see them only in a raster.
 RASTER_ONLY = ("r18_k3_c1_r100", "r18_k3_c1_r400")
