@@ -128,7 +128,7 @@ def runtimes_table(run: RunFile) -> Table:
     )
     align = ["left"] * 3 + ["right"] * 4 + ["left", "right"]
     notes = unstable_notes(run, [c for r in rows for c in r]) + compile_notes(run)
-    notes += variant_errors(run)
+    notes += variant_errors(run) + _static_notes(run)
     table = Table(caption, headers, rows, align=align, raw=raw, notes=notes)
     return sessions.attach(table, run, origin)
 
@@ -143,6 +143,13 @@ def _speed_marks(recs, m: str, rt: str, outliers: set, lat: dict) -> str:
     )
     again = (pick(recs, m, "latency_attempts", runtime=rt, **lat) or 1) > 1
     return (UNSTABLE_MARK if unstable else "") + (REMEASURED_MARK if again else "")
+
+
+def _static_notes(run: RunFile) -> list[str]:
+    """The ONNX graphs that had static shapes (`cost_tables.static_notes`)."""
+    from mpbench.report.cost_tables import static_notes
+
+    return static_notes(run)
 
 
 def compile_notes(run: RunFile) -> list[str]:

@@ -15,7 +15,8 @@ from mpbench.profile.onnx import export_failure, export_onnx
 from mpbench.profile.runtimes import prepare_runtime
 from mpbench.profile.runtimes.ort_static import STATIC_NOTE, shape_key
 from mpbench.profile.settings import CostSettings, ExportShapes
-from mpbench.report.cost_tables import latency_table, latency_terms_table
+from mpbench.report.cost_tables import efficiency_table, latency_table, latency_terms_table
+from mpbench.report.runtime_table import runtimes_table
 from mpbench.run.suites import run_suites
 from tests.profile.runtimes.tiny import TinyModel, TinyNet
 from tests.registry_util import temp_model
@@ -120,3 +121,5 @@ def test_tables_say_static_shapes_and_too_few_points(static_run):
     assert "N = 1, 4" in table.caption
     terms = latency_terms_table(static_run)
     assert any("tiny_loop: not fitted, timed at N = 1, 4 only" in n for n in terms.notes)
+    for other in (efficiency_table(static_run), runtimes_table(static_run)):
+        assert any(n.startswith(STATIC_NOTE) for n in other.notes)
