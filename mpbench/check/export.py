@@ -1,7 +1,8 @@
 """The ONNX check: the module exported as the onnxruntime runtime exports it (`export_onnx`,
 dynamic agent and batch axes), then run by ONNX Runtime against torch eager at every checked
-agent count (`check_parity`). A failed export gets one line naming the construct torch's text
-points at, where it does, and the static-shape option."""
+agent count (`check_parity`). A failed export is one line: `export_onnx`'s own (the construct
+torch's text shows, what to change), the user's line torch points at where it names one, and
+whether the static-shape export (`--onnx-shapes static`) works instead."""
 
 from __future__ import annotations
 
@@ -12,56 +13,22 @@ from pathlib import Path
 from mpbench.check.items import FAIL, PASS, SKIP, Checklist
 from mpbench.check.subject import Subject
 from mpbench.core.errors import MpbenchError, first_line
+from mpbench.profile.settings import STATIC
 
-STATIC = "--onnx-shapes static (one graph per agent count)"
-#: torch.export's "inferred a static shape of N for dimension inputs['x'].shape[A]"
-_SPECIALISED = re.compile(r"static shape of (\d+) for dimension inputs\['(\w+)'\]\.shape\[(\d+)\]")
+STATIC_OPTION = "--onnx-shapes static: one graph per agent count"
+
 #: the user's line torch names: 'File "f.py", line N, in fn' then the code
 _CALL = re.compile(r'File "([^"]+)", line (\d+), in \w+\s*\n\s*(.+)')
 
 
-def _source_line(text: str) -> str:
-    """` at f.py:29 (if x.max() > 1)` where torch's text names the call that raised, else ''."""
-    hits = _CALL.findall(text)
+def source_line(text: str) -> str:
+    """`torch points at f.py:29 (if x.max() > 1:)` where torch's text names the user's call
+    that raised, else ''."""
+    hits = _CALL.findall(re.sub(r"\x1b\[[0-9;]*m", "", text))
     if not hits:
         return ""
     path, line, code = hits[-1]
-    return f" at {Path(path).name}:{line} ({code.strip()[:80]})"
-
-
-def export_hint(text: str) -> str:
-    """What to change, from the exporter's whole text (the exception and its cause)."""
-    text = re.sub(r"\x1b\[[0-9;]*m", "", text)
-    if "fake tensor" in text:
-        return (
-            "a tensor made in forward from Python data or kept on the module between calls "
-            "(torch.tensor(...), a per-scene Python loop) became a constant of the export: "
-            f"build it from the inputs with torch ops or register a buffer; or use {STATIC}"
-        )
-    m = _SPECIALISED.search(text)
-    if m:
-        size, name, axis = m.groups()
-        what = "batch" if axis == "0" else "agent"
-        return (
-            f"the {what} axis {axis} of input {name!r} was fixed at {size}: a Python loop over "
-            f"it (for i in range(x.shape[{axis}])) or its size taken as a Python int; "
-            f"vectorise over it (masks, batched ops), or use {STATIC}"
-        )
-    if "data-dependent" in text or "GuardOnDataDependent" in text:
-        return (
-            f"control flow on a tensor's values{_source_line(text)} (if/while on a tensor, "
-            ".item(), bool()): compute both branches and pick with torch.where or a mask; "
-            f"{STATIC} does not help, the branch depends on values"
-        )
-    if "instead of keeping it dynamic" in text:
-        return (
-            "the module fixed a dynamic axis: a size read as a Python int or a shape built "
-            f"from constants; derive sizes from the inputs (x.shape[1] as is), or use {STATIC}"
-        )
-    return (
-        "see torch.export's message; a per-scene or per-agent Python loop is the usual cause; "
-        f"or use {STATIC}"
-    )
+    return f"torch points at {Path(path).name}:{line} ({code.strip()[:80]})"
 
 
 def _whole_text(e: BaseException) -> str:
@@ -74,16 +41,34 @@ def _whole_text(e: BaseException) -> str:
     return "\n".join(parts)
 
 
-def _quiet_export(model, path: Path):
-    """`export_onnx` as the onnxruntime runtime calls it, torch's log lines kept, not printed."""
+def _quiet_export(model, path: Path, **options):
+    """`export_onnx(model, path, **options)`, torch's log lines and printed graphs kept, not
+    shown."""
     import contextlib
     import io
 
     from mpbench.profile.onnx import export_onnx
     from mpbench.profile.runtimes.dynamo import quiet_logs
 
-    with quiet_logs(), contextlib.redirect_stdout(io.StringIO()):
-        return export_onnx(model, path, dynamic_batch=True)
+    with (
+        quiet_logs(),
+        contextlib.redirect_stdout(io.StringIO()),
+        contextlib.redirect_stderr(io.StringIO()),
+    ):
+        return export_onnx(model, path, **options)
+
+
+def failed_line(s: Subject, e: BaseException, folder: Path) -> str:
+    """The line of a failed dynamic export: export_onnx's own (what to change), the user's
+    line torch points at, and whether a static export (`--onnx-shapes static`) works."""
+    said = str(e) if isinstance(e, MpbenchError) else f"ONNX export failed ({first_line(e)})"
+    where = source_line(_whole_text(e))
+    try:
+        _quiet_export(s.model, folder / f"{s.name}-static.onnx", shapes=STATIC)
+        static = f"a static export works ({STATIC_OPTION})"
+    except Exception as e2:
+        static = f"a static export fails too ({first_line(e2)[:120]})"
+    return "; ".join(p for p in (said, where, static) if p)
 
 
 def check_export(s: Subject, out: Checklist) -> None:
@@ -99,15 +84,9 @@ def check_export(s: Subject, out: Checklist) -> None:
         return
     with tempfile.TemporaryDirectory(prefix="mpbench-check-") as tmp:
         try:
-            info = _quiet_export(s.model, Path(tmp) / f"{s.name}.onnx")
+            info = _quiet_export(s.model, Path(tmp) / f"{s.name}.onnx", dynamic_batch=True)
         except Exception as e:
-            said = str(e) if isinstance(e, MpbenchError) else f"export failed ({first_line(e)})"
-            line = (
-                said
-                if "--onnx-shapes" in said
-                else f"{said}; to fix: {export_hint(_whole_text(e))}"
-            )
-            out.add("ONNX export", FAIL, line)
+            out.add("ONNX export", FAIL, failed_line(s, e, Path(tmp)))
             return
         try:
             result = check_parity(s.model, ort_session(info.path, threads=1), s.counts)

@@ -77,6 +77,17 @@ def check_batch_first(s: Subject, out: Checklist) -> bool:
     return True
 
 
+def _shape_fault(traj: tuple, scores: tuple, want_t: tuple, want_s: tuple) -> str:
+    """What is wrong with the module's output shapes, in the words of the prediction
+    validator where it is the horizon or the modes (so that the same fix is named)."""
+    said = f"returned trajectories {traj} and scores {scores}, need {want_t} and {want_s}"
+    if len(traj) == 4 and traj[2] != want_t[2]:
+        return f"{said}: {traj[2]} steps predicted, the task's horizon is {want_t[2]}"
+    if len(traj) == 4 and traj[1] != want_t[1]:
+        return f"{said}: {traj[1]} modes returned, registered with modes={want_t[1]}"
+    return said
+
+
 def _module_scores(s: Subject, out: Checklist) -> list[np.ndarray] | None:
     """Item "module outputs": shapes, finiteness and declared scores of `module(*example_inputs
     (n))` at each count; the scores (one (1, K) array per count), or None on a failure."""
@@ -87,10 +98,7 @@ def _module_scores(s: Subject, out: Checklist) -> list[np.ndarray] | None:
         try:
             traj, sc = _forward(s.model, s.model.example_inputs(n))
             if tuple(traj.shape) != want_t or tuple(sc.shape) != want_s:
-                raise ValueError(
-                    f"returned trajectories {tuple(traj.shape)} and scores {tuple(sc.shape)}, "
-                    f"need {want_t} and {want_s}"
-                )
+                raise ValueError(_shape_fault(tuple(traj.shape), tuple(sc.shape), want_t, want_s))
             if not np.isfinite(traj.detach().numpy()).all():
                 raise ValueError("returned trajectories with NaN or inf")
             check_module_scores(sc.detach().numpy(), kind, s.name, [f"example_inputs({n})"])

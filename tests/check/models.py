@@ -78,23 +78,3 @@ class PerSceneLoop(TinyModel):
 
     def build(self):
         return PerSceneLoopNet(self.modes, self.task.horizon)
-
-
-class IfOnValuesNet(TinyNet):
-    """A branch on the inputs' values: no export, dynamic or static, can keep both."""
-
-    def forward(self, traj, agent_mask):
-        out, logits = super().forward(traj, agent_mask)
-        if traj.abs().max() > 1e4:
-            return out * 0, logits
-        return out, logits
-
-
-class IfOnValues(TinyModel):
-    name = "if_on_values"
-
-    def build(self):
-        return IfOnValuesNet(self.modes, self.task.horizon)
-
-
-BROKEN = (NoBatchAxis, WrongHorizon, ProbabilitiesAsLogits, NanAtOneAgent, PerSceneLoop, IfOnValues)
