@@ -65,3 +65,13 @@ def test_resumed_run_measures_the_counts_it_lacks(tmp_path):
     assert Counter((r.runtime, r.threads, r.n_agents) for r in lat).most_common(1)[0][1] == 1
     assert again.sessions[1]["cost"] == {"agents": [1, 3]}
     assert {r.n_agents for r in first.records if r.metric == "latency_p50_ms"} == {1, 2}
+
+
+def test_cli_refuses_bad_agents_in_one_line_before_any_work(capsys, tmp_path):
+    from tests.cli.common import assert_one_line_error, run
+
+    out = tmp_path / "out"
+    code, _, err = run(capsys, "run", "--model", "constant_velocity", "--agents", "4,0",
+                       "--out", str(out))  # fmt: skip
+    assert code == 2 and not (out / "run.json").exists()
+    assert_one_line_error(err, "--agents 4,0", "at least 1")
