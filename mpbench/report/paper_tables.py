@@ -57,10 +57,11 @@ EFFICIENCY_DEFAULT = (
 )
 AGENTS_IN_HEADER = ", N="  #: how an efficiency header names its agent count
 P50_HEADER = " p50 (ms)"  #: the end of a latency column's header
+ORT_HEADER, ORT_RUNTIME = "ORT p50 (ms)", "onnxruntime"  #: the ONNX Runtime column
 #: What each latency column of the efficiency table times, for the caption.
 LATENCY_TEXT = {
     "eager p50 (ms)": "eager: the module on torch eager",
-    "ORT p50 (ms)": "ORT: the module on ONNX Runtime",
+    ORT_HEADER: "ORT: the module on ONNX Runtime",
     "predict p50 (ms)": "predict: the whole call, features included",
 }
 #: A footnote per latency mark a shown cell carries (`lookup`).
@@ -277,8 +278,24 @@ def _efficiency_notes(
         for m, d in found.items()
         if isinstance(d, dict) and isinstance(d.get("macs"), str)
     }
-    out += missing_notes(missing, why)
+    out += missing_notes(missing, why) + _static_notes(run, models, [full.headers[j] for j in cols])
     return out + failure_notes(run, ask, EFFICIENCY_KINDS)
+
+
+def _static_notes(run: RunFile, models: list[str], shown: list[str]) -> list[str]:
+    """Which shown models' ORT column timed static-shape graphs (one per agent count)."""
+    if ORT_HEADER not in shown:
+        return []
+    from mpbench.profile.runtimes.ort_static import STATIC_NOTE
+
+    found = run.details.get("latency", {})
+    static = [
+        m
+        for m in dict.fromkeys(models)
+        if ((found.get(m) or {}).get("runtimes") or {}).get(ORT_RUNTIME, {}).get("onnx_shapes")
+        == "static"
+    ]
+    return [f"{STATIC_NOTE} (--onnx-shapes static): ORT of {', '.join(static)}"] if static else []
 
 
 def efficiency_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:

@@ -57,6 +57,7 @@ def tiny_run(folder: Path, criterion: str = "fde") -> Path:
          Record("m", "latency_p50_ms", 2.5, None, "", 1, runtime="predict", **lat),
          Record("m", "latency_unstable", 1, None, "", 1, runtime="predict", **lat)],
         model_meta={"m": {"modes": 6, "qualname": "plug.m", "input_kind": "Traj."}},
+        details={"latency": {"m": {"runtimes": {"onnxruntime": {"onnx_shapes": "static"}}}}},
     )  # fmt: skip
     run.add([Record("m2", "ADE", 1.5, 1, "test", 5)], model_meta={"m2": {"modes": 3}})
     run.add_error(RunError("m2", "s7", "NaN in its output", "accuracy"))
@@ -128,6 +129,8 @@ def test_efficiency_marks_survive_as_footnotes(tmp_path):
     assert md_rows(md)[1] == ["m", "1.250°", "0.500‡", "2.500~"]
     for mark in ("- °: re-measured", "- ‡: torch.compile fell back", "- ~: unstable timing"):
         assert mark in md
+    assert "static shapes, one graph per agent count (--onnx-shapes static): ORT of m" in md
+    assert "static shapes" not in paper(file, "efficiency", columns="eager p50 (ms)")
     tex = paper(file, "efficiency", "tex", reported=True)
     assert r"\textit{reported}" in tex and "Table 2" in tex
 
