@@ -64,7 +64,8 @@ def test_fake_constant_is_named_as_a_tensor_made_from_python_data():
 
 
 def test_static_int8_graph_per_shape_met(tmp_path):
-    """The MODEL@RUNTIME path: no count given, a graph for each shape the engine is called on."""
+    """The MODEL@RUNTIME path: no count given, a batch run scene by scene, a graph for each
+    agent count met."""
     model = TinyLoop()
     engine = prepare_runtime(
         "onnxruntime-int8", model, tmp_path, threads=(1,), shapes=ExportShapes("static")
@@ -75,7 +76,10 @@ def test_static_int8_graph_per_shape_met(tmp_path):
     assert traj.shape == (2, 2, model.task.horizon, 2) and logits.shape == (2, 2)
     (graph,) = engine.details["graphs"].values()
     assert graph["export"]["shapes"] == "static" and graph["quantisation"]["quantised_nodes"]
-    assert graph["parity"]["n_agents"] == 3 and list(engine.graphs) == [shape_key(inputs)]
+    assert graph["parity"]["n_agents"] == 3  # the two scenes ran one at a time: one graph
+    assert list(engine.graphs) == [shape_key(model.example_inputs(3))]
+    again = engine(*model.example_inputs(3))[0]
+    torch.testing.assert_close(traj[:1], again)
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,10 @@ For a module whose export with dynamic axes fails (a per-scene Python loop, a sh
 Python int), every axis is fixed at the inputs traced (`onnx.export_onnx(shapes="static")`), so
 a graph serves one input shape only. `StaticOrtEngine` keeps a graph per shape: those of the
 agent counts the suite times are made when it is prepared (in `prepare_s`); a graph for any
-other shape (the throughput batch, a chunk of the scored split) is made when that shape is first
-bound or called, which the suites never time (`bind` comes before the timed calls), its seconds
-in `details["later_prepare_s"]`. Each graph is checked against torch eager on its own shape
+other shape (the throughput batch; the agent count of a chunk of the scored split, whose scenes
+`engine(*inputs)` runs one at a time) is made when that shape is first bound or called, which
+the suites never time (`bind` comes before the timed calls), its seconds in
+`details["later_prepare_s"]`. Each graph is checked against torch eager on its own shape
 (`onnx.parity_point`), an exact runtime's refused beyond PARITY_TOLERANCE as the dynamic
 export is; `details["graphs"]` lists every graph: its shape, export and parity.
 """
@@ -94,9 +95,15 @@ class StaticOrtEngine(OrtEngine):
         return sessions[threads].bind(inputs)
 
     def __call__(self, *inputs: Tensor) -> tuple[Tensor, Tensor]:
+        """The outputs on a batch of scenes, run scene by scene (batch 1): a graph per agent
+        count met, not per batch shape (a per-scene loop exported at a chunk of 256 scenes
+        would unroll 256 times)."""
+        import numpy as np
         import torch
 
-        traj, logits = self._run(self.graph(inputs))(inputs)
+        scenes = [tuple(x[b : b + 1] for x in inputs) for b in range(len(inputs[0]))]
+        outs = [self._run(self.graph(one))(one) for one in scenes]
+        traj, logits = (np.concatenate([o[i] for o in outs]) for i in (0, 1))
         return torch.from_numpy(traj), torch.from_numpy(logits)
 
     def memory(self, inputs: tuple) -> Callable[[], object] | None:
