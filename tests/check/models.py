@@ -1,7 +1,8 @@
 """Tiny torch models for the checker's tests, each broken in the one way a user's model is:
 no batch axis, the wrong horizon, probabilities where logits are declared, NaN at one agent, a
-per-scene Python loop the exporter cannot make dynamic. All build on the runtime tests'
-`TinyModel` (two Linear layers; the LSTM models' inputs, so `predict` works on scenes)."""
+per-scene Python loop the exporter cannot make dynamic, an op no MAC counter counts. All build on
+the runtime tests' `TinyModel` (two Linear layers; the LSTM models' inputs, so `predict` works on
+scenes)."""
 
 from __future__ import annotations
 
@@ -78,3 +79,19 @@ class PerSceneLoop(TinyModel):
 
     def build(self):
         return PerSceneLoopNet(self.modes, self.task.horizon)
+
+
+class PairwiseNet(TinyNet):
+    """Adds the mean pairwise distance of the agents: `torch.cdist`, which no counter counts."""
+
+    def forward(self, traj, agent_mask):
+        out, logits = super().forward(traj, agent_mask)
+        last = traj[:, :, -1, :2]
+        return out, logits + torch.cdist(last, last).mean(dim=(1, 2))[:, None]
+
+
+class UncountedOp(TinyModel):
+    name = "uncounted_op"
+
+    def build(self):
+        return PairwiseNet(self.modes, self.task.horizon)
