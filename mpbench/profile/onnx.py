@@ -141,8 +141,8 @@ def export_failure(e: BaseException, dynamic_batch: bool) -> str:
     size, name, axis = fixed.group(1), fixed.group(2), int(fixed.group(3))
     if axis == 0 and dynamic_batch:
         return (
-            f"mpbench exports axis 0 (the batch of scenes) dynamic, and tracing fixed it at "
-            f"{size} in input {name!r}: a per-scene Python loop (for b in range(x.shape[0])) "
+            f"axis 0 of input {name!r}, mpbench's dynamic batch axis (scenes per call), came out "
+            f"fixed at {size} in tracing: a per-scene Python loop (for b in range(x.shape[0])) "
             "or a batch size read as a Python int"
         )
     return (

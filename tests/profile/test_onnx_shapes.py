@@ -52,7 +52,8 @@ def test_dynamic_export_of_a_per_scene_loop_says_what_to_change(tmp_path):
         export_onnx(TinyLoop(), tmp_path / "loop.onnx", dynamic_batch=True)
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith("model tiny_loop: ONNX export")
-    assert "axis 0 (the batch of scenes)" in msg and "per-scene Python loop" in msg
+    assert "axis 0 of input 'traj', mpbench's dynamic batch axis" in msg
+    assert "fixed at 2 in tracing: a per-scene Python loop" in msg
     assert msg.endswith("or use --onnx-shapes static")
 
 
@@ -61,6 +62,10 @@ def test_fake_constant_is_named_as_a_tensor_made_from_python_data():
     assert said.startswith("a fake tensor in the exported program's constants")
     assert "torch.tensor(...)/a per-scene loop" in said
     assert export_failure(ValueError("something else"), False) == "ValueError: something else"
+    fixed = ValueError(
+        "but tracing inferred a static shape of 16 for dimension inputs['traj'].shape[1]."
+    )
+    assert export_failure(fixed, True).startswith("tracing fixed axis 1 of input 'traj' at 16")
 
 
 def test_static_int8_graph_per_shape_met(tmp_path):
