@@ -11,6 +11,7 @@ import contextlib
 import io
 import json
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -24,6 +25,7 @@ import torch
 from mpbench.cli import main
 
 MODEL = "gru_mlp"
+DIST = "mpbench-gru-example"  #: the plug-in's distribution (examples/plugin/pyproject.toml)
 #: The smallest synthetic set on which every suite has scenes: 32 train, 4 val, 4 test.
 DATA = "synthetic:scenes=40,seed=2"
 #: The runtime the latency suite times: torch eager. `mpbench check` exports to ONNX and
@@ -107,7 +109,10 @@ def test_check_passes(flow):
 def test_every_suite_ran_with_the_checkpoint(flow):
     assert not flow.run["errors"], flow.run["errors"]
     weights = flow.run["models"][MODEL]["weights"]
-    assert weights["source"] == "checkpoint" and weights["path"] == str(flow.checkpoint)
+    assert weights["source"] == "checkpoint" and weights["epoch"] == 2, weights
+    assert Path(weights["path"]).parts[-2:] == flow.checkpoint.parts[-2:], weights
+    code = flow.run["models"][MODEL]["provenance"]  # the plug-in's distribution and version
+    assert (code["distribution"], code["version"]) == (DIST, metadata.version(DIST)), code
     ours = [r for r in flow.run["records"] if r["model"] == MODEL]
     assert {r["kind"] for r in ours} >= set(SUITES)
     timed = {r.get("runtime") for r in ours if r["kind"] == "latency"}
