@@ -58,6 +58,16 @@ def add_task_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_k_option(p: argparse.ArgumentParser, what: str) -> None:
+    """`--k K,K,...`: the K values (`Task.ks`), read by `ks_of`."""
+    p.add_argument(
+        "--k",
+        metavar="K,K,...",
+        help=f"the K values {what}, e.g. 1,3,6 (default: the task's, 1,6); a model is scored at "
+        "each up to its modes",
+    )
+
+
 def add_map_option(p: argparse.ArgumentParser) -> None:
     """`--map SPEC`, default auto (`data info` has its own: no default, map coverage)."""
     p.add_argument("--map", default="auto", metavar="SPEC", help=MAP_HELP)
@@ -110,6 +120,7 @@ def add_eval_options(p: argparse.ArgumentParser) -> None:
         metavar="M",
         help="a miss is minFDE > M metres (default: the task's, 2.0 for Argoverse 1 and 2)",
     )
+    add_k_option(p, "scored (part of the run: a folder of other Ks is refused)")
     add_load_options(p)
     p.set_defaults(split="test")
 
@@ -159,6 +170,29 @@ def task_of(args: argparse.Namespace):
 
     spec = getattr(args, "task", None)
     return parse_task(spec) if spec is not None else None
+
+
+def ks_of(args: argparse.Namespace) -> tuple[int, ...] | None:
+    """The `--k` given, as distinct K values ascending, or None (the task's own); a one-line
+    error naming --k for anything but integers >= 1 joined by commas."""
+    text = getattr(args, "k", None)
+    if text is None:
+        return None
+    parts = [x.strip() for x in str(text).split(",")]
+    if not any(parts):
+        raise MpbenchError(f"--k {text!r}: give K values, e.g. 1,6")
+    ks = set()
+    for part in parts:
+        if not part:
+            raise MpbenchError(f"--k {text!r}: an empty value (K values joined by commas)")
+        try:
+            k = int(part)
+        except ValueError:
+            raise MpbenchError(f"--k {text!r}: {part!r} is not an integer") from None
+        if k < 1:
+            raise MpbenchError(f"--k {text!r}: K must be at least 1, got {k}")
+        ks.add(k)
+    return tuple(sorted(ks))
 
 
 def source_task_of(args: argparse.Namespace):

@@ -14,6 +14,7 @@ from mpbench.cli.options import (
     add_import_option,
     agents_of,
     device_of,
+    ks_of,
     load_options_of,
     metric_settings_of,
     run_folder,
@@ -27,7 +28,7 @@ QUICK_OUT = Path("runs/quick")  #: quick timings never share a folder with full 
 DESCRIPTION = (
     "accuracy: fits the models that learn by fitting (the baselines) on the train "
     "split of SOURCE, or on --train (torch models use their checkpoints, whose epochs "
-    "were selected on val) and scores them on --split (default test) at K=1 and K=6, "
+    "were selected on val) and scores them on --split (default test) at K=1 and K=6 (--k), "
     "on the task (--task; default the source's own). complexity: parameters and "
     "MACs/FLOPs of one scene of N agents from fvcore, torch's FlopCounterMode, thop "
     "and an analytic count, with coverage. latency: time per scene against N of each "
@@ -174,6 +175,7 @@ def main(args: argparse.Namespace) -> int:
         workers=args.workers or 1,
         batch=args.batch,
         redo=args.redo,
+        ks=ks_of(args),
     )
     if run.read_only:  # a torchrun rank other than 0: rank 0 writes the tables
         return 0

@@ -8,6 +8,7 @@ from pathlib import Path
 from mpbench.cli.options import (
     DEFAULT_OUT,
     add_eval_options,
+    ks_of,
     load_options_of,
     metric_settings_of,
     run_folder,
@@ -52,7 +53,7 @@ def main(args: argparse.Namespace) -> int:
         settings=metric_settings_of(args),
         name=args.name,
         load_options=load_options_of(args),
-        task=source_task_of(args),
+        task=source_task_of(args).with_ks(ks_of(args)),
     )
     print(write_accuracy_tables(run), end="")
     return 0

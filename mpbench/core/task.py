@@ -14,7 +14,7 @@ Others are given as `obs=N,horizon=M` (steps of 0.1 s). A source's default task 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from mpbench.core.errors import MpbenchError
 
@@ -31,7 +31,8 @@ class Task:
 
     t_obs: observed steps a model reads (the last t_obs of a scene's observation).
     horizon: future steps it predicts (the first `horizon` of a scene's future).
-    step_s: seconds between steps. ks: the K values reported. best_mode: "fde" (the official
+    step_s: seconds between steps. ks: the K values reported, ascending (`--k`; K_VALUES by
+    default): a model is scored at each up to its modes. best_mode: "fde" (the official
     rule of both Argoverse leaderboards), "independent" or "ade" (`mpbench.eval.metrics.CRITERIA`).
     """
 
@@ -55,11 +56,21 @@ class Task:
                 f"task {self.name}: obs + horizon = {self.t_obs + self.horizon} steps, more than "
                 f"the {MAX_STEPS} ({MAX_STEPS * STEP_S:g} s) any source records"
             )
+        ks = self.ks
+        ints = all(isinstance(k, int) and not isinstance(k, bool) for k in ks)
+        if not ks or not ints or ks[0] < 1 or list(ks) != sorted(set(ks)):
+            raise MpbenchError(
+                f"task {self.name}: K values must be distinct integers >= 1, ascending, got {ks}"
+            )
 
     @property
     def k_multi(self) -> int:
-        """The multi-modal K (6)."""
+        """The largest K (6 by default)."""
         return max(self.ks)
+
+    def with_ks(self, ks: tuple[int, ...] | None) -> Task:
+        """This task scored at the K values `ks` (`--k`; None: as it is)."""
+        return self if ks is None else replace(self, ks=tuple(ks))
 
     @property
     def seconds(self) -> tuple[float, float]:

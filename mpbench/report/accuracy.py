@@ -24,9 +24,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from mpbench.core.errors import MpbenchError
-from mpbench.core.task import K_VALUES
-from mpbench.eval.registry import table_metrics
 from mpbench.report import sessions
+from mpbench.report.accuracy_columns import (
+    Column,
+    columns,
+    few_modes_notes,
+    k_groups,
+    multi_k_text,
+    table_ks,
+)
 from mpbench.report.layout import FORMATS, md_escape, tex_escape, tex_notes
 from mpbench.report.lookup import find, pick, run_errors
 from mpbench.report.measured import measured_text
@@ -34,29 +40,6 @@ from mpbench.run.records import Record, RunFile
 
 OFFICIAL_CRITERION = "fde"
 EMPTY = {"md": "—", "tex": "--", "csv": ""}  #: the cell of a value not measured, per format
-
-
-@dataclass(frozen=True)
-class Column:
-    key: str  #: the registry's column key (ReportedRow field), "@K" added off the default Ks
-    k: int
-    metric: str  #: the record's metric name
-    unit: str  #: the header's unit, " (m)" or ""
-    lower_is_better: bool = True
-
-    def csv_name(self) -> str:
-        return f"K{self.k}_{self.metric}"
-
-
-def columns(ks: Sequence[int] = K_VALUES) -> tuple[Column, ...]:
-    """The table's columns: for each K in order, the registry's table metrics at it."""
-    out = []
-    for k in ks:
-        for m in table_metrics(k):
-            key = m.column(k) if k in K_VALUES else f"{m.column(k)}@{k}"
-            unit = f" ({m.unit})" if m.unit else ""
-            out.append(Column(key, k, m.name(k), unit, m.lower_is_better))
-    return tuple(out)
 
 
 def __getattr__(name: str):
@@ -179,10 +162,10 @@ _CRITERION_TEXT = {"independent": "minADE and minFDE minimised separately", "ade
 
 
 #: How each leaderboard's rules take the top K modes (`MetricSettings.rules`; the kept modes'
-#: probabilities follow one rule under both, `mpbench.eval.metrics.rank_modes`).
+#: probabilities follow one rule under both, `mpbench.eval.metrics.rank_modes`); {k}: the K.
 RULES_TEXT = {
-    "av1": "top 6 modes by probability, renormalised (argoverse-api)",
-    "av2": "top 6 modes by probability, renormalised as the six-mode submission (av2-api)",
+    "av1": "top {k} modes by probability, renormalised (argoverse-api)",
+    "av2": "top {k} modes by probability, renormalised as the six-mode submission (av2-api)",
 }
 
 
@@ -206,9 +189,11 @@ def caption(run: RunFile | None, records: list[Record]) -> str:
         head = "Accuracy. " + measured_text(run, n, models, maps=True)
         miss = f", miss threshold {run.header.settings.get('miss_threshold_m', 2.0):g} m"
     rules = run.header.settings.get("rules", "av1") if run is not None else "av1"
-    top = RULES_TEXT.get(rules, RULES_TEXT["av1"])
+    multi = [k for k in table_ks(run, records) if k > 1]
+    top = RULES_TEXT.get(rules, RULES_TEXT["av1"]).format(k=multi[0] if len(multi) == 1 else "K")
+    ks = f"{multi_k_text(multi)}: {top}, best mode: {rule}" if multi else "K=1 only"
     return (
-        f"{head} K=6: {top}, best mode: {rule}{miss}.{renormalised_text(records)} "
+        f"{head} {ks}{miss}.{renormalised_text(records)} "
         "Lower is better; best measured value per column in bold."
     )
 
@@ -311,21 +296,10 @@ def _md(v: View) -> str:
     return "\n".join(parts) + "\n"
 
 
-def _k_groups(cols: Sequence[Column]) -> list[tuple[int, int]]:
-    """(K, columns) of each run of consecutive columns of one K, in order."""
-    out: list[tuple[int, int]] = []
-    for c in cols:
-        if out and out[-1][0] == c.k:
-            out[-1] = (c.k, out[-1][1] + 1)
-        else:
-            out.append((c.k, 1))
-    return out
-
-
 def _tex_head(v: View, extra: int) -> list[str]:
     """The header lines: a \\multicolumn per K over its columns, their rules, the metrics."""
     spans, rules, start = [], [], 3
-    for k, n in _k_groups(v.columns):
+    for k, n in k_groups(v.columns):
         label = f"K={k}"
         if k > 1 and v.criterion != OFFICIAL_CRITERION:
             label += f", best by {v.criterion} (unofficial)"
@@ -393,7 +367,8 @@ def _csv(
     for r in rows:
         ns = {x.n for x in records if x.model == r.model and x.k is not None}
         vals = ["" if r.values[c.key] is None else repr(r.values[c.key]) for c in cols]
-        note = "" if crit == OFFICIAL_CRITERION else f"K=6 best by {crit} (unofficial)"
+        multi = multi_k_text([c.k for c in dict.fromkeys(cols)])
+        note = "" if crit == OFFICIAL_CRITERION else f"{multi} best by {crit} (unofficial)"
         if r.seeds:
             spread = ", ".join(f"{k} ± {v!r}" for k, v in r.spread.items())
             note = "; ".join(filter(None, [note, f"mean of {r.seeds} seeds ({spread})"]))
@@ -419,7 +394,7 @@ def accuracy_table(run: RunFile | Sequence[Record], fmt: str = "md", reported: b
         raise MpbenchError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
     file = run if isinstance(run, RunFile) else None
     records = file.select("accuracy") if file is not None else [r for r in run]
-    cols = columns()
+    cols = columns(table_ks(file, records))
     rows = measured_rows(records, file.models if file is not None else None, cols)
     report = reported_rows(cols) if reported else []
     if fmt == "csv":
@@ -436,7 +411,7 @@ def accuracy_table(run: RunFile | Sequence[Record], fmt: str = "md", reported: b
         cells,
         cols,
     )
-    view.notes += origin + (_model_notes(file, rows) if file is not None else [])
+    view.notes += origin + (_model_notes(file, rows, cols) if file is not None else [])
     if any(r.seeds for r in rows):
         view.notes.append(
             "a row named 'MODEL (n seeds)' is the mean over n checkpoints of the model (one per "
@@ -445,11 +420,13 @@ def accuracy_table(run: RunFile | Sequence[Record], fmt: str = "md", reported: b
     return (_md if fmt == "md" else _tex)(view)
 
 
-def _model_notes(run: RunFile, rows: list[Row]) -> list[str]:
-    """What the models of the rows said about their predictions (`accuracy_notes`), and how
-    well the multi-modal ones rank their modes (`mode_top1`)."""
+def _model_notes(run: RunFile, rows: list[Row], cols: Sequence[Column]) -> list[str]:
+    """Which rows' cells are empty for too few modes (`few_modes_notes`), what the models of
+    the rows said about their predictions (`accuracy_notes`), and how well the multi-modal ones
+    rank their modes (`mode_top1`)."""
     details = run.details.get("accuracy", {})
-    out = [n for r in rows for n in details.get(r.model, {}).get("notes", [])]
+    out = few_modes_notes(run, [r.model for r in rows], cols)
+    out += [n for r in rows for n in details.get(r.model, {}).get("notes", [])]
     recs = run.select("accuracy")
     top1 = [(r.model, pick(recs, r.model, "mode_top1")) for r in rows]
     shown = [f"{m} {v:.2f}" for m, v in top1 if v is not None]

@@ -2,9 +2,10 @@
 agent-count bucket (`mpbench.eval.breakdown`), from a run's "breakdown" records.
 
 One row per model, at its largest K (minFDE and MR at K = 6 for six-mode models, FDE and MR at
-K = 1 otherwise); one column per group, headed by its scene count. Cells are "FDE (MR)", and
-"FDE ± std (MR)" for a row of several seeds (the std of the FDE over them); the best FDE per
-column among the models of the same K is bold (where there are several).
+K = 1 otherwise; with `--k`, the largest K the model was scored at); one column per group,
+headed by its scene count. Cells are "FDE (MR)", and "FDE ± std (MR)" for a row of several
+seeds (the std of the FDE over them); the best FDE per column among the models of the same K
+is bold (where there are several).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import math
 from mpbench.eval.breakdown import CLASSES, KIND, bucket_names
 from mpbench.report.accuracy import caption as accuracy_caption
 from mpbench.report.accuracy import seeds_label
+from mpbench.report.accuracy_columns import multi_k_text
 from mpbench.report.layout import Table
 from mpbench.report.lookup import MISSING, find, models_of, pick, raw_cell
 from mpbench.run.records import Record, RunFile
@@ -88,10 +90,18 @@ def breakdown_table(run: RunFile, axis: int = 0) -> Table:
     csv_headers = ["model", "k", *(f"{h} {c}" for h in head for c in ("fde", "fde_std", "mr"))]
     cap = (
         f"Errors by {label}: FDE (miss rate) per group of scenes, at each model's largest K "
-        f"(minFDE at K=6, FDE at K=1). " + accuracy_caption(run, run.select("accuracy"))
+        f"({_shown_text(run)}). " + accuracy_caption(run, run.select("accuracy"))
     )
     notes = [] if axis else [_class_note()]
     return Table(cap, headers, rows, notes=notes, raw=raw, csv_headers=csv_headers)
+
+
+def _shown_text(run: RunFile) -> str:
+    """What each row's K shows, for the caption: "minFDE at K=6, FDE at K=1" by default."""
+    multi = [k for k in run.header.task_obj().ks if k > 1]
+    if not multi:
+        return "FDE at K=1"
+    return f"minFDE at {multi_k_text(multi).replace(', ', ' or ')}, FDE at K=1"
 
 
 def _class_note() -> str:

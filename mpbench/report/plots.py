@@ -2,10 +2,10 @@
 
 - `latency_plot`: one panel per model, log-log, p50 against N per runtime and thread count with
   a band up to p90, and the compute floor (FLOPs / GEMM peak) dashed where the model has FLOPs;
-- `pareto_plot`: ADE (K=1, every model) and minFDE (K=6, models of six modes) against GFLOPs
-  at the table's agent count, log x, the Pareto front (no other model both cheaper and more
-  accurate) joined. Only measured models: published rows
-  are on other data and are never drawn beside them.
+- `pareto_plot`: ADE (K=1, every model) and minFDE (at each K > 1 of the run, K=6 by
+  default, models of as many modes) against GFLOPs at the table's agent count, log x, the Pareto
+  front (no other model both cheaper and more accurate) joined. Only measured models: published
+  rows are on other data and are never drawn beside them.
 """
 
 from __future__ import annotations
@@ -121,18 +121,20 @@ def pareto_front(points: list[tuple[str, float, float]]) -> list[tuple[str, floa
     return front
 
 
-#: The panels of the Pareto plot: (record metric, k, axis label).
-PARETO_PANELS = (("ADE", 1, "ADE, K=1 (m)"), ("minFDE", 6, "minFDE, K=6 (m)"))
+def pareto_panels(ks) -> list[tuple[str, int, str]]:
+    """The panels of the Pareto plot, (record metric, k, axis label): ADE at K=1 (every
+    model) and minFDE at each K > 1 of the run (`--k`; K=6 by default)."""
+    return [("ADE", 1, "ADE, K=1 (m)")] + [("minFDE", k, f"minFDE, K={k} (m)") for k in ks if k > 1]
 
 
 def pareto_plot(run: RunFile, path: Path) -> Path | None:
-    """Error against GFLOPs at the table's agent count, one panel per PARETO_PANELS entry (a
+    """Error against GFLOPs at the table's agent count, one panel per `pareto_panels` entry (a
     model appears where it has both); None if no model has both for any panel."""
     from matplotlib.ticker import NullFormatter
 
     n = table_agents(run)
     panels = []
-    for metric, k, label in PARETO_PANELS:
+    for metric, k, label in pareto_panels(run.header.task_obj().ks):
         pts = []
         for m in models_of(run, "complexity"):
             macs = pick(run.records, m, "macs", counter="fvcore", n_agents=n)

@@ -4,8 +4,9 @@ Per (model, runtime) timed by the latency suite, one scene of N = the run's tabl
 1 thread: p50 (ms), the speed-up over torch eager (eager p50 / p50), the seconds spent preparing
 (export, compile, quantise; for torch-compile also the compiles that later input shapes cost),
 whether the runtime is exact, and for a non-exact one the accuracy it costs: `MODEL@RUNTIME`
-minus `MODEL` (the accuracy suite's rows), minFDE at K = 6 for models of six modes or more, FDE
-at K = 1 otherwise, metres (positive: worse).
+minus `MODEL` (the accuracy suite's rows), minFDE at the run's largest K up to the model's modes
+(K = 6 for models of six modes or more, by default), FDE at K = 1 otherwise, metres (positive:
+worse).
 
 A torch-compile cell one of whose frames ran in eager (`latency_fell_back`) is marked and its
 speed-up reads "fell back to eager": it is never quoted as compiled. The notes give, per model,
@@ -15,6 +16,7 @@ be scored (a module never called, outputs bit-identical to eager).
 
 from __future__ import annotations
 
+from mpbench.core.task import K_VALUES
 from mpbench.report import sessions
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
@@ -34,7 +36,6 @@ from mpbench.report.lookup import (
 from mpbench.run.records import RunFile
 
 EAGER, PREDICT = "torch-eager", "predict"
-SIX = 6  #: modes from which the accuracy change is minFDE@6, not FDE@1
 #: Formats of p50, speed-up, prepare, recompiles and accuracy change.
 SPECS = (".3f", ".2f", ".1f", ".1f", "+.3f")
 #: The speed-up cell of a compiled cell that ran a frame in eager.
@@ -43,9 +44,26 @@ COMPILE = "torch-compile"
 
 
 def accuracy_metric(run: RunFile, model: str) -> tuple[str, int]:
-    """(metric, K) the accuracy change of `model`'s runtimes is given in."""
+    """(metric, K) the accuracy change of `model`'s runtimes is given in: minFDE at the run's
+    largest K up to its modes, FDE at K = 1 where none above 1 is."""
+    from mpbench.eval.registry import name_of_term
+
     modes = int(run.models.get(model, {}).get("modes") or 1)
-    return ("minFDE", SIX) if modes >= SIX else ("FDE", 1)
+    k = max((k for k in run.header.task_obj().ks if 1 < k <= modes), default=1)
+    return name_of_term("fde", k), k
+
+
+def _accuracy_text(run: RunFile) -> str:
+    """The caption's words on the accuracy metric (`accuracy_metric`)."""
+    multi = [k for k in run.header.task_obj().ks if k > 1]
+    if multi == [K_VALUES[-1]]:
+        return f"minFDE@{multi[0]} for six-mode models, FDE@1 otherwise"
+    if not multi:
+        return "FDE@1"
+    return (
+        f"minFDE at the largest of K = {', '.join(map(str, multi))} up to the model's modes, "
+        "FDE@1 otherwise"
+    )
 
 
 def _exact(run: RunFile, model: str, runtime: str) -> bool | None:
@@ -123,8 +141,7 @@ def runtimes_table(run: RunFile) -> Table:
         "shapes (other agent counts, batches); a torch.compile row one of whose frames ran in "
         f"eager reads '{FELL_BACK}' instead of a speed-up. Exact runtimes match torch eager "
         "within the parity tolerance; for the others, the accuracy change is MODEL@RUNTIME "
-        "minus MODEL on the accuracy split (minFDE@6 for six-mode models, FDE@1 otherwise; "
-        "metres, positive = worse)."
+        f"minus MODEL on the accuracy split ({_accuracy_text(run)}; metres, positive = worse)."
     )
     align = ["left"] * 3 + ["right"] * 4 + ["left", "right"]
     notes = unstable_notes(run, [c for r in rows for c in r]) + compile_notes(run)

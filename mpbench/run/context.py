@@ -430,15 +430,17 @@ def open_run(
     task: Task | str | None = None,
     train: str | None = None,
     workers: int = 1,
+    ks: tuple[int, ...] | None = None,
 ) -> RunContext:
     """Load the evaluated split of `data` for `task` (None: `load_options.task`, else the
     source's own) and its maps, and open (or resume) `out/run.json`. `train`: the source
-    models are fitted on (None: the train split of `data`); `workers`: processes that score."""
+    models are fitted on (None: the train split of `data`); `workers`: processes that score;
+    `ks`: the K values scored (`--k`; None: the task's)."""
     from mpbench.maps.provider import open_maps
 
     given = task if task is not None else getattr(load_options, "task", None)
     check_train_task(train, data, given is not None)
-    task = resolve_task(given, data)
+    task = resolve_task(given, data).with_ks(ks)
     group = Group()
     with group.lead_first():
         ev = load_eval_set(data, split, load_options, task)

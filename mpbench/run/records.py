@@ -36,8 +36,10 @@ The whole file is rewritten atomically (`mpbench.core.atomic`) after each model,
 midway keeps every model that finished; re-running into the same DIR skips models already recorded.
 One process writes a DIR at a time: `RunFile.open` locks it (`mpbench.core.locks`), and a second
 writer is refused with one line naming the first, whose models it would otherwise drop.
-A DIR holds one run: opening it with a header for another task, other scenes (by content hash,
-however their path is spelled), split, map or metric settings is refused rather than mixing
+A DIR holds one run: opening it with a header for another task (its K values, `--k`, included:
+a record at K=3 is another than one at K=6, and a model recorded at other Ks would be skipped
+with its missing Ks unmeasured), other scenes (by content hash, however their path is spelled),
+split, map or metric settings is refused rather than mixing
 numbers that do not compare, and fitting on other scenes than an earlier session did is refused
 when they are loaded (`train_content_hash`, `mpbench.run.context`). Each record names the
 session (the `mpbench` invocation) that wrote it, so a table whose rows come from several
@@ -90,6 +92,34 @@ def _fill(old: dict, new: dict) -> None:
             old[key] = value
         elif isinstance(old[key], dict) and isinstance(value, dict):
             _fill(old[key], value)
+
+
+def _difference(key: str, there, now) -> str:
+    """How an identity field of a run file differs from this run's, for the refusal; a task
+    that differs only in its K values is said as `--k` (a record at K=3 is not one at K=6)."""
+    if key == "task" and isinstance(there, dict) and isinstance(now, dict):
+        from mpbench.core.task import K_VALUES
+
+        ks = [tuple(d.get("ks", K_VALUES)) for d in (there, now)]
+        if ks[0] != ks[1] and {**there, "ks": None} == {**now, "ks": None}:
+            a, b = (",".join(map(str, k)) for k in ks)
+            return f"--k {a} there, {b} now (give --k {a} to add to it)"
+    return f"{key} {there!r} there, {now!r} now"
+
+
+def _shown_file(doc: dict) -> dict:
+    """The run file as written: every path in it shown (`mpbench.core.paths`: relative to the
+    repository, ../shared/..., or a placeholder for a folder this command's options named), the
+    identity fields with no option placeholders, so that resuming compares the same paths; the
+    header's notes once each. The run in memory keeps the real paths."""
+    from mpbench.core.paths import shown_json
+
+    header = doc["header"]
+    identity = {k: shown_json(header[k], {}) for k in IDENTITY if k in header}
+    shown = shown_json(doc)
+    shown["header"].update(identity)
+    shown["header"]["notes"] = list(dict.fromkeys(shown["header"].get("notes") or []))
+    return shown
 
 
 def _now() -> str:
@@ -184,7 +214,10 @@ class RunHeader:
         )
 
     def identity(self) -> dict:
-        return {k: getattr(self, k) for k in IDENTITY}
+        """The fields a resumed run must share, paths as the file shows them (`_shown_file`)."""
+        from mpbench.core.paths import shown_json
+
+        return {k: shown_json(getattr(self, k), {}) for k in IDENTITY}
 
     def task_obj(self):
         """The run's `mpbench.core.task.Task` (Argoverse 1's for files written before tasks)."""
@@ -372,7 +405,7 @@ class RunFile:
         old, new = run.header.identity(), header.identity()
         diff = [k for k in IDENTITY if old[k] != new[k]]
         if diff:
-            what = "; ".join(f"{k} {old[k]!r} there, {new[k]!r} now" for k in diff)
+            what = "; ".join(_difference(k, old[k], new[k]) for k in diff)
             if "content_hash" in diff and len(str(old["content_hash"])) == OLD_CONTENT_HASH_LEN:
                 what += " - a hash of its files' names, written before the scenes were hashed"
             raise MpbenchError(
@@ -452,7 +485,7 @@ class RunFile:
     def save(self) -> None:
         if self.read_only:
             return
-        atomic_write_text(self.path, dumps_run(self.to_json()))
+        atomic_write_text(self.path, dumps_run(_shown_file(self.to_json())))
 
     def to_json(self) -> dict:
         return {

@@ -55,6 +55,7 @@ def run_suites(
     runtimes: Sequence[str] | None = None,
     workers: int = 1,
     redo: Sequence[str] = (),
+    ks: tuple[int, ...] | None = None,
 ):
     """Run `suites` (in SUITES order) for the models matching `patterns` (wildcards on names or
     `package.name`; None: every registered model, `--all`); returns the RunFile. settings:
@@ -67,7 +68,8 @@ def run_suites(
     (`mpbench.profile.runtimes`) the latency suite times and whose non-exact ones the accuracy
     suite scores as `MODEL@RUNTIME` rows (None: `cost.runtimes`, all by default). workers:
     processes that predict and score (`mpbench.run.shards`). redo: patterns of models (of those
-    run) whose records of these suites in `out` are dropped and measured again. Under torchrun
+    run) whose records of these suites in `out` are dropped and measured again. ks: the K
+    values scored (`--k`; None: the task's, 1 and 6), each up to a model's modes. Under torchrun
     every rank scores its share of the scenes and rank 0 writes the run; the cost suites run on
     rank 0 alone."""
     from mpbench.check.before_run import check_before_run
@@ -89,7 +91,7 @@ def run_suites(
     extra = {"cost": cost.identity()}
     ctx = open_run(
         data, split, map_spec, out, settings, load_options, checkpoints, extra, task, train,
-        workers,
+        workers, ks,
     )  # fmt: skip
     if cost.asked() and ctx.run.sessions:  # `--agents`, `--onnx-shapes`: this session's own
         ctx.run.sessions[-1]["cost"] = cost.asked()
