@@ -9,10 +9,12 @@ from pathlib import Path
 from mpbench.cli.options import (
     add_device_option,
     add_import_option,
+    add_k_option,
     add_map_option,
     add_task_option,
     check_out,
     device_of,
+    ks_of,
     load_options_of,
     rank_zero,
     task_of,
@@ -44,6 +46,7 @@ def add_arguments(sub) -> None:
     add_import_option(tr)
     add_device_option(tr, "the model trains")
     add_task_option(tr)
+    add_k_option(tr, "the epoch is selected by: minFDE at the largest up to the model's modes")
     tr.add_argument("--strict", action="store_true", help="stop at the first bad file")
     tr.add_argument("--no-cache", action="store_true", help="parse again; neither read nor write")
     tr.add_argument("--cache-dir", type=Path, help="cache folder (as for data info)")
@@ -122,6 +125,7 @@ def main(args: argparse.Namespace) -> int:
         device=device,
         model_args=_model_args(args.model_arg),
         resume=args.resume,
+        ks=ks_of(args),
     )
     if rank_zero():  # under torchrun, process 0 speaks
         val = info["val"]

@@ -62,6 +62,7 @@ def train(
     device=None,
     model_args: dict | None = None,
     resume: bool = False,
+    ks: tuple[int, ...] | None = None,
 ) -> dict:
     """Train `model_name` for `task` (a Task or its spec; None: that of `load_options`, else
     the source's own) on the train split of `data`, validate on val after every epoch, keep the
@@ -70,7 +71,8 @@ def train(
     or its name, resolved by `mpbench.core.device.resolve_device`; None: the CPU). `model_args`:
     keyword arguments of the model's factory (its hyper-parameters; the checkpoint's config
     records them). `resume`: go on from the state a killed run of the same arguments left
-    (`mpbench.train.resume`), if there is one."""
+    (`mpbench.train.resume`), if there is one. `ks`: the `--k` given, whose largest K up to the
+    model's modes selects the epoch (None: min(task.k_multi, modes))."""
     from mpbench.core.device import is_cuda, resolve_device
     from mpbench.data.bulk import LoadOptions
 
@@ -90,7 +92,7 @@ def train(
         run = Run(
             name=model_name, data=data, map_spec=map_spec, out=Path(out), settings=s,
             imports=imports, load_options=load_options, progress=progress, group=group,
-            task=task, device=device, model_args=model_args or {}, resume=resume,
+            task=task, device=device, model_args=model_args or {}, resume=resume, select_ks=ks,
         )  # fmt: skip
         return Trainer(run).fit()
     finally:

@@ -25,7 +25,7 @@ from mpbench.models.checkpoint import jsonable
 #: Settings that may change between a run and its resumption: they do not change what is
 #: computed, only how fast (float rounding aside).
 FREE_SETTINGS = ("num_threads",)
-IDENTITY_KEYS = ("task", "data", "data_hash", "val_hash", "map", "world_size")
+IDENTITY_KEYS = ("task", "select_ks", "data", "data_hash", "val_hash", "map", "world_size")
 
 
 def state_path(out: Path) -> Path:

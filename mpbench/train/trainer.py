@@ -44,7 +44,7 @@ from mpbench.train.build import load_scenes, make_model, seen_digests
 from mpbench.train.data import EncodedSplit, Shards, check_collation, encode_split
 from mpbench.train.loss import loss
 from mpbench.train.settings import TrainSettings
-from mpbench.train.validate import SELECT_SPLIT, evaluate, on_device
+from mpbench.train.validate import SELECT_SPLIT, evaluate, on_device, select_k
 
 if TYPE_CHECKING:
     from mpbench.data.bulk import LoadOptions
@@ -70,6 +70,8 @@ class Run:
     device: torch.device | None  #: None: the CPU
     model_args: dict
     resume: bool  #: go on from a killed run's state, if there is one
+    #: `--k`: the epoch is selected at the largest up to the modes (None: the task's rule)
+    select_ks: tuple[int, ...] | None = None
 
 
 @dataclass
@@ -131,6 +133,7 @@ class Trainer:
     def setup(self) -> None:
         """The model, the data, the optimiser, the meta, and a killed run's state if resuming."""
         self.model = self.make_model()
+        select_k(self.model.modes, self.run.task, self.run.select_ks)  # a bad --k: before data
         self.data = self.load_data()
         self.layout = self.augment_layout()
         self.make_optimizer()
@@ -208,6 +211,7 @@ class Trainer:
         return {
             "task": r.task.to_json(),
             "selected_on": SELECT_SPLIT,
+            **({"select_ks": list(r.select_ks)} if r.select_ks is not None else {}),
             "data": r.data,
             "data_hash": d.train_hash,
             "val_hash": d.val_hash,
@@ -338,7 +342,7 @@ class Trainer:
         """Process 0's metrics on val (`evaluate`), on every process (the schedule must agree)."""
         r = self.run
         val = (
-            evaluate(self.module, self.data.val, self.model.modes, r.task, r.device)
+            evaluate(self.module, self.data.val, self.model.modes, r.task, r.device, r.select_ks)
             if self.lead
             else None
         )

@@ -2,7 +2,9 @@
 
 `evaluate` runs the module in eval mode over the encoded split in batches of `VAL_BATCH` and
 scores it by the task's rules; its "value" is what the epoch kept and the learning rate's
-plateaus are decided on (minFDE at K = min(task.k_multi, modes), FDE for one mode).
+plateaus are decided on (`select_k`: minFDE at K = min(task.k_multi, modes), FDE for one mode;
+with `--k` given, at the largest K asked up to the model's modes), its "select" says which
+("minFDE@3"), and the checkpoint's meta records it.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from mpbench.core.errors import MpbenchError
 from mpbench.core.task import Task
 from mpbench.train.data import EncodedSplit
 
@@ -24,12 +27,28 @@ def on_device(tensors, device) -> tuple:
     return tuple(tensors) if device is None else tuple(t.to(device) for t in tensors)
 
 
-def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None) -> dict:
+def select_k(modes: int, task: Task, ks: tuple[int, ...] | None = None) -> int:
+    """The K an epoch is selected on: min(task.k_multi, modes) (1 for one mode), or with `ks`
+    (`--k`) the largest of them up to `modes`; one line naming --k if none is."""
+    if ks is None:
+        return min(task.k_multi, modes)
+    fit = [k for k in ks if k <= modes]
+    if not fit:
+        asked = ",".join(map(str, ks))
+        raise MpbenchError(f"--k {asked}: the model has {modes} modes, fewer than every K asked")
+    return max(fit)
+
+
+def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None, ks=None) -> dict:
     """Validation metrics in the agent frame (displacements do not depend on it): K=1 (ADE,
-    FDE, MR of the most probable mode) and K=min(task.k_multi, modes) if modes > 1, by the
-    task's miss threshold and best-mode rule; the batches run on `device` (None: the CPU)."""
+    FDE, MR of the most probable mode) and the K of `select_k` (`ks`: the `--k` given, or
+    None) if above 1, by the task's miss threshold and best-mode rule; the batches run on
+    `device` (None: the CPU)."""
     from mpbench.eval.metrics import MetricSettings, mode_top1, score
+    from mpbench.eval.registry import name_of_term
     from mpbench.models.blocks import skipping_padding
+
+    k_sel = select_k(modes, task, ks)
 
     was = module.training
     module.eval()
@@ -43,16 +62,14 @@ def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None) -
     module.train(was)
     t, p, y = torch.cat(trajs).numpy(), torch.cat(probs).numpy(), split.target.double().numpy()
     rules = MetricSettings(miss_threshold_m=task.miss_threshold_m, min_criterion=task.best_mode)
-    k_multi = min(task.k_multi, modes)
     out = {"n": len(split)}
-    for k in (1, k_multi) if modes > 1 else (1,):
+    for k in dict.fromkeys((1, k_sel)):
         s = score(t, p, y, k, rules).summary()
         s.pop("DAC", None)
         out[f"k{k}"] = s
     if modes > 1:
         out["mode_top1"] = mode_top1(t, p, y)
-    key = f"k{k_multi}" if modes > 1 else "k1"
-    name = "minFDE" if modes > 1 else "FDE"
-    out["select"] = f"{name}@{key[1:]}"
-    out["value"] = out[key][name]
+    name = name_of_term("fde", k_sel)  # minFDE, FDE at K = 1
+    out["select"] = f"{name}@{k_sel}"
+    out["value"] = out[f"k{k_sel}"][name]
     return out
