@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from mpbench.core.errors import MpbenchError
 from mpbench.report import accuracy, sessions
+from mpbench.report.accuracy_columns import columns, few_modes_notes, table_ks
 from mpbench.report.cost_tables import EFFICIENCY_KINDS, bank_notes, efficiency_table
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
@@ -124,56 +125,41 @@ def _accuracy_caption(run: RunFile, rows: list, cols: list) -> str:
             f"a row 'MODEL (n seeds)' is the mean over n = {n} training seeds, ± their standard "
             "deviation"
         )
-    parts.append("lower is better, the best of each column in bold")
+    higher = [f"K={c.k} {c.metric}" for c in cols if not c.lower_is_better]
+    better = f"lower is better ({', '.join(higher)}: higher)" if higher else "lower is better"
+    parts.append(f"{better}, the best of each column in bold")
     return "; ".join(parts) + "."
 
 
 def _accuracy_notes(run: RunFile, ask: Ask, rows: list, cols: list) -> list[str]:
-    """Footnotes: models with fewer modes than a shown K, other empty cells, renormalised
-    probabilities, the models' own notes, failures."""
-    fewer: dict[int, list[tuple[str, int]]] = {}
+    """Footnotes: models with fewer modes than a shown K (the full table's own note), other
+    empty cells, renormalised probabilities, the models' own notes, failures."""
+    names = list(dict.fromkeys(r.model for r in rows))
+    out = few_modes_notes(run, names, cols)
     missing: dict[str, list[str]] = {}
     for r in rows:
         modes = run.models.get(r.model, {}).get("modes")
         for c in cols:
-            if r.values[c.key] is not None:
-                continue
-            if isinstance(modes, int) and modes < c.k:
-                fewer.setdefault(c.k, []).append((r.model, modes))
-            else:
+            if r.values[c.key] is None and not (modes is not None and c.k > int(modes)):
                 missing.setdefault(r.model, []).append(f"K={c.k} {c.metric}")
-    out = [
-        f"{MISSING} at K={k}: fewer modes than {k}: {_by_modes(ms)}"
-        for k, ms in sorted(fewer.items())
-    ]
     out += missing_notes(missing)
-    names = [r.model for r in rows]
     renormalised = accuracy.renormalised_text([x for x in run.records if x.model in names])
     out += [renormalised.strip()] if renormalised else []
     details = run.details.get("accuracy", {})
-    out += [n for m in dict.fromkeys(names) for n in details.get(m, {}).get("notes", [])]
+    out += [n for m in names for n in details.get(m, {}).get("notes", [])]
     return out + failure_notes(run, ask, ("accuracy",))
-
-
-def _by_modes(models: list[tuple[str, int]]) -> str:
-    """ "a, b (1 mode); c (3 modes)": models grouped by their mode count."""
-    groups: dict[int, list[str]] = {}
-    for m, modes in models:
-        if m not in groups.setdefault(modes, []):
-            groups[modes].append(m)
-    return "; ".join(
-        f"{', '.join(ms)} ({n} mode{'s' if n > 1 else ''})" for n, ms in sorted(groups.items())
-    )
 
 
 def accuracy_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
     """The accuracy table's paper style, and the models of its measured rows."""
     fmt = ask.fmt
-    every = accuracy.measured_rows(run.select("accuracy"), run.models)
+    records = run.select("accuracy")
+    every_col = columns(table_ks(run, records))  # the full table's: a set per K of the run
+    every = accuracy.measured_rows(records, run.models, every_col)
     names = [r.model for r in every]
     chosen_rows = choose_rows(ask.models, names, qualnames(run), failed_models(run, ("accuracy",)))
     rows = [every[i] for i in chosen_rows]
-    by_choice = {Choice(f"K={c.k} {c.metric}{c.unit}", c.csv_name()): c for c in accuracy.COLUMNS}
+    by_choice = {Choice(f"K={c.k} {c.metric}{c.unit}", c.csv_name()): c for c in every_col}
     choices = [INPUT, *by_choice]
     chosen = choose_columns(ask.columns, choices, choices, "accuracy")
     cols = [by_choice[c] for c in chosen if c is not INPUT]
@@ -195,8 +181,8 @@ def accuracy_paper(run: RunFile, ask: Ask) -> tuple[PaperTable, list[str]]:
         if c in by_choice else Head(c.header, align="left")
         for c in chosen
     ]  # fmt: skip
-    best_of = accuracy.best(rows)
-    published = accuracy.reported_rows() if ask.reported else []
+    best_of = accuracy.best(rows, every_col)
+    published = accuracy.reported_rows(every_col) if ask.reported else []
     spread = any(r.spread.get(c.key) is not None for r in published for c in cols)
     from mpbench.report.paper import CITATION, REPORTED_LABEL
 

@@ -87,6 +87,8 @@ def test_a_three_mode_model_is_scored_at_k3_not_k6(capsys, tmp_path):
         assert f"- {NOTE}" in md and tex_note in accuracy_table(RunFile.load(out), "tex")
         table = list(csv.DictReader(io.StringIO(accuracy_table(RunFile.load(out), "csv"))))
         assert table[0]["K3_minFDE"] and table[0]["K6_minFDE"] == ""
+        code, paper, _ = run(capsys, "table", str(out), "--style", "paper", "--format", "md")
+        assert code == 0 and "K=3 minFDE (m)" in md_rows(paper)[0]
         code, _, err = run(capsys, "run", "--model", "test_three", *args)
     assert code == 2
     assert_one_line_error(err, "--k 1,3,6 there, 1,6 now")
