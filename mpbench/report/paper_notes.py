@@ -87,7 +87,7 @@ def missing_notes(
         if cols:
             groups.setdefault((tuple(cols), (reasons or {}).get(m, "")), []).append(m)
     return [
-        f"{MISSING}: {', '.join(cols)} not measured for {', '.join(ms)}"
+        f"{MISSING} : {', '.join(cols)} not measured for {', '.join(ms)}"
         + (f" ({why})" if why else "")
         for (cols, why), ms in groups.items()
     ]

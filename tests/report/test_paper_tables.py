@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from mpbench.core.errors import MpbenchError
+from mpbench.core.task import AV1
 from mpbench.report import sessions
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.cost_tables import efficiency_table
@@ -88,7 +89,7 @@ def test_accuracy_rows_and_columns_chosen_in_order():
     caption = next(ln for ln in md.splitlines() if ln.startswith("Table: "))
     assert caption.count(". ") == 0 and caption.endswith(".")  # one sentence
     assert "3 training seeds, ± their standard deviation" in caption and "K=6:" in caption
-    assert "— at K=6: fewer modes than 6: lstm_mhsa, lstm_mhsa_goals (1 mode)" in md
+    assert "— : models lstm_mhsa, lstm_mhsa_goals have 1 mode, fewer than K = 6" in md
     assert "git (session)" not in md
 
 
@@ -139,9 +140,9 @@ def test_accuracy_notes_of_the_rows_shown(tmp_path):
     file = tiny_run(tmp_path)
     md = paper(file)
     assert "renormalised: m 2 of 5 scenes" in md
-    assert "— at K=6: fewer modes than 6: m2 (3 modes)" in md
+    assert "— : model m2 has 3 modes, fewer than K = 6" in md
     assert "not measured: m2 failed on scene s7: NaN in its output" in md
-    assert "—: K=1 FDE, K=6 minADE, K=6 MR, K=6 brier-minFDE not measured for m\n" in md
+    assert "— : K=1 FDE, K=6 minADE, K=6 MR, K=6 brier-minFDE not measured for m\n" in md
     assert "not measured: m3 failed: it raised" in md
     only = paper(file, models="plug.*,m3", columns="K1_ADE")
     assert "m2" not in only and "renormalised: m 2 of 5" in only and "m3 failed" in only
@@ -188,3 +189,26 @@ def test_an_unofficial_best_mode_is_said_in_the_caption(tmp_path):
     assert "official" not in caption
     md = paper(tiny_run(tmp_path / "ade", "ade"), columns="K6_minFDE")
     assert "by average error (--min-criterion ade, not the official rule)" in md
+
+
+def test_columns_at_every_k_of_the_run(tmp_path):
+    """A run scored at --k 1,3,6: the paper table takes its K=3 columns as the full one does,
+    and a 3-mode model's K=6 cell is explained by the full table's own note."""
+    task = AV1.with_ks((1, 3, 6)).to_json()
+    header = RunHeader(data="synthetic", split="test", content_hash="cd" * 20, map="auto",
+                       settings={}, task=task)  # fmt: skip
+    run = RunFile.open(tmp_path, header)
+    run.add([Record("m3", "minFDE", 2.5, 3, "test", 4), Record("m3", "ADE", 1.5, 1, "test", 4)],
+            model_meta={"m3": {"modes": 3}})  # fmt: skip
+    run.add([Record("m6", "minFDE", 2.0, 3, "test", 4), Record("m6", "minFDE", 1.5, 6, "test", 4)],
+            model_meta={"m6": {"modes": 6}})  # fmt: skip
+    md = paper(tmp_path / "run.json", columns="K3_minFDE,K6_minFDE")
+    assert md_rows(md) == [
+        ["Model", "K=3 minFDE (m)", "K=6 minFDE (m)"],
+        ["m3", "2.50", "—"],
+        ["m6", "**2.00**", "1.50"],
+    ]
+    assert "K=3: the best of the 3 most probable modes" in md
+    assert "— : model m3 has 3 modes, fewer than K = 6" in md and "not measured" not in md
+    tex = paper(tmp_path / "run.json", fmt="tex")
+    assert r"\multicolumn{4}{c}{K=3}" in tex and r"\cmidrule(lr){5-8}" in tex
