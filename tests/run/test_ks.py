@@ -113,3 +113,16 @@ def test_score_a_file_at_k_1_3(capsys, tmp_path):
     head = md_rows(accuracy_table(RunFile.load(tmp_path / "s"), "md"))[0]
     assert {h.split()[0] for h in head if h.startswith("K=")} == {"K=1", "K=3"}
     assert "fewer than K" not in out
+
+
+def test_the_runtime_block_and_pareto_plot_follow_the_runs_ks(tmp_path):
+    from mpbench.report.plots import pareto_panels
+    from mpbench.report.runtime_table import accuracy_metric
+    from mpbench.run.records import RunHeader
+
+    task = AV1.with_ks((1, 3, 6)).to_json()
+    run = RunFile.open(tmp_path, RunHeader("synthetic", "test", "0" * 32, "none", {}, task=task))
+    run.add([], {"three": {"modes": 3}, "six": {"modes": 6}, "one": {"modes": 1}})
+    got = {m: accuracy_metric(run, m) for m in ("three", "six", "one")}
+    assert got == {"three": ("minFDE", 3), "six": ("minFDE", 6), "one": ("FDE", 1)}
+    assert [k for _, k, _ in pareto_panels(run.header.task_obj().ks)] == [1, 3, 6]
