@@ -170,13 +170,14 @@ _METRICS: list[Metric] = [
 
 # --- the registry -----------------------------------------------------------------------------
 def register_metric(metric: Metric) -> Metric:
-    """Add a metric after the built-in ones; ValueError if its term or a name is taken."""
-    for m in _METRICS:
-        if m.term == metric.term:
-            raise ValueError(f"metric term {metric.term!r} is already registered")
-        for k in (1, 2):
-            if metric.name(k) is not None and metric.name(k) == m.name(k):
-                raise ValueError(f"metric {metric.name(k)!r} is already registered")
+    """Add a metric after the built-in ones; ValueError if its term or a name is taken (a
+    record's name says one metric, at any K)."""
+    if metric.term in terms():
+        raise ValueError(f"metric term {metric.term!r} is already registered")
+    taken = {n for m in _METRICS for n in (m.name_k1, m.name_k)} - {None}
+    for name in (metric.name_k1, metric.name_k):
+        if name in taken:
+            raise ValueError(f"metric {name!r} is already registered")
     _METRICS.append(metric)
     return metric
 

@@ -425,7 +425,8 @@ def _model_notes(run: RunFile, rows: list[Row], cols: Sequence[Column]) -> list[
     the rows said about their predictions (`accuracy_notes`), and how well the multi-modal ones
     rank their modes (`mode_top1`)."""
     details = run.details.get("accuracy", {})
-    out = few_modes_notes(run, [r.model for r in rows], cols)
+    scored = dict.fromkeys([r.model for r in rows] + [r.model for r in run.select("accuracy")])
+    out = few_modes_notes(run, list(scored), cols)  # a model with no K asked up to its modes too
     out += [n for r in rows for n in details.get(r.model, {}).get("notes", [])]
     recs = run.select("accuracy")
     top1 = [(r.model, pick(recs, r.model, "mode_top1")) for r in rows]

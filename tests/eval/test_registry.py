@@ -101,4 +101,6 @@ def test_a_name_is_registered_once():
         registry.register_metric(taken)
     with pytest.raises(ValueError, match="term 'fde'"):
         registry.register_metric(Metric("fde", _half_fde, "xFDE", None))
+    with pytest.raises(ValueError, match="'minFDE' is already registered"):
+        registry.register_metric(Metric("other_fde", _half_fde, "minFDE", None))  # K>1's name
     assert "other_fde" not in registry.terms()
