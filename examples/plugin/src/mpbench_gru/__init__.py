@@ -1,3 +1,2 @@
-"""An example mpbench plug-in: the model `gru_mlp` (`mpbench_gru.model`)."""
-
-__version__ = "0.1.0"
+"""An example mpbench plug-in: the model `gru_mlp` (`mpbench_gru.model`); its version is the
+distribution's (`importlib.metadata.version("mpbench-gru-example")`), set in pyproject.toml."""
