@@ -44,7 +44,7 @@ def check_before_run(
 ) -> list[str]:
     """Those of `names` that pass the contract checks (or have nothing left to run, or cannot
     be created: their suites say so); each failure is recorded in `ctx`'s run, and said."""
-    from mpbench.check.model import contract_checks
+    from mpbench.check.model import contract_checks, guarded
     from mpbench.core.log import say
     from mpbench.run.records import RunError
 
@@ -58,7 +58,7 @@ def check_before_run(
         if s is None:
             continue
         out = Checklist(name, ctx.task.name)
-        contract_checks(s, out)
+        guarded(out, "predict", contract_checks, s, out)
         if out.ok:
             ctx.run.forget({name}, (KIND,))
             continue

@@ -4,11 +4,13 @@ long work (predict's outputs, batch-first inputs, the module's outputs and score
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from mpbench.check.items import FAIL, WARN, Checklist
 from mpbench.check.settings import SETTINGS, CheckSettings
 from mpbench.check.subject import Subject, open_subject
+from mpbench.core.errors import first_line
 
 
 def contract_checks(s: Subject, out: Checklist) -> dict | None:
@@ -38,16 +40,26 @@ def full_checks(s: Subject, out: Checklist) -> Checklist:
 
     for warned in s.warned:
         out.add("weights", WARN, warned)
-    preds = contract_checks(s, out)
+    preds = guarded(out, "predict", contract_checks, s, out)
     if preds is not None:
-        check_deterministic(s, preds, out)
+        guarded(out, "deterministic", check_deterministic, s, preds, out)
     if not s.torch or any(i.name == "batch-first inputs" and i.status == FAIL for i in out.items):
         return out
-    check_agreement(s, out)
-    check_export(s, out)
-    check_compile(s, out)
-    check_coverage(s, out)
+    guarded(out, "predict matches module", check_agreement, s, out)
+    guarded(out, "ONNX export", check_export, s, out)
+    guarded(out, "torch.compile", check_compile, s, out)
+    guarded(out, "counter coverage", check_coverage, s, out)
     return out
+
+
+def guarded(out: Checklist, name: str, check: Callable, *args):
+    """`check(*args)`; an exception it did not expect is a failed item `name` (the model did
+    something the check could not follow), not a traceback that ends the checklist."""
+    try:
+        return check(*args)
+    except Exception as e:
+        out.add(name, FAIL, f"the check raised {first_line(e)}; see the contract in docs/check.md")
+        return None
 
 
 def check_model(

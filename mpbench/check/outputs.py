@@ -69,7 +69,7 @@ def check_predict(s: Subject, out: Checklist) -> dict[int, Prediction] | None:
         return None
     preds = {}
     for n in s.counts:
-        where = f"at {n} agent{'s' * (n != 1)}"
+        where = f"at {_plural(n)}"
         try:
             preds[n] = _predict(s, n)
         except (PredictionError, MpbenchError) as e:
@@ -107,24 +107,32 @@ def check_sums(s: Subject, preds: dict[int, Prediction], out: Checklist) -> None
         out.add("probabilities sum", PASS, f"each scene's sum to 1 within {PROBABILITY_SUM_TOL:g}")
 
 
+def _plural(n: int) -> str:
+    return f"{n} agent{'s' * (n != 1)}"
+
+
 def check_deterministic(s: Subject, preds: dict[int, Prediction], out: Checklist) -> None:
     """Item "deterministic": `predict` again on the same scenes gives the same arrays."""
+    fix = (
+        "draw any randomness from a seeded generator, keep dropout off in predict "
+        "(module.eval()), and keep no state between calls"
+    )
     for n, first in preds.items():
         again = s.model.predict(s.scenes[n], s.maps)
-        t = np.abs(np.asarray(again.trajectories) - first.trajectories)
-        p = np.abs(np.asarray(again.probabilities) - first.probabilities)
-        if not (
-            np.array_equal(again.trajectories, first.trajectories)
-            and np.array_equal(again.probabilities, first.probabilities)
-        ):
-            fix = (
-                "draw any randomness from a seeded generator, keep dropout off in predict "
-                "(module.eval()), and keep no state between calls"
-            )
+        t, p = np.asarray(again.trajectories), np.asarray(again.probabilities)
+        if t.shape != first.trajectories.shape or p.shape != first.probabilities.shape:
             line = (
-                f"two predict calls on the same scenes of {n} agents differ (up to "
-                f"{np.nanmax(t, initial=0):.3g} m, probabilities {np.nanmax(p, initial=0):.3g}); "
-                f"to fix: {fix}"
+                f"a second predict call on the scenes of {_plural(n)} returned trajectories "
+                f"{t.shape}, the first {first.trajectories.shape}; to fix: {fix}"
+            )
+            out.add("deterministic", FAIL, line)
+            return
+        if not (np.array_equal(t, first.trajectories) and np.array_equal(p, first.probabilities)):
+            dt = np.nanmax(np.abs(t - first.trajectories), initial=0)
+            dp = np.nanmax(np.abs(p - first.probabilities), initial=0)
+            line = (
+                f"two predict calls on the same scenes of {_plural(n)} differ (up to {dt:.3g} m, "
+                f"probabilities {dp:.3g}); to fix: {fix}"
             )
             out.add("deterministic", FAIL, line)
             return

@@ -62,8 +62,9 @@ def check_batch_first(s: Subject, out: Checklist) -> bool:
             ):
                 raise ValueError(f"gave {type(inputs).__name__}, not a tuple of tensors")
             batched(inputs, 2)
-        except (ValueError, TypeError) as e:
-            line = f"example_inputs({n}): {e}; to fix: {BATCH_FIX}"
+        except Exception as e:
+            said = str(e) if isinstance(e, ValueError) else f"raised {type(e).__name__}: {e}"
+            line = f"example_inputs({n}): {said}; to fix: {BATCH_FIX}"
             out.add("batch-first inputs", FAIL, line)
             return False
     try:

@@ -97,7 +97,7 @@ def test_a_nondeterministic_predict_fails(scenes):
 
     s, out = subject(Noisy, scenes), Checklist("noisy", "av1")
     check_deterministic(s, contract_checks(s, out), out)
-    assert "two predict calls on the same scenes of 1 agents differ" in only_failure(
+    assert "two predict calls on the same scenes of 1 agent differ" in only_failure(
         out, "deterministic"
     )
 
@@ -107,7 +107,8 @@ def test_a_model_that_cannot_be_exported_fails_naming_the_loop(scenes):
     check_export(subject(models.PerSceneLoop, scenes), out)
     line = only_failure(out, "ONNX export")
     assert "ONNX export (dynamic agent and batch axes) failed" in line
-    assert "tracing fixed it at 2 in input 'traj': a per-scene Python loop" in line
+    assert "'traj'" in line and "batch axis" in line  # export_onnx's words (onnx.py)
+    assert "a per-scene Python loop (for b in range(x.shape[0]))" in line
     assert "a static export works (--onnx-shapes static: one graph per agent count)" in line
 
 
