@@ -150,14 +150,18 @@ def _fixed_agents(self, x, mask):
 
 @pytest.mark.parametrize(
     ("forward", "reason"),
-    [(_raises, "RuntimeError: boom)"), (_fixed_agents, "static shape of 16")],
+    [
+        (_raises, ": RuntimeError: boom;"),
+        (_fixed_agents, ": tracing fixed axis 1 of input 'x' at 16"),
+    ],
     ids=["raises", "fixed-agents"],
 )
 def test_export_errors_are_one_line(tmp_path, forward, reason):
+    """One line naming the model, what to change and the static-shape option."""
     with pytest.raises(MpbenchError) as e:
         export_onnx(_Broken(forward), tmp_path / "x.onnx")
-    assert str(e.value).startswith("model broken: ONNX export failed (")
-    assert reason in str(e.value)
+    assert str(e.value).startswith("model broken: ONNX export (dynamic agent axes) failed: ")
+    assert reason in str(e.value) and str(e.value).endswith("or use --onnx-shapes static")
     assert "\n" not in str(e.value)
 
 
