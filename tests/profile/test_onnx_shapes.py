@@ -10,6 +10,7 @@ import torch
 
 from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions
+from mpbench.profile import latency_suite
 from mpbench.profile.inputs import batched
 from mpbench.profile.onnx import export_failure, export_onnx
 from mpbench.profile.runtimes import prepare_runtime
@@ -98,7 +99,9 @@ def static_run(tmp_path_factory):
         onnx_shapes="static",
     )
     opts = LoadOptions(cache_dir=out / "cache", progress=False)
-    with temp_model("tiny_loop", TinyLoop, modes=2):
+    with temp_model("tiny_loop", TinyLoop, modes=2), pytest.MonkeyPatch.context() as mp:
+        # a throughput batch of 2: the loop's graph at 64 scenes unrolls 64 times (slow)
+        mp.setattr(latency_suite, "THROUGHPUT_BATCH", 2)
         yield run_suites(
             ["tiny_loop"], ("latency",), data="synthetic:scenes=20", out=out,
             load_options=opts, cost=cost,
@@ -110,7 +113,7 @@ def test_static_graphs_per_agent_count_timed_and_checked(static_run):
     assert ort["onnx_shapes"] == "static" and "error" not in ort
     keys = list(ort["graphs"])
     assert keys[:2] == ["1x1x20x6 1x1", "1x4x20x6 1x4"]  # the sweep's, when prepared
-    assert len(keys) == 3 and keys[2].startswith(f"{keys[2].split('x')[0]}x4x20x6")  # batch
+    assert keys[2:] == ["2x4x20x6 2x4"]  # the throughput batch's, when first bound
     assert ort["later_prepare_s"] > 0
     assert {p["n_agents"] for p in ort["parity"]["points"]} == {1, 4}
     timed = {
