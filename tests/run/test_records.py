@@ -19,7 +19,7 @@ from mpbench.core.locks import RUN_LOCK
 from mpbench.run.records import SCHEMA_VERSION, Record, RunError, RunFile, RunHeader
 from mpbench.run.suites import run_accuracy
 from tests.registry_util import temp_model
-from tests.run.test_runner import DATA, opts  # noqa: F401 (opts is a fixture)
+from tests.run.test_runner import DATA, opts, test_ids  # noqa: F401 (fixtures)
 
 IDENTITY = {
     "data": "synthetic:scenes=40,seed=2",
@@ -191,22 +191,25 @@ class Counting(ConstantVelocity):
 
 class Killed(ConstantVelocity):
     """Dies like a killed process (KeyboardInterrupt is not caught as a model error) on its
-    second batch, unless `alive`."""
+    second batch of the scored split (`scored`: not the scenes `run` checks it on first),
+    unless `alive`."""
 
     alive = False
+    scored: frozenset[str] = frozenset()
 
     def __init__(self):
         super().__init__()
         self.batches = 0
 
     def predict(self, scenes, maps=None):
-        self.batches += 1
+        self.batches += scenes[0].scene_id in Killed.scored
         if self.batches == 2 and not Killed.alive:
             raise KeyboardInterrupt
         return super().predict(scenes, maps)
 
 
-def test_killed_run_keeps_finished_models_and_resumes(tmp_path, opts):  # noqa: F811
+def test_killed_run_keeps_finished_models_and_resumes(tmp_path, opts, test_ids):  # noqa: F811
+    Killed.scored = frozenset(test_ids)
     with temp_model("test_counting", Counting), temp_model("test_killed", Killed):
         models = ["test_counting", "test_killed"]
         with pytest.raises(KeyboardInterrupt):
