@@ -69,6 +69,8 @@ def _variant(ctx: RunContext, name: str, model, runtime: str, workdir: Path, sha
         ctx.fail(RunError(vname, None, f"cannot prepare {runtime}: {why}"))
         return None
     meta = {**model_meta(name, model), "base_model": name, "runtime": runtime, "exact": False}
+    if "onnx_shapes" in engine.details:  # how an ONNX runtime exported (`--onnx-shapes`)
+        meta["onnx_shapes"] = engine.details["onnx_shapes"]
     # an engine (an ONNX Runtime session) does not pickle: scored in this process
     proxy = through_engine(model, engine)
     done = ctx.score(proxy, vname, meta["modes"], BATCH, workers=1)

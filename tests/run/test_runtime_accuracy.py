@@ -54,6 +54,7 @@ def test_variant_rows_exist_and_differ_from_the_model(run):
         meta = run.models[name]
         assert meta["base_model"] == "tiny" and meta["runtime"] == runtime
         assert meta["exact"] is False and meta["modes"] == 2
+        assert meta.get("onnx_shapes") == ("dynamic" if runtime == "onnxruntime-int8" else None)
         assert run.details["runtime-accuracy"][name]["prepare_s"] > 0
     assert not any(r.model == "tiny@torch-eager" for r in run.records)
 
