@@ -74,11 +74,12 @@ class Bench:
 
     def save(self) -> None:
         from mpbench.core.atomic import atomic_write_json, atomic_write_text
+        from mpbench.core.paths import shown_json, shown_text
         from mpbench.report.scale import render, scale_plot
 
         self.out.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(self.file, {"env": self.env, "rows": self.rows})
-        atomic_write_text(self.out / "scale.md", render(self.rows, self.env))
+        atomic_write_json(self.file, shown_json({"env": self.env, "rows": self.rows}))
+        atomic_write_text(self.out / "scale.md", shown_text(render(self.rows, self.env)))
         scale_plot(self.rows, self.out / "scale.png")
 
     def step(self, label: str, name: str, cmd: list[str], env: dict | None = None, **extra):

@@ -165,6 +165,7 @@ def table(rows: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> int:
     from mpbench.core.atomic import atomic_write_json, atomic_write_text
     from mpbench.core.env import environment, provenance
+    from mpbench.core.paths import shown_json, shown_text
     from mpbench.data.evalset import load_eval_set
     from mpbench.maps.provider import open_maps
     from mpbench.train import TrainSettings
@@ -209,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
             row = run_variant(known[name], work, base, ev, maps)
             row["command"], row["env"] = command, environment(command)
             row["train_settings"] = asdict(base)
-            atomic_write_json(done_file, {"rows": [*recorded(), row]})
+            atomic_write_json(done_file, shown_json({"rows": [*recorded(), row]}))
             print(table([row]), flush=True)
     rows = sorted(recorded(), key=lambda r: list(known).index(r["variant"]))
     env = environment(command)
@@ -226,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         + provenance(env)
         + "\n"
     )
-    atomic_write_text(args.out / "ablation.md", text)
+    atomic_write_text(args.out / "ablation.md", shown_text(text))
     print(text)
     return 0
 

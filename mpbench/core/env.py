@@ -13,6 +13,8 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
+from mpbench.core.paths import legend, shown_text
+
 #: Packages whose versions change what mpbench measures.
 PACKAGES = (
     "mpbench",
@@ -101,7 +103,7 @@ def environment(command: str | None = None) -> dict:
         "cpu": cpu_model(),
         "cores": usable_cores(),
         "packages": versions,
-        "command": command or shlex.join([*invocation(), *sys.argv[1:]]),
+        "command": shown_text(command or shlex.join([*invocation(), *sys.argv[1:]])),
     }
 
 
@@ -117,8 +119,10 @@ def invocation() -> list[str]:
 def provenance(env: dict) -> str:
     """The Markdown footer every results/ README carries: the command and the environment."""
     packages = ", ".join(f"{k} {v}" for k, v in env["packages"].items())
+    command = shown_text(f"{env['command']}")
+    placeholders = "".join(f"{line}\n\n" for line in legend([command]))
     return (
-        f"Command: `{env['command']}`\n\n"
+        f"Command: `{command}`\n\n{placeholders}"
         f"Environment: git {env['git_sha']} (dirty: {env['git_dirty']}), Python {env['python']}, "
         f"{env['cpu']}, {env['cores']} cores, {packages}\n"
     )

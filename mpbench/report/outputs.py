@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import asdict
 
 from mpbench.core.atomic import atomic_write_text
+from mpbench.core.paths import legend, shown_output, shown_text
 from mpbench.report.layout import render_table
 from mpbench.report.scene_tables import map_models
 from mpbench.run.records import RunFile
@@ -27,7 +28,14 @@ def _footer(run: RunFile) -> str:
 
 
 def _tex_head(run: RunFile) -> str:
-    return f"% {run.header.command} (git {run.header.git_sha})\n"
+    command = shown_text(run.header.command or "")
+    placeholders = "".join(f"% {line}\n" for line in legend([command]))
+    return f"% {command} (git {run.header.git_sha})\n{placeholders}"
+
+
+def _write(path, text: str) -> None:
+    """Write an output, its paths shown as a reader's (`mpbench.core.paths`)."""
+    atomic_write_text(path, shown_output(str(path), text))
 
 
 def _has(run: RunFile, kind: str) -> bool:
@@ -44,19 +52,19 @@ def write_accuracy_tables(run: RunFile) -> str:
 
     folder, footer, tex_head = run.path.parent, _footer(run), _tex_head(run)
     md = accuracy_table(run, "md")
-    atomic_write_text(folder / "accuracy.md", md.rstrip() + "\n\n" + footer)
-    atomic_write_text(folder / "accuracy.tex", tex_head + accuracy_table(run, "tex"))
+    _write(folder / "accuracy.md", md.rstrip() + "\n\n" + footer)
+    _write(folder / "accuracy.tex", tex_head + accuracy_table(run, "tex"))
     if _has(run, "breakdown"):
         tables = breakdown_tables(run)
         by_group = "\n".join(render_table(t, "md") for t in tables)
-        atomic_write_text(folder / "breakdown.md", by_group.rstrip() + "\n\n" + footer)
+        _write(folder / "breakdown.md", by_group.rstrip() + "\n\n" + footer)
         tex = "\n".join(render_table(t, "tex") for t in tables)
-        atomic_write_text(folder / "breakdown.tex", tex_head + tex)
+        _write(folder / "breakdown.tex", tex_head + tex)
     if has_training(run):
         table = training_table(run)
-        atomic_write_text(folder / "training.md", render_table(table, "md") + "\n" + footer)
-        atomic_write_text(folder / "training.tex", tex_head + render_table(table, "tex"))
-        atomic_write_text(folder / "training.csv", render_table(table, "csv"))
+        _write(folder / "training.md", render_table(table, "md") + "\n" + footer)
+        _write(folder / "training.tex", tex_head + render_table(table, "tex"))
+        _write(folder / "training.csv", render_table(table, "csv"))
     return md
 
 
@@ -78,21 +86,21 @@ def write_outputs(run: RunFile) -> str:
         eff = efficiency_table(run)
         blocks = (eff, runtimes_table(run)) if _has(run, "latency") else (eff,)
         md = "\n".join(render_table(t, "md") for t in blocks)
-        atomic_write_text(folder / "efficiency.md", md.rstrip() + "\n\n" + footer)
+        _write(folder / "efficiency.md", md.rstrip() + "\n\n" + footer)
         tex = "\n".join(render_table(t, "tex") for t in blocks)
-        atomic_write_text(folder / "efficiency.tex", tex_head + tex)
-        atomic_write_text(folder / "efficiency.csv", render_table(eff, "csv"))
+        _write(folder / "efficiency.tex", tex_head + tex)
+        _write(folder / "efficiency.csv", render_table(eff, "csv"))
         if len(blocks) > 1:
-            atomic_write_text(folder / "efficiency-runtimes.csv", render_table(blocks[1], "csv"))
+            _write(folder / "efficiency-runtimes.csv", render_table(blocks[1], "csv"))
         shown.append(md)
-        atomic_write_text(folder / "paper-check.md", paper_check(run) + "\n" + footer)
+        _write(folder / "paper-check.md", paper_check(run) + "\n" + footer)
         pareto_plot(run, folder / "pareto.png")
     if _has(run, "latency"):
         tables = (latency_table(run), latency_terms_table(run))
         md = "\n".join(render_table(t, "md") for t in tables)
-        atomic_write_text(folder / "latency.md", md.rstrip() + "\n\n" + footer)
+        _write(folder / "latency.md", md.rstrip() + "\n\n" + footer)
         tex = "\n".join(render_table(t, "tex") for t in tables)
-        atomic_write_text(folder / "latency.tex", tex_head + tex)
+        _write(folder / "latency.tex", tex_head + tex)
         latency_plot(run, folder / "latency.png")
         shown.append(md)
     if _has(run, "latency-data"):
@@ -107,8 +115,8 @@ def _write_table(run: RunFile, stem: str, table, plot) -> str:
     Markdown."""
     folder = run.path.parent
     md = render_table(table, "md")
-    atomic_write_text(folder / f"{stem}.md", md.rstrip() + "\n\n" + _footer(run))
-    atomic_write_text(folder / f"{stem}.tex", _tex_head(run) + render_table(table, "tex"))
+    _write(folder / f"{stem}.md", md.rstrip() + "\n\n" + _footer(run))
+    _write(folder / f"{stem}.tex", _tex_head(run) + render_table(table, "tex"))
     plot(run, folder / f"{stem}.png")
     return md
 
@@ -136,8 +144,8 @@ def write_table2(run: RunFile) -> str:
 
     folder, tables = run.path.parent, (table2(run), sweep_table(run))
     md = "\n".join(render_table(t, "md") for t in tables)
-    atomic_write_text(folder / "table2.md", md.rstrip() + "\n\n" + _footer(run))
+    _write(folder / "table2.md", md.rstrip() + "\n\n" + _footer(run))
     tex = "\n".join(render_table(t, "tex") for t in tables)
-    atomic_write_text(folder / "table2.tex", _tex_head(run) + tex)
-    atomic_write_text(folder / "table2.csv", render_table(tables[0], "csv"))
+    _write(folder / "table2.tex", _tex_head(run) + tex)
+    _write(folder / "table2.csv", render_table(tables[0], "csv"))
     return md

@@ -107,6 +107,21 @@ def _difference(key: str, there, now) -> str:
     return f"{key} {there!r} there, {now!r} now"
 
 
+def _shown_file(doc: dict) -> dict:
+    """The run file as written: every path in it shown (`mpbench.core.paths`: relative to the
+    repository, ../shared/..., or a placeholder for a folder this command's options named), the
+    identity fields with no option placeholders, so that resuming compares the same paths; the
+    header's notes once each. The run in memory keeps the real paths."""
+    from mpbench.core.paths import shown_json
+
+    header = doc["header"]
+    identity = {k: shown_json(header[k], {}) for k in IDENTITY if k in header}
+    shown = shown_json(doc)
+    shown["header"].update(identity)
+    shown["header"]["notes"] = list(dict.fromkeys(shown["header"].get("notes") or []))
+    return shown
+
+
 def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
@@ -199,7 +214,10 @@ class RunHeader:
         )
 
     def identity(self) -> dict:
-        return {k: getattr(self, k) for k in IDENTITY}
+        """The fields a resumed run must share, paths as the file shows them (`_shown_file`)."""
+        from mpbench.core.paths import shown_json
+
+        return {k: shown_json(getattr(self, k), {}) for k in IDENTITY}
 
     def task_obj(self):
         """The run's `mpbench.core.task.Task` (Argoverse 1's for files written before tasks)."""
@@ -467,7 +485,7 @@ class RunFile:
     def save(self) -> None:
         if self.read_only:
             return
-        atomic_write_text(self.path, dumps_run(self.to_json()))
+        atomic_write_text(self.path, dumps_run(_shown_file(self.to_json())))
 
     def to_json(self) -> dict:
         return {

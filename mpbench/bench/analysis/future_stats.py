@@ -13,6 +13,7 @@ import json
 
 import numpy as np
 
+from mpbench.core.paths import shown_json
 from mpbench.core.task import DEFAULT_TASK
 from mpbench.data.sources import load_source
 from mpbench.models.goals import goal_results
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("source", help="source spec, e.g. synthetic or av1:PATH")
     ap.add_argument("split", nargs="?", default="val")
     a = ap.parse_args(argv)
-    print(json.dumps(future_stats(a.source, a.split)))
+    print(json.dumps(shown_json(future_stats(a.source, a.split))))
     return 0
 
 

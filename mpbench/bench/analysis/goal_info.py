@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from mpbench.core.atomic import atomic_write_text
+from mpbench.core.paths import shown_json
 from mpbench.core.task import DEFAULT_TASK
 from mpbench.data.sources import load_source
 from mpbench.maps.provider import open_maps
@@ -186,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.per_scene:
         out["per_scene"] = {k: [float(x) for x in v] for k, v in per.items()}
         out["per_scene"]["scene_id"] = [sc.scene_id for sc in scenes]
+    out = shown_json(out)
     atomic_write_text(a.out, json.dumps(out, indent=1))
     print(
         json.dumps({k: v for k, v in out.items() if k not in ("per_scene", "settings")}, indent=1)

@@ -19,6 +19,7 @@ import numpy as np
 
 from mpbench.core.atomic import atomic_write_text
 from mpbench.core.errors import MpbenchError
+from mpbench.core.paths import shown_json
 
 #: A goal within this distance (m) of the true end point "holds" it.
 NEAR_M = 2
@@ -112,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = group_rows(g, f)
     print(table(rows, run_prefixes(f)))
     if a.json:
-        atomic_write_text(a.json, json.dumps(rows, indent=1))
+        atomic_write_text(a.json, json.dumps(shown_json(rows), indent=1))
     return 0
 
 

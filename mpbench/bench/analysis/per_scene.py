@@ -20,6 +20,7 @@ import numpy as np
 
 from mpbench.core.atomic import atomic_write_text
 from mpbench.core.errors import MpbenchError
+from mpbench.core.paths import shown_json
 from mpbench.core.task import DEFAULT_TASK
 from mpbench.data.sources import load_source
 from mpbench.maps.provider import open_maps
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         out["runs"][r.label] = {"model": r.model, "checkpoint": r.checkpoint, "map": r.map}
         out["minFDE6"][r.label] = fde.tolist()
         print(r.label, "mean minFDE@6", round(float(fde.mean()), 3))
-    atomic_write_text(a.out, json.dumps(out))
+    atomic_write_text(a.out, json.dumps(shown_json(out)))
     return 0
 
 
