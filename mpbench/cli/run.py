@@ -115,9 +115,9 @@ def _add_suite_options(run: argparse.ArgumentParser) -> None:
     run.add_argument(
         "--suite",
         nargs="+",
+        action="extend",
         choices=SUITES,
-        default=list(SUITES),
-        help="the suites to run (default: all of them)",
+        help="the suites to run (default: all of them); repeatable, as --suite a --suite b",
     )
     run.add_argument(
         "--quick",
@@ -138,6 +138,12 @@ def _add_suite_options(run: argparse.ArgumentParser) -> None:
     add_cost_options(run)
 
 
+def suites_of(args) -> tuple[str, ...]:
+    """The suites `--suite` asked for (each once, however often given), in SUITES order; all of
+    them when it is not given."""
+    return tuple(s for s in SUITES if s in (args.suite or SUITES))
+
+
 def main(args: argparse.Namespace) -> int:
     if args.batch < 1:
         raise MpbenchError(f"--batch {args.batch}: must be at least 1")
@@ -153,7 +159,7 @@ def main(args: argparse.Namespace) -> int:
         import_models(args.imports)  # a plug-in's family is known once imported
     run = run_suites(
         None if args.all else (args.model or family_models(args.family)),
-        suites=args.suite,
+        suites=suites_of(args),
         data=args.data,
         map_spec=args.map,
         split=args.split,

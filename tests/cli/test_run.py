@@ -65,3 +65,21 @@ def test_run_family(capsys, tmp_path):
     with pytest.raises(SystemExit) as e:
         main(["run", "--all", "--family", "reference"])
     assert e.value.code == 2
+
+
+@pytest.mark.parametrize(
+    ("given", "suites"),
+    [
+        ([], ("accuracy", "complexity", "latency", "latency-data")),
+        (["--suite", "latency", "accuracy"], ("accuracy", "latency")),
+        (["--suite", "complexity", "--suite", "accuracy", "--suite", "complexity"],
+         ("accuracy", "complexity")),
+    ],
+)  # fmt: skip
+def test_suite_is_repeatable(given, suites):
+    """`--suite a --suite b` runs both (argparse's last-wins kept only b), each once, in order."""
+    from mpbench.cli.parser import build_parser
+    from mpbench.cli.run import suites_of
+
+    args = build_parser().parse_args(["run", "--all", *given])
+    assert suites_of(args) == suites
