@@ -306,6 +306,12 @@ def ort_session(path: str | Path, threads: int = 1, **options) -> OrtSession:
     return OrtSession(path, OrtSettings(threads=threads, **options))
 
 
+def sessions_of(path: str | Path, threads: tuple[int, ...]) -> tuple[dict, OrtSession]:
+    """Sessions of `path` per thread count, and one without the memory arena for memory."""
+    sessions = {t: ort_session(path, t) for t in threads}
+    return sessions, ort_session(path, 1, cpu_mem_arena=False)
+
+
 @dataclass(frozen=True)
 class ParityPoint:
     """Largest |ONNX Runtime - torch eager| at one agent count, over its example inputs and its

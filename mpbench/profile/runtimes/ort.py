@@ -33,14 +33,6 @@ ORT, ORT_INT8 = "onnxruntime", "onnxruntime-int8"
 QUANTISED_OPS = ("Integer", "Quant")
 
 
-def sessions_of(path: Path, threads: tuple[int, ...]) -> tuple[dict, object]:
-    """Sessions of `path` per thread count, and one without the memory arena for memory."""
-    from mpbench.profile.onnx import ort_session
-
-    sessions = {t: ort_session(path, t) for t in threads}
-    return sessions, ort_session(path, 1, cpu_mem_arena=False)
-
-
 def _export(model, workdir: Path, stem: str, inputs: tuple | None = None) -> dict:
     """The fp32 export of `model` as details: dynamic agents and batch, or, given `inputs`,
     static at their shapes."""
@@ -72,6 +64,8 @@ def onnxruntime(model, workdir, device, threads, shapes=DYNAMIC_SHAPES) -> OrtEn
     if shapes.kind == STATIC:
         make = _static_fp32(model, workdir)
         return static_engine(ORT, True, model, make, threads, shapes.agents)
+    from mpbench.profile.onnx import sessions_of
+
     start = time.perf_counter()
     export = _export(model, workdir, "")
     sessions, memory = sessions_of(Path(export["path"]), threads)
@@ -162,6 +156,8 @@ def onnxruntime_int8(model, workdir, device, threads, shapes=DYNAMIC_SHAPES) -> 
     if shapes.kind == STATIC:
         make = _static_int8(model, workdir)
         return static_engine(ORT_INT8, False, model, make, threads, shapes.agents)
+    from mpbench.profile.onnx import sessions_of
+
     start = time.perf_counter()
     export, quant = _int8(model, workdir, "")
     sessions, memory = sessions_of(Path(quant["path"]), threads)

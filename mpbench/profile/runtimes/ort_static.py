@@ -64,8 +64,7 @@ class StaticOrtEngine(OrtEngine):
 
     def graph(self, inputs: tuple) -> Graph:
         """The graph of `inputs`' shapes, made (exported, checked) if this is its first call."""
-        from mpbench.profile.onnx import ParityResult, parity_point
-        from mpbench.profile.runtimes.ort import sessions_of
+        from mpbench.profile.onnx import ParityResult, parity_point, sessions_of
 
         key = shape_key(inputs)
         if key in self.graphs:
