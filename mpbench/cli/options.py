@@ -58,14 +58,16 @@ def add_task_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_k_option(p: argparse.ArgumentParser, what: str) -> None:
+#: `--k`'s help in `run` and `score`.
+K_SCORED = (
+    "the K values scored, e.g. 1,3,6 (default: the task's, 1,6): a model is scored at each up "
+    "to its modes; part of the run (a folder of other Ks is refused)"
+)
+
+
+def add_k_option(p: argparse.ArgumentParser, help_text: str = K_SCORED) -> None:
     """`--k K,K,...`: the K values (`Task.ks`), read by `ks_of`."""
-    p.add_argument(
-        "--k",
-        metavar="K,K,...",
-        help=f"the K values {what}, e.g. 1,3,6 (default: the task's, 1,6); a model is scored at "
-        "each up to its modes",
-    )
+    p.add_argument("--k", metavar="K,K,...", help=help_text)
 
 
 def add_map_option(p: argparse.ArgumentParser) -> None:
@@ -120,7 +122,7 @@ def add_eval_options(p: argparse.ArgumentParser) -> None:
         metavar="M",
         help="a miss is minFDE > M metres (default: the task's, 2.0 for Argoverse 1 and 2)",
     )
-    add_k_option(p, "scored (part of the run: a folder of other Ks is refused)")
+    add_k_option(p)
     add_load_options(p)
     p.set_defaults(split="test")
 

@@ -46,7 +46,11 @@ def add_arguments(sub) -> None:
     add_import_option(tr)
     add_device_option(tr, "the model trains")
     add_task_option(tr)
-    add_k_option(tr, "the epoch is selected by: minFDE at the largest up to the model's modes")
+    add_k_option(
+        tr,
+        "K values, e.g. 1,3,6: the epoch is selected on minFDE at the largest up to the model's "
+        "modes (default: K = min(6, modes); FDE for one mode)",
+    )
     tr.add_argument("--strict", action="store_true", help="stop at the first bad file")
     tr.add_argument("--no-cache", action="store_true", help="parse again; neither read nor write")
     tr.add_argument("--cache-dir", type=Path, help="cache folder (as for data info)")
