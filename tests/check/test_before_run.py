@@ -6,6 +6,7 @@ from __future__ import annotations
 import warnings
 
 from mpbench.models.base import RandomWeightsWarning
+from mpbench.profile.settings import CostSettings
 from mpbench.run.suites import run_suites
 from tests.check import models
 from tests.profile.runtimes.tiny import TinyModel
@@ -25,7 +26,8 @@ def test_a_broken_model_fails_before_the_suites(tmp_path):
             ("accuracy", "complexity"),
             data="synthetic:scenes=20,seed=4",
             out=tmp_path,
-            quick=True,
+            cost=CostSettings(agent_counts=(1,), quick=True),  # counted at 1 and 10 agents
+            runtimes=("torch-eager",),  # no int8 runtime to export and score
         )
     assert [(e.model, e.kind) for e in run.errors] == [(broken.name, "check")]
     assert run.errors[0].message.startswith(
