@@ -1,5 +1,6 @@
 """`mpbench run` checks each model's contract before any suite: a broken model is recorded
-with the checklist's line and measured by no suite, the others run as before."""
+with the checklist's line and measured by no suite, the others run as before; fixed, it is
+measured on the next run into the folder and its check error goes."""
 
 from __future__ import annotations
 
@@ -7,31 +8,42 @@ import warnings
 
 from mpbench.models.base import RandomWeightsWarning
 from mpbench.profile.settings import CostSettings
+from mpbench.report.lookup import run_errors
 from mpbench.run.suites import run_suites
 from tests.check import models
 from tests.profile.runtimes.tiny import TinyModel
 from tests.registry_util import temp_model
 
+NAME = models.NoBatchAxis.name
 
-def test_a_broken_model_fails_before_the_suites(tmp_path):
-    broken = models.NoBatchAxis
+
+def run_of(factory, out, suites=("accuracy", "complexity")):
+    """A small run of `NAME` (made by `factory`) and the unbroken tiny model into `out`."""
     with (
-        temp_model(broken.name, broken.create, modes=broken.modes),
+        temp_model(NAME, factory, modes=TinyModel.modes),
         temp_model("tiny", TinyModel.create, modes=TinyModel.modes),
         warnings.catch_warnings(),
     ):
         warnings.simplefilter("ignore", RandomWeightsWarning)
-        run = run_suites(
-            [broken.name, "tiny"],
-            ("accuracy", "complexity"),
+        return run_suites(
+            [NAME, "tiny"],
+            suites,
             data="synthetic:scenes=20,seed=4",
-            out=tmp_path,
+            out=out,
             cost=CostSettings(agent_counts=(1,), quick=True),  # counted at 1 and 10 agents
             runtimes=("torch-eager",),  # no int8 runtime to export and score
         )
-    assert [(e.model, e.kind) for e in run.errors] == [(broken.name, "check")]
+
+
+def test_a_broken_model_fails_before_the_suites_and_runs_once_fixed(tmp_path):
+    run = run_of(models.NoBatchAxis.create, tmp_path)
+    assert [(e.model, e.kind) for e in run.errors] == [(NAME, "check")]
     assert run.errors[0].message.startswith(
         "batch-first inputs: example_inputs(1): input 0 has shape (20, 1, 6), not a batch of one"
     )
-    assert not [r for r in run.records if r.model == broken.name]
+    assert not [r for r in run.records if r.model == NAME]
     assert {r.kind for r in run.records if r.model == "tiny"} >= {"accuracy", "complexity"}
+    assert run_errors(run) == [f"not scored: {run.errors[0]}"]  # the tables' notes say it
+
+    fixed = run_of(TinyModel.create, tmp_path, ("accuracy",))
+    assert not fixed.errors and fixed.done(NAME)
