@@ -21,6 +21,9 @@ from tests.registry_util import temp_model
 DATA = "synthetic:scenes=40,seed=2"  #: 32 train, 4 val, 4 test scenes
 K1 = {"ADE", "FDE", "MR", "DAC"}
 K6 = {"minADE", "minFDE", "MR", "p-minADE", "p-minFDE", "p-MR", "brier-minFDE", "DAC"}
+#: Runtimes of the tests about weights and resuming: no MODEL@RUNTIME rows (each int8 row
+#: exports and quantises the model again; test_several_checkpoints... scores them per seed).
+EXACT = ("torch-eager",)
 
 
 @pytest.fixture(scope="module")
@@ -222,6 +225,7 @@ def test_checkpoint_folder_overrides_shipped_weights(tmp_path, opts):
         out=tmp_path / "r",
         load_options=opts,
         checkpoints=tmp_path / "ckpt",
+        runtimes=EXACT,
     )
     assert not run.errors
     assert any("set_transformer: weights from" in n for n in run.header.notes)
@@ -231,7 +235,7 @@ def test_checkpoint_folder_overrides_shipped_weights(tmp_path, opts):
     retrained = create_model("set_transformer", pretrained=False, seed=8)
     retrained.save_checkpoint(tmp_path / "ckpt" / "set_transformer.pt", {})
     again = {"data": DATA, "out": tmp_path / "r", "load_options": opts,
-             "checkpoints": tmp_path / "ckpt"}  # fmt: skip
+             "checkpoints": tmp_path / "ckpt", "runtimes": EXACT}  # fmt: skip
     with pytest.raises(MpbenchError, match="set_transformer was measured with other weights"):
         run_accuracy(["set_transformer", "constant_velocity"], **again)
     assert run_accuracy(["constant_velocity"], **again).records  # the others still resume
@@ -379,7 +383,7 @@ def test_a_cost_suite_refuses_to_resume_other_weights_too(tmp_path, opts):
 def test_a_model_that_no_longer_builds_is_a_one_line_error_on_resume(tmp_path, opts, monkeypatch):
     from mpbench.models.set_transformer import SetTransformer
 
-    run_accuracy(["set_transformer"], data=DATA, out=tmp_path, load_options=opts)
+    run_accuracy(["set_transformer"], data=DATA, out=tmp_path, load_options=opts, runtimes=EXACT)
 
     def broken(self):
         raise RuntimeError("a layer is gone")
@@ -387,4 +391,5 @@ def test_a_model_that_no_longer_builds_is_a_one_line_error_on_resume(tmp_path, o
     monkeypatch.setattr(SetTransformer, "build", broken)
     with pytest.raises(MpbenchError, match="cannot check set_transformer's weights against the "
                        "run's: RuntimeError: a layer is gone"):  # fmt: skip
-        run_accuracy(["set_transformer"], data=DATA, out=tmp_path, load_options=opts)
+        run_accuracy(["set_transformer"], data=DATA, out=tmp_path, load_options=opts,
+                     runtimes=EXACT)  # fmt: skip
