@@ -1,9 +1,10 @@
 """The cheap part of `mpbench check` inside `mpbench run`, before any suite: every model with
-work left in the run is checked (`contract_checks`: predict's outputs against the task, batch-
-first example inputs, the module's outputs and scores) on the check's synthetic scenes with the
-run's maps. A model that fails is recorded as a RunError of kind "check" with the checklist's
-line and left out of every suite, so a broken model fails in seconds, not after the accuracy
-suite or after the latency suite has prepared its runtimes."""
+work left in the run is checked (`contract_checks`: predict's outputs against the task and,
+where a cost suite will call the module, batch-first example inputs and the module's outputs
+and scores) on the check's synthetic scenes with the run's maps. A model that fails is recorded
+as a RunError of kind "check" with the checklist's line and left out of every suite, so a
+broken model fails in seconds, not after the accuracy suite or after the latency suite has
+prepared its runtimes."""
 
 from __future__ import annotations
 
@@ -14,6 +15,9 @@ from mpbench.check.settings import SETTINGS, CheckSettings
 from mpbench.check.subject import Subject, check_scenes
 
 KIND = "check"  #: the RunError kind of a model that failed the checks before the suites
+#: The suites that call a torch model's module on its `example_inputs` (the accuracy suite calls
+#: `predict`): only for them are the module's inputs and outputs checked first.
+MODULE_KINDS = ("complexity", "latency", "latency-data")
 
 
 def _pending(ctx, name: str, kinds: Sequence[str]) -> bool:
@@ -52,13 +56,14 @@ def check_before_run(
     if not todo:
         return list(names)
     scenes = check_scenes(ctx.task, settings, ctx.load_options)
+    module = any(k in MODULE_KINDS for k in kinds)
     failed = set()
     for name in todo:
         s = _subject(ctx, name, scenes, settings)
         if s is None:
             continue
         out = Checklist(name, ctx.task.name)
-        guarded(out, "predict", contract_checks, s, out)
+        guarded(out, "predict", contract_checks, s, out, module)
         if out.ok:
             ctx.run.forget({name}, (KIND,))
             continue

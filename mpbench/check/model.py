@@ -13,17 +13,18 @@ from mpbench.check.subject import Subject, open_subject
 from mpbench.core.errors import first_line
 
 
-def contract_checks(s: Subject, out: Checklist) -> dict | None:
-    """The cheap checks, seconds for any model: "predict", "probabilities sum", then for torch
-    models "batch-first inputs", "module outputs" and "logits or probabilities"; `predict`'s
-    outputs by agent count (None if it failed)."""
+def contract_checks(s: Subject, out: Checklist, module: bool = True) -> dict | None:
+    """The cheap checks, seconds for any model: "predict", "probabilities sum", then, if
+    `module` (the cost suites will call it), for torch models "batch-first inputs", "module
+    outputs" and "logits or probabilities"; `predict`'s outputs by agent count (None if it
+    failed)."""
     from mpbench.check.outputs import check_predict, check_sums
     from mpbench.check.torch_inputs import check_batch_first, check_module
 
     preds = check_predict(s, out)
     if preds is not None:
         check_sums(s, preds, out)
-    if check_batch_first(s, out):
+    if module and check_batch_first(s, out):
         check_module(s, out)
     return preds
 

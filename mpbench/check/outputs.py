@@ -60,8 +60,8 @@ def _predict(s: Subject, n: int) -> Prediction:
 def check_predict(s: Subject, out: Checklist) -> dict[int, Prediction] | None:
     """Item "predict": shapes, finiteness and probabilities at every agent count; the
     predictions, or None if one failed."""
-    have = getattr(s.model, "modes", None)
-    if have != s.modes:
+    have = getattr(s.model, "modes", None)  # None: the registered modes are the model's
+    if have is not None and have != s.modes:
         fix = f"set the model's modes to {s.modes}, or register it with modes={have}"
         out.add(
             "predict", FAIL, f"model.modes is {have!r}, registered modes={s.modes}; to fix: {fix}"

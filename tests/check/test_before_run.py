@@ -47,3 +47,28 @@ def test_a_broken_model_fails_before_the_suites_and_runs_once_fixed(tmp_path):
 
     fixed = run_of(TinyModel.create, tmp_path, ("accuracy",))
     assert not fixed.errors and fixed.done(NAME)
+
+
+def test_an_accuracy_run_checks_predict_not_the_module(tmp_path):
+    """The accuracy suite calls `predict` only: a model whose example inputs the cost suites
+    could not use is still scored (the module's checks come with a cost suite, above)."""
+    run = run_of(models.NoBatchAxis.create, tmp_path, ("accuracy",))
+    assert not run.errors
+    assert {r.kind for r in run.records if r.model == NAME} == {"accuracy", "breakdown"}
+
+
+class NoModesAttribute:
+    """A predictor that leaves its modes to the registry (no `modes` attribute)."""
+
+    def __init__(self, task=None):
+        self.inner = TinyModel.create(task=task)
+
+    def predict(self, scenes, maps=None):
+        return self.inner.predict(scenes, maps)
+
+
+def test_the_registered_modes_serve_a_model_without_a_modes_attribute(tmp_path):
+    with temp_model("no_modes_attr", NoModesAttribute, modes=TinyModel.modes):
+        run = run_suites(["no_modes_attr"], ("accuracy",), data="synthetic:scenes=20,seed=4",
+                         out=tmp_path, runtimes=("torch-eager",))  # fmt: skip
+    assert not run.errors and run.done("no_modes_attr")
