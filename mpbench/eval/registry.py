@@ -18,12 +18,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 if TYPE_CHECKING:
-    from mpbench.eval.metrics import MetricSettings
     from mpbench.maps.raster import DrivableMap
 
 #: Metric names in `Scores.summary()`.
@@ -33,6 +32,14 @@ P_MIN_ADE, P_MIN_FDE, P_MR, BRIER_MIN_FDE = "p-minADE", "p-minFDE", "p-MR", "bri
 AV1_RULES = "av1"
 
 CHUNK = 2048  #: scenes per block of the distance and map computations: bounds their temporaries
+
+
+class TermSettings(Protocol):
+    """What the terms read of the settings scored under (`mpbench.eval.metrics.MetricSettings`,
+    which is built on this registry, so it is not imported here)."""
+
+    miss_threshold_m: float  #: a miss is FDE > this, metres
+    p_floor: float  #: probabilities below it count as it in p-minADE / p-minFDE
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,7 +58,7 @@ class Chosen:
     p_fde: np.ndarray
     modes: np.ndarray
     maps: list[DrivableMap | None] | None
-    settings: MetricSettings
+    settings: TermSettings
 
 
 def mean(values: np.ndarray) -> float:
