@@ -11,10 +11,10 @@ the Waymo Open Motion metrics, whose thresholds are used), every scored scene ge
   else "left" or "right" by the sign of the heading change;
 - an **agent-count bucket** of the scene's tracks (`AGENT_BUCKETS`).
 
-`breakdown_records` turns per-scene scores into records of kind "breakdown": the registry's
-breakdown metrics (`mpbench.eval.registry.breakdown_metrics`: ADE / FDE / MR, and their
-min-over-K versions at K > 1) per group, with `group` = "class=left", "agents=11-30" and
-`n` the scenes in it. `mpbench table --kind breakdown` renders them.
+`mpbench.run.scored.breakdown_records` turns per-scene scores into records of kind
+"breakdown": the registry's breakdown metrics (`mpbench.eval.registry.breakdown_metrics`: ADE /
+FDE / MR, and their min-over-K versions at K > 1) per group, with `group` = "class=left",
+"agents=11-30" and `n` the scenes in it. `mpbench table --kind breakdown` renders them.
 """
 
 from __future__ import annotations
@@ -26,8 +26,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from mpbench.core.scene import Scene
-from mpbench.eval.registry import breakdown_metrics
-from mpbench.run.records import Record
 
 KIND = "breakdown"
 CLASSES = ("stationary", "straight", "left", "right", "U-turn")
@@ -87,23 +85,3 @@ def scene_groups(scenes: Sequence[Scene], horizon: int) -> list[tuple[str, str]]
         (f"class={trajectory_class(s, horizon)}", f"agents={agent_bucket(s.n_agents)}")
         for s in scenes
     ]
-
-
-def breakdown_records(
-    name: str, scores, groups: list[tuple[str, str]], split: str, criterion: str | None
-) -> list[Record]:
-    """Records of kind "breakdown" from per-scene `scores` (`mpbench.eval.metrics.Scores` at one K)
-    grouped by `groups` (`scene_groups`); `criterion` is the best-mode rule of K > 1. A group
-    without scenes has no records."""
-    shown = breakdown_metrics(scores.k)
-    out = []
-    for axis in (0, 1):
-        labels = np.array([g[axis] for g in groups])
-        for label in dict.fromkeys(labels):
-            sel = labels == label
-            for m in shown:
-                v = m.aggregate(scores.terms[m.term][sel])
-                n, crit = int(sel.sum()), criterion if scores.k > 1 and m.best_of_k else None
-                rec = Record(name, m.name(scores.k), v, scores.k, split, n, KIND, crit, group=label)
-                out.append(rec)
-    return out

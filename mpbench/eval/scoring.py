@@ -3,10 +3,11 @@
 `chunk_terms` turns one chunk's predictions into its per-scene terms (`mpbench.eval.metrics.Scores`
 at each K the prediction has modes for, each scene's breakdown groups, whether its most
 probable mode is its best, whether it had a map, whether its probabilities were renormalised);
-`Terms.concat` joins chunks in scene order and `terms_records` makes the records of the accuracy
-suite. Scenes whose probabilities sum off 1 by more than `PROBABILITY_SUM_TOL` are scored
-renormalised, never silently: their count is a record (RENORMALISED, k null, read by the
-accuracy table's caption) and `renormalised_note` says it on stderr, in `run` and `score`.
+`Terms.concat` joins chunks in scene order and `mpbench.run.scored.terms_records` makes the
+records of the accuracy suite. Scenes whose probabilities sum off 1 by more than
+`PROBABILITY_SUM_TOL` are scored renormalised, never silently: their count is a record
+(RENORMALISED, k null, read by the accuracy table's caption) and `renormalised_note` says it
+on stderr, in `run` and `score`.
 
 The terms are a few numbers per scene and a chunk's maps and predictions are dropped once it is
 scored, so a split of 200,000 scenes scores in bounded memory; and because every term is
@@ -28,8 +29,6 @@ from mpbench.core.scene import Scene
 from mpbench.core.task import Task
 from mpbench.data.evalset import maps_of
 from mpbench.eval.metrics import MetricSettings, Scores
-from mpbench.eval.registry import best_of_k_names
-from mpbench.run.records import Record
 
 #: The record of how many scored scenes had their probabilities renormalised (`off_one`).
 RENORMALISED = "renormalised_scenes"
@@ -89,23 +88,6 @@ def chunk_terms(
         with_map=0 if scene_maps is None else sum(m is not None for m in scene_maps),
         renormalised=off_one(p),
     )
-
-
-def terms_records(name: str, terms: Terms, split: str, settings: MetricSettings) -> list[Record]:
-    """The accuracy records of scored scenes: each K's metrics, their breakdown by group of
-    scenes, `mode_top1` for several modes, and RENORMALISED (the scenes renormalised)."""
-    from mpbench.eval.breakdown import breakdown_records
-
-    n, out, best_of_k = len(terms), [], best_of_k_names()
-    for k, s in terms.scores.items():
-        for metric, value in s.summary().items():
-            crit = settings.min_criterion if k > 1 and metric in best_of_k else None
-            out.append(Record(name, metric, value, k, split, n, "accuracy", crit))
-        out += breakdown_records(name, s, terms.groups, split, settings.min_criterion)
-    if terms.top1 is not None:
-        out.append(Record(name, "mode_top1", float(np.mean(terms.top1)), None, split, n))
-    out.append(Record(name, RENORMALISED, float(terms.renormalised.sum()), None, split, n))
-    return out
 
 
 def renormalised_note(name: str, terms: Terms, scene_ids) -> str | None:

@@ -36,10 +36,11 @@ from mpbench.core.contract import Prediction
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
 from mpbench.data.evalset import EvalSet
-from mpbench.eval.scoring import Terms, chunk_terms, renormalised_note, terms_records
+from mpbench.eval.scoring import Terms, chunk_terms, renormalised_note
 from mpbench.run.chunks import BATCH
 from mpbench.run.context import RunContext, model_meta
 from mpbench.run.records import Record, RunError
+from mpbench.run.scored import terms_records
 
 
 def prediction_terms(pred: Prediction, ev: EvalSet, settings, maps, batch: int = BATCH) -> Terms:

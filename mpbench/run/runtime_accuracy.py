@@ -24,10 +24,10 @@ from pathlib import Path
 from mpbench.core.contract import TorchPredictor
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
-from mpbench.eval.scoring import terms_records
 from mpbench.run.chunks import BATCH
 from mpbench.run.context import RunContext, model_meta
 from mpbench.run.records import Record, RunError
+from mpbench.run.scored import terms_records
 
 SEPARATOR = "@"
 #: The `details` key of the variants' preparation (export, quantisation, difference from eager).

@@ -24,12 +24,13 @@ from mpbench.core.log import say, show_ids
 from mpbench.core.task import Task, resolve_task
 from mpbench.data.evalset import EvalSet, load_eval_set
 from mpbench.data.files import digest_file
-from mpbench.eval.scoring import renormalised_note, terms_records
+from mpbench.eval.scoring import renormalised_note
 from mpbench.formats.common import PredictionFile
 from mpbench.formats.registry import read_predictions
 from mpbench.run.accuracy import prediction_terms
 from mpbench.run.context import DEFAULT_OUT, DEFAULT_SPLIT, run_header
 from mpbench.run.records import RunFile
+from mpbench.run.scored import terms_records
 
 
 def match_predictions(pf: PredictionFile, ev: EvalSet) -> Prediction:

@@ -7,15 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mpbench.eval.breakdown import (
-    agent_bucket,
-    breakdown_records,
-    bucket_names,
-    scene_groups,
-    trajectory_class,
-)
+from mpbench.eval.breakdown import agent_bucket, bucket_names, scene_groups, trajectory_class
 from mpbench.eval.metrics import MetricSettings, score
 from mpbench.report.lookup import pick
+from mpbench.run.scored import breakdown_records
 from tests.scenes import make_scene
 
 HEADING = 0.7  #: the focal agent's heading in the city frame, radians (any will do)

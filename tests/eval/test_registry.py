@@ -16,10 +16,11 @@ from mpbench.core.task import AV1
 from mpbench.eval import registry
 from mpbench.eval.metrics import NAMES_K, RULES, MetricSettings, score
 from mpbench.eval.registry import Chosen, Metric
-from mpbench.eval.scoring import chunk_terms, terms_records
+from mpbench.eval.scoring import chunk_terms
 from mpbench.report.accuracy import accuracy_table
 from mpbench.report.lookup import pick
 from mpbench.run.records import RunFile, RunHeader
+from mpbench.run.scored import terms_records
 from tests.report.helpers import md_rows
 from tests.scenes import make_scene
 

@@ -1,0 +1,48 @@
+"""The records of scored scenes: each K's metrics, their breakdown by group of scenes, the mode
+ranking's top-1 and the scenes renormalised, from the per-scene terms of `mpbench.eval` (which
+computes and knows no records), for `run`'s accuracy suites and `score`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mpbench.eval.breakdown import KIND
+from mpbench.eval.metrics import MetricSettings
+from mpbench.eval.registry import best_of_k_names, breakdown_metrics
+from mpbench.eval.scoring import RENORMALISED, Terms
+from mpbench.run.records import Record
+
+
+def terms_records(name: str, terms: Terms, split: str, settings: MetricSettings) -> list[Record]:
+    """The accuracy records of scored scenes: each K's metrics, their breakdown by group of
+    scenes, `mode_top1` for several modes, and RENORMALISED (the scenes renormalised)."""
+    n, out, best_of_k = len(terms), [], best_of_k_names()
+    for k, s in terms.scores.items():
+        for metric, value in s.summary().items():
+            crit = settings.min_criterion if k > 1 and metric in best_of_k else None
+            out.append(Record(name, metric, value, k, split, n, "accuracy", crit))
+        out += breakdown_records(name, s, terms.groups, split, settings.min_criterion)
+    if terms.top1 is not None:
+        out.append(Record(name, "mode_top1", float(np.mean(terms.top1)), None, split, n))
+    out.append(Record(name, RENORMALISED, float(terms.renormalised.sum()), None, split, n))
+    return out
+
+
+def breakdown_records(
+    name: str, scores, groups: list[tuple[str, str]], split: str, criterion: str | None
+) -> list[Record]:
+    """Records of kind "breakdown" from per-scene `scores` (`mpbench.eval.metrics.Scores` at one K)
+    grouped by `groups` (`scene_groups`); `criterion` is the best-mode rule of K > 1. A group
+    without scenes has no records."""
+    shown = breakdown_metrics(scores.k)
+    out = []
+    for axis in (0, 1):
+        labels = np.array([g[axis] for g in groups])
+        for label in dict.fromkeys(labels):
+            sel = labels == label
+            for m in shown:
+                v = m.aggregate(scores.terms[m.term][sel])
+                n, crit = int(sel.sum()), criterion if scores.k > 1 and m.best_of_k else None
+                rec = Record(name, m.name(scores.k), v, scores.k, split, n, KIND, crit, group=label)
+                out.append(rec)
+    return out
