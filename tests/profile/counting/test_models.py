@@ -26,7 +26,9 @@ def model(name: str, task: str = AV1.name):
 
 
 TORCH_MODELS = [n for n in shipped_models() if isinstance(model(n), TorchPredictor)]
-SWEEP = (1, 2, 4, 8, 16, 32, 64)
+#: Agent counts of the growth law: five points over the same 1 to 64 (a cubic fit and its check
+#: need four and one), three of them those the counters are compared at (counted once).
+SWEEP = (1, 4, 10, 16, 64)
 #: Models whose multiply-adds do not depend on the agents: they see them only in a raster.
 RASTER_ONLY = ("r18_k3_c1_r100", "r18_k3_c1_r400")
 
