@@ -116,17 +116,17 @@ def test_inputs_and_heads_are_sized_by_the_task(name):
 @EACH_TASK
 @pytest.mark.parametrize("name", TORCH)
 def test_output_shapes_from_1_to_512_agents(name, task, maps):
+    """The module's outputs and inputs at small scenes; 512 agents (the sweeps' largest) through
+    `predict` beside a one-agent scene: encoded, padded to 512 and run in one batch, once."""
     model = fresh(name, task)
     k = model_info(name).modes
-    for n in (1, 2, 17, 512):
+    for n in (1, 2, 17):
         inputs = model.example_inputs(n)
         with torch.inference_mode():
             traj, logits = model.module(*inputs)
         assert traj.shape == (1, k, task.horizon, 2) and traj.dtype == torch.float32
         assert logits.shape == (1, k)
         assert torch.isfinite(traj).all() and torch.isfinite(logits).all()
-        if n == 512:
-            continue  # predicted below
         scene = task_scene(task, n, seed=n, with_gaps=False)
         batch = model.encode([scene], maps_for(name, maps))
         no_map = reads_map_polylines(model)  # no map here: no lanes, no polylines
@@ -136,6 +136,7 @@ def test_output_shapes_from_1_to_512_agents(name, task, maps):
     scenes = [task_scene(task, 1, seed=1, scene_id="one"), task_scene(task, 512, seed=2)]
     pred = model.predict(scenes, maps_for(name, maps))
     assert pred.trajectories.shape == (2, k, task.horizon, 2)
+    assert pred.probabilities.shape == (2, k)
     assert np.isfinite(pred.trajectories).all()
     np.testing.assert_allclose(pred.probabilities.sum(axis=1), 1.0, atol=1e-9)
 
