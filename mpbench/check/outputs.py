@@ -1,5 +1,5 @@
 """Checks of `predict` that every model gets: its output against the task (through the
-validator the runs use, `mpbench.run.chunks.check_prediction`, and the module-score one,
+validator the runs use, `mpbench.core.contract.check_prediction`, and the module-score one,
 `mpbench.core.contract.check_module_scores`, which `TorchModel.predict` calls), probabilities
 summing to 1, and two calls agreeing."""
 
@@ -9,10 +9,15 @@ import numpy as np
 
 from mpbench.check.items import FAIL, PASS, WARN, Checklist
 from mpbench.check.subject import Subject
-from mpbench.core.contract import PROBABILITY_SUM_TOL, Prediction, off_one
+from mpbench.core.contract import (
+    PROBABILITY_SUM_TOL,
+    Prediction,
+    PredictionError,
+    check_prediction,
+    off_one,
+)
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import show_ids
-from mpbench.run.chunks import PredictionError, check_prediction
 
 #: What to change, by a phrase of the validators' messages (the first that matches).
 FIXES = (

@@ -5,11 +5,13 @@ frame with their probabilities. Torch models also expose the `torch.nn.Module` t
 example inputs for one scene of N agents, so that the profilers count and time exactly what
 predicts, not a wrapper around it, and say what the module's scores are (`module_outputs`:
 LOGITS, the default, or PROBABILITIES), which `check_module_scores` checks before they become
-the prediction's probabilities.
+the prediction's probabilities. `check_prediction` is what every prediction must pass before it
+is scored or written (run, predict, check), with `value_faults` the rule files obey too.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -183,3 +185,54 @@ class TaskSized:
     @property
     def horizon(self) -> int:
         return self.task.horizon
+
+
+#: How a model's output's value faults (`mpbench.core.contract.value_faults`) are worded.
+OUTPUT_FAULTS = {
+    NONFINITE_TRAJECTORIES: "trajectories with NaN or inf",
+    NONFINITE_PROBABILITIES: "probabilities with NaN or inf",
+    NEGATIVE_PROBABILITIES: "negative probabilities",
+}
+
+
+class PredictionError(ValueError):
+    """A prediction that cannot be scored; `scene_ids` are the scenes at fault, if known."""
+
+    def __init__(self, message: str, scene_ids: Sequence[str] = ()):
+        super().__init__(message)
+        self.scene_ids = list(scene_ids)
+
+
+def check_prediction(
+    pred, scene_ids: Sequence[str], modes: int | None = None, *, horizon: int
+) -> None:
+    """Raise PredictionError unless `pred` is a Prediction for exactly these scenes, in order,
+    of shape (S, K, horizon, 2) (K = `modes` if given), finite, with non-negative, finite
+    probabilities."""
+    if not isinstance(pred, Prediction):
+        raise PredictionError(f"predict returned {type(pred).__name__}, not a Prediction")
+    ids = tuple(scene_ids)
+    if tuple(pred.scene_ids) != ids:
+        raise PredictionError("predict returned other scene ids, or not in the order given")
+    t, p = np.asarray(pred.trajectories), np.asarray(pred.probabilities)
+    if t.ndim != 4 or t.shape[0] != len(ids) or t.shape[3:] != (2,):
+        raise PredictionError(
+            f"trajectories have shape {t.shape}, need (S={len(ids)}, K, {horizon}, 2)"
+        )
+    if t.shape[2] != horizon:
+        raise PredictionError(
+            f"{t.shape[2]} steps predicted, the task's horizon is {horizon} (trajectories of "
+            f"shape {t.shape})"
+        )
+    if modes is not None and t.shape[1] != modes:
+        raise PredictionError(f"{t.shape[1]} modes returned, registered with modes={modes}")
+    if p.shape != t.shape[:2]:
+        raise PredictionError(f"probabilities have shape {p.shape}, need {t.shape[:2]}")
+    if t.dtype.kind not in "fiu" or p.dtype.kind not in "fiu":
+        raise PredictionError(f"non-numeric output (dtypes {t.dtype}, {p.dtype})")
+    for fault, bad in value_faults(t, p):
+        if bad.any():
+            at = [ids[i] for i in np.flatnonzero(bad)]
+            raise PredictionError(
+                f"{OUTPUT_FAULTS[fault]} for {len(at)} scene(s): {show_ids(at)}", at
+            )

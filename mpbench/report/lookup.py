@@ -66,8 +66,8 @@ def run_errors(
     run: RunFile | None, kinds: tuple[str, ...] = ("accuracy",), prefix: str = "not scored"
 ) -> list[str]:
     """The run's failures in the suites `kinds`, and those of the checks before every suite
-    (`mpbench.check.before_run`: those models are in no suite), as table notes."""
-    from mpbench.check.before_run import KIND as CHECKED
+    (`mpbench.run.precheck`: those models are in no suite), as table notes."""
+    from mpbench.run.precheck import KIND as CHECKED
 
     errors = run.errors if run is not None else []
     return [f"{prefix}: {e}" for e in errors if e.kind in (*kinds, CHECKED)]

@@ -2,8 +2,8 @@
 work and the accuracy suite's: `mpbench.run.predict` is the `predict` command).
 
 `predict_chunk` calls a model's `predict` on one chunk and checks what comes back
-(`check_prediction`: a Prediction for exactly these scenes, of the task's shape, finite, with
-non-negative probabilities, the value rule files obey too: `mpbench.core.contract.value_faults`).
+(`mpbench.core.contract.check_prediction`: a Prediction for exactly these scenes, of the task's
+shape, finite, with non-negative probabilities, the value rule files obey too: `value_faults`).
 A chunk that fails is predicted again scene by scene to find the scene at fault, so the run's
 error names it. `predict_all` predicts a whole split with a progress bar (for `mpbench predict`,
 which writes every prediction); the accuracy suite scores a chunk at a time instead
@@ -15,69 +15,11 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 
-import numpy as np
-
-from mpbench.core.contract import (
-    NEGATIVE_PROBABILITIES,
-    NONFINITE_PROBABILITIES,
-    NONFINITE_TRAJECTORIES,
-    Prediction,
-    value_faults,
-)
-from mpbench.core.log import show_ids
+from mpbench.core.contract import Prediction, PredictionError, check_prediction
 from mpbench.core.scene import Scene
 from mpbench.run.records import RunError
 
 BATCH = 256  #: scenes per predict call
-#: How a model's output's value faults (`mpbench.core.contract.value_faults`) are worded.
-OUTPUT_FAULTS = {
-    NONFINITE_TRAJECTORIES: "trajectories with NaN or inf",
-    NONFINITE_PROBABILITIES: "probabilities with NaN or inf",
-    NEGATIVE_PROBABILITIES: "negative probabilities",
-}
-
-
-class PredictionError(ValueError):
-    """A prediction that cannot be scored; `scene_ids` are the scenes at fault, if known."""
-
-    def __init__(self, message: str, scene_ids: Sequence[str] = ()):
-        super().__init__(message)
-        self.scene_ids = list(scene_ids)
-
-
-def check_prediction(
-    pred, scene_ids: Sequence[str], modes: int | None = None, *, horizon: int
-) -> None:
-    """Raise PredictionError unless `pred` is a Prediction for exactly these scenes, in order,
-    of shape (S, K, horizon, 2) (K = `modes` if given), finite, with non-negative, finite
-    probabilities."""
-    if not isinstance(pred, Prediction):
-        raise PredictionError(f"predict returned {type(pred).__name__}, not a Prediction")
-    ids = tuple(scene_ids)
-    if tuple(pred.scene_ids) != ids:
-        raise PredictionError("predict returned other scene ids, or not in the order given")
-    t, p = np.asarray(pred.trajectories), np.asarray(pred.probabilities)
-    if t.ndim != 4 or t.shape[0] != len(ids) or t.shape[3:] != (2,):
-        raise PredictionError(
-            f"trajectories have shape {t.shape}, need (S={len(ids)}, K, {horizon}, 2)"
-        )
-    if t.shape[2] != horizon:
-        raise PredictionError(
-            f"{t.shape[2]} steps predicted, the task's horizon is {horizon} (trajectories of "
-            f"shape {t.shape})"
-        )
-    if modes is not None and t.shape[1] != modes:
-        raise PredictionError(f"{t.shape[1]} modes returned, registered with modes={modes}")
-    if p.shape != t.shape[:2]:
-        raise PredictionError(f"probabilities have shape {p.shape}, need {t.shape[:2]}")
-    if t.dtype.kind not in "fiu" or p.dtype.kind not in "fiu":
-        raise PredictionError(f"non-numeric output (dtypes {t.dtype}, {p.dtype})")
-    for fault, bad in value_faults(t, p):
-        if bad.any():
-            at = [ids[i] for i in np.flatnonzero(bad)]
-            raise PredictionError(
-                f"{OUTPUT_FAULTS[fault]} for {len(at)} scene(s): {show_ids(at)}", at
-            )
 
 
 def _predict_one_by_one(model, name, scenes, maps, modes, horizon, first: Exception) -> RunError:

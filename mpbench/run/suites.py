@@ -1,7 +1,7 @@
 """`mpbench run`: the suites accuracy, complexity, latency and latency-data into one run folder.
 
 The dispatcher above the suites: it opens the run (`mpbench.run.context`), which every suite
-shares, checks each model's contract in seconds (`mpbench.check.before_run`: a model that fails
+shares, checks each model's contract in seconds (`mpbench.run.precheck`: a model that fails
 is recorded and left out), and calls each suite asked for. Every suite writes records into the
 same `run.json` after each model and skips models it has already recorded, so a killed `run
 --all` resumes where it stopped. The complexity and latency suites do not read the evaluated
@@ -72,13 +72,13 @@ def run_suites(
     values scored (`--k`; None: the task's, 1 and 6), each up to a model's modes. Under torchrun
     every rank scores its share of the scenes and rank 0 writes the run; the cost suites run on
     rank 0 alone."""
-    from mpbench.check.before_run import check_before_run
     from mpbench.models.registry import import_models
     from mpbench.profile.complexity_suite import complexity_suite
     from mpbench.profile.latency_data import latency_data_suite
     from mpbench.profile.latency_suite import latency_suite
     from mpbench.profile.runtimes import check_runtimes
     from mpbench.profile.settings import CostSettings
+    from mpbench.run.precheck import check_before_run
     from mpbench.run.runtime_accuracy import runtime_accuracy_suite
 
     import_models(list(imports))

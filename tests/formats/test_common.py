@@ -7,11 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mpbench.core.contract import value_faults
+from mpbench.core.contract import OUTPUT_FAULTS, value_faults
 from mpbench.core.errors import MpbenchError
 from mpbench.formats.av2_challenge import ROW_FAULTS
 from mpbench.formats.common import FILE_FAULTS, PredictionFile, check_file
-from mpbench.run.chunks import OUTPUT_FAULTS
 
 
 def _file(t, p, ids=("a", "b", "c")) -> PredictionFile:
