@@ -67,7 +67,8 @@ class Checklist:
         head = f"mpbench check {self.model} (task {self.task})"
         counts = {s: sum(i.status == s for i in self.items) for s in MARKS}
         summary = (
-            f"{counts[PASS]} passed, {counts[FAIL]} failed, {counts[WARN]} warnings, "
+            f"{counts[PASS]} passed, {counts[FAIL]} failed, "
+            f"{counts[WARN]} warning{'' if counts[WARN] == 1 else 's'}, "
             f"{counts[SKIP]} skipped"
         )
         return "\n".join([head, *(i.text() for i in self.items), summary]) + "\n"

@@ -27,7 +27,7 @@ def test_a_model_keeping_the_contract_exits_0(capsys, cache):
     assert lines[0] == "mpbench check tiny (task av1)"
     assert lines[1].startswith("! weights: tiny: no trained weights for task av1")
     assert "✓ predict matches module: " in out and "- torch.compile: --no-compile" in out
-    assert lines[-1] == "8 passed, 0 failed, 1 warnings, 2 skipped"
+    assert lines[-1] == "8 passed, 0 failed, 1 warning, 2 skipped"
 
 
 def test_a_broken_model_exits_1_with_one_line_naming_the_problem(capsys, cache):
