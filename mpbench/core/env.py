@@ -126,3 +126,31 @@ def provenance(env: dict) -> str:
         f"Environment: git {env['git_sha']} (dirty: {env['git_dirty']}), Python {env['python']}, "
         f"{env['cpu']}, {env['cores']} cores, {packages}\n"
     )
+
+
+def thread_settings() -> dict:
+    """Thread counts that change timings: torch's (if torch is loaded; never imported here) with
+    its parallel backends (`torch.__config__.parallel_info()`, by line), the BLAS pools numpy
+    uses (via threadpoolctl, if installed), and the variables (thread counts, OpenMP's wait
+    policy, KMP_* and GOMP_*)."""
+    out: dict = {}
+    env = ("OMP_NUM_THREADS", "OMP_WAIT_POLICY", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+    out["env"] = {
+        k: v for k, v in sorted(os.environ.items()) if k in env or k.startswith(("KMP_", "GOMP_"))
+    }
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        out["torch"] = torch.get_num_threads()
+        out["torch_interop"] = torch.get_num_interop_threads()
+        info = torch.__config__.parallel_info().splitlines()
+        out["torch_parallel"] = [ln.strip() for ln in info if ln.strip()]
+    try:
+        from threadpoolctl import threadpool_info
+
+        out["blas"] = [
+            {"api": i.get("internal_api"), "threads": i.get("num_threads")}
+            for i in threadpool_info()
+        ]
+    except ImportError:
+        pass
+    return out

@@ -50,14 +50,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import sys
 from dataclasses import asdict, dataclass, field, fields, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
 from mpbench import __version__
 from mpbench.core.atomic import atomic_write_text
+from mpbench.core.env import thread_settings
 from mpbench.core.errors import MpbenchError
 from mpbench.core.locks import Lock, lock_run_folder
 
@@ -124,34 +123,6 @@ def _shown_file(doc: dict) -> dict:
 
 def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
-
-
-def thread_settings() -> dict:
-    """Thread counts that change timings: torch's (if torch is loaded; never imported here) with
-    its parallel backends (`torch.__config__.parallel_info()`, by line), the BLAS pools numpy
-    uses (via threadpoolctl, if installed), and the variables (thread counts, OpenMP's wait
-    policy, KMP_* and GOMP_*)."""
-    out: dict = {}
-    env = ("OMP_NUM_THREADS", "OMP_WAIT_POLICY", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
-    out["env"] = {
-        k: v for k, v in sorted(os.environ.items()) if k in env or k.startswith(("KMP_", "GOMP_"))
-    }
-    torch = sys.modules.get("torch")
-    if torch is not None:
-        out["torch"] = torch.get_num_threads()
-        out["torch_interop"] = torch.get_num_interop_threads()
-        info = torch.__config__.parallel_info().splitlines()
-        out["torch_parallel"] = [ln.strip() for ln in info if ln.strip()]
-    try:
-        from threadpoolctl import threadpool_info
-
-        out["blas"] = [
-            {"api": i.get("internal_api"), "threads": i.get("num_threads")}
-            for i in threadpool_info()
-        ]
-    except ImportError:
-        pass
-    return out
 
 
 @dataclass

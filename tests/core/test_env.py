@@ -5,8 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
-from mpbench.core.env import OPENMP_DEFAULTS, apply_openmp_defaults
-from mpbench.run.records import thread_settings
+from mpbench.core.env import OPENMP_DEFAULTS, apply_openmp_defaults, thread_settings
 
 
 def test_openmp_defaults_fill_only_what_is_unset(monkeypatch):
