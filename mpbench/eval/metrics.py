@@ -71,6 +71,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mpbench.core.task import MISS_THRESHOLD_M
 from mpbench.eval import registry
 from mpbench.eval.registry import ADE as ADE  # the names are declared in the registry
 from mpbench.eval.registry import BRIER_MIN_FDE as BRIER_MIN_FDE
@@ -89,9 +90,6 @@ if TYPE_CHECKING:
 
 #: Probability floor of the p-metrics: LOW_PROB_THRESHOLD_FOR_METRICS in argoverse-api.
 LOW_PROB_THRESHOLD = 0.05
-#: Miss threshold on minFDE, metres (Argoverse 1 leaderboard).
-MISS_THRESHOLD_M = 2.0
-
 #: How the best of the K modes is chosen:
 #: "fde": the official rule, the mode of minimum FDE; minADE is that mode's ADE.
 #: "independent": minADE and minFDE minimised separately (the paper's own code, Waymo, UniTraj).
