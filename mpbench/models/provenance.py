@@ -22,6 +22,8 @@ from pathlib import Path
 
 #: Distribution of the built-in models (mpbench's own `baselines/` and `mpbench/models/`).
 BUILTIN_DISTRIBUTION = "mpbench"
+#: The fields that say a plug-in's code changed: a resumed run refuses to mix its records.
+CODE_FIELDS = ("distribution", "version", "source_sha256")
 
 
 @dataclass(frozen=True)

@@ -287,14 +287,18 @@ class RunContext:
 
     def check_weights(self, names) -> None:
         """MpbenchError of one line if a model of `names` has records in the run made with
-        other weights than it has now (retrained): resuming would keep its stale numbers. The
-        run's meta names them: `weights_id` (the accuracy suite), else the `weights` digest
-        (every suite of a torch model)."""
+        other weights than it has now (retrained), or, for a plug-in, other code
+        (`_check_code`): resuming would keep its stale numbers. The run's meta names them:
+        `weights_id` (the accuracy suite), else the `weights` digest (every suite of a torch
+        model), and `provenance`."""
         for name in names:
             meta = self.run.models.get(name, {})
+            if not any(r.model == name for r in self.run.records):
+                continue  # not measured yet
+            self._check_code(name, meta.get("provenance"))
             old = meta.get("weights_id") or meta.get("weights", {}).get("sha1")
-            if old is None or not any(r.model == name for r in self.run.records):
-                continue  # not measured yet, or by a file older than the check
+            if old is None:
+                continue  # no weights, or a file older than the check
             try:
                 new = self.weights_id(name)
             except MpbenchError:
@@ -310,6 +314,26 @@ class RunContext:
                     f"{old[:12]} there, {str(new)[:12]} now): --redo {name} to measure it again, "
                     "or choose another --out"
                 )
+
+    def _check_code(self, name: str, old: dict | None) -> None:
+        """MpbenchError of one line if a plug-in's code (its distribution's version, or its
+        source's digest) differs from the code that made its records in the run. mpbench's own
+        models are left to the header's git revision: their code moves with every commit."""
+        from mpbench.models.provenance import BUILTIN_DISTRIBUTION, CODE_FIELDS
+        from mpbench.models.registry import model_provenance
+
+        if not old or old.get("distribution") == BUILTIN_DISTRIBUTION:
+            return
+        now = model_provenance(name)
+        changed = [f for f in CODE_FIELDS if old.get(f) != now.get(f)]
+        if changed:
+            said = ", ".join(
+                f"{f} {old.get(f)!s:.12} there, {now.get(f)!s:.12} now" for f in changed
+            )
+            raise MpbenchError(
+                f"{self.run.path}: {name}'s code changed since it was measured ({said}): "
+                f"--redo {name} to measure it again, or choose another --out"
+            )
 
     def replicates(self, name: str) -> list[Path]:
         """The checkpoints of `name` in the folder `checkpoints/<name>/` (one per seed, say),

@@ -83,3 +83,25 @@ def test_loose_module_carries_a_digest_of_its_source(scratch):
     assert files == 2 and len(digest) == 64
     (pkg / "more.py").write_text("X = 2\n")  # a sibling of the factory's module counts too
     assert source_digest("loose_pkg_h4")[0] != digest
+
+
+def test_a_run_refuses_to_resume_a_plugin_whose_code_changed(scratch):
+    """Records of a plug-in's old code are not mixed with its new code's: resuming after an
+    edit is a one-line refusal (--redo measures it again); unchanged, it resumes."""
+    from mpbench.core.errors import MpbenchError
+
+    _module(scratch, "edited_h4", "edited_model_h4")
+    opts = LoadOptions(cache_dir=scratch / "cache", progress=False)
+    kw = dict(data="synthetic:scenes=20", out=scratch / "run", load_options=opts)
+    run_suites(["edited_model_h4"], ("accuracy",), **kw)
+    run_suites(["edited_model_h4"], ("accuracy",), **kw)  # the same code: resumes
+    (scratch / "edited_h4.py").write_text(PLUGIN.format(name="edited_model_h4") + "# edited\n")
+    code_provenance.cache_clear()
+    with pytest.raises(MpbenchError) as e:
+        run_suites(["edited_model_h4"], ("accuracy",), **kw)
+    msg = str(e.value)
+    assert "\n" not in msg and "edited_model_h4's code changed" in msg and "source_sha256" in msg
+    assert "--redo edited_model_h4" in msg
+    run = run_suites(["edited_model_h4"], ("accuracy",), redo=["edited_model_h4"], **kw)
+    assert run.done("edited_model_h4")
+    run_suites(["edited_model_h4"], ("accuracy",), **kw)  # redone: the new code resumes
