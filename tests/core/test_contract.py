@@ -22,6 +22,9 @@ from tests.models.helpers import EACH_TASK, task_scene
 from tests.registry_util import create_for_test, shipped_models
 
 SOURCE = "synthetic:scenes=80,seed=3"  #: 64 train, 8 val scenes
+#: Val scenes predicted (the first of the 8; AV2's copies have 4 to 7 agents): one padded batch
+#: of scenes of several sizes, as 8 were, at half the cost of the three predicts of each model.
+VAL_SCENES = 4
 NEAR_M = 300.0  #: predictions stay this close to the focal agent's last observed position
 
 MODELS = shipped_models()
@@ -38,7 +41,8 @@ def _one_thread():
 @pytest.fixture(scope="module")
 def synthetic():
     opts = LoadOptions(cache=False, progress=False)
-    return load_source(SOURCE, "train", opts).scenes, load_source(SOURCE, "val", opts).scenes
+    val = load_source(SOURCE, "val", opts).scenes[:VAL_SCENES]
+    return load_source(SOURCE, "train", opts).scenes, val
 
 
 @pytest.fixture(scope="module")
