@@ -9,7 +9,8 @@ Where a system of a cell is above either threshold (`TimingSettings.max_spread`,
 `time_interleaved` re-measures every system of the cell together (the earlier attempts kept)
 and marks a system unstable if it still is. A cell timed with several threads whose p50
 is `thread_collapse_ratio` times its 1-thread p50 or more is marked as well
-(`mark_thread_collapse`, run on the records of a suite, where both cells are known): more threads
+(`mpbench.run.cost.marks.mark_thread_collapse`, run on the records of a suite, where both
+cells are known): more threads
 can add synchronisation, a few microseconds, never 50 %; what does is threads waiting for a core
 another process holds (the "2-thread collapse" of a loaded machine).
 """
@@ -17,11 +18,8 @@ another process holds (the "2-thread collapse" of a loaded machine).
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
-
-from mpbench.run.records import Record
 
 P50, UNSTABLE, THREAD_RATIO = "latency_p50_ms", "latency_unstable", "latency_thread_ratio"
 
@@ -52,27 +50,3 @@ def is_unstable(spread_: float, drift_: float, max_spread: float, max_drift: flo
 def thread_collapse(p50_ms: float, one_thread_p50_ms: float, ratio: float) -> bool:
     """Whether a multi-thread p50 is `ratio` times the same system's 1-thread p50 or more."""
     return one_thread_p50_ms > 0 and p50_ms >= ratio * one_thread_p50_ms
-
-
-def _cell(r: Record) -> tuple:
-    return (r.model, r.kind, r.runtime, r.n_agents, r.n_polylines, r.batch, r.device, r.source,
-            r.scene_id)  # fmt: skip
-
-
-def mark_thread_collapse(records: list[Record], ratio: float) -> list[Record]:
-    """`records` with, per cell timed at more than one thread that has a 1-thread twin (same
-    model, runtime, N, batch, device), a `latency_thread_ratio` record (p50 / 1-thread p50) and
-    its `latency_unstable` record set to 1 where `thread_collapse` says so."""
-    one = {_cell(r): r.value for r in records if r.metric == P50 and r.threads == 1}
-    collapsed, out = set(), []
-    for r in records:
-        if r.metric == P50 and (r.threads or 1) > 1 and _cell(r) in one:
-            base = one[_cell(r)]
-            out.append(replace(r, metric=THREAD_RATIO, value=r.value / base if base else math.nan))
-            if thread_collapse(r.value, base, ratio):
-                collapsed.add((_cell(r), r.threads))
-    marked = [
-        replace(r, value=1.0) if r.metric == UNSTABLE and (_cell(r), r.threads) in collapsed else r
-        for r in records
-    ]
-    return marked + out

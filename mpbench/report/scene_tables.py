@@ -4,7 +4,7 @@
 runtime, p50 / p90 / p99 / max over the sampled scenes of each scene's p50, and the slowest
 scene with its agents and map polylines.
 
-**Map size** (`map_size_table`, the grid records of `mpbench.profile.map_sweep`): per
+**Map size** (`map_size_table`, the grid records of `mpbench.run.cost.map_sweep`): per
 map-reading model, fvcore MACs (M) and each runtime's p50 (ms, 1 thread), a row per agent
 count and a column per map polyline count.
 """
@@ -17,7 +17,7 @@ from mpbench.report.lookup import MISSING, fmt, models_of, pick, run_errors
 from mpbench.report.measured import measured_text
 from mpbench.run.records import RunFile
 
-MAP_MACS, MAP_P50 = "map_macs", "map_latency_p50_ms"  #: `mpbench.profile.map_sweep`'s metrics
+MAP_MACS, MAP_P50 = "map_macs", "map_latency_p50_ms"  #: `mpbench.run.cost.map_sweep`'s metrics
 MAP_COUNTER = "fvcore"  #: the counter the map-size table and plot show
 
 DATA_KIND = "latency-data"

@@ -73,11 +73,11 @@ def run_suites(
     every rank scores its share of the scenes and rank 0 writes the run; the cost suites run on
     rank 0 alone."""
     from mpbench.models.registry import import_models
-    from mpbench.profile.complexity_suite import complexity_suite
-    from mpbench.profile.latency_data import latency_data_suite
-    from mpbench.profile.latency_suite import latency_suite
     from mpbench.profile.runtimes import check_runtimes
     from mpbench.profile.settings import CostSettings
+    from mpbench.run.cost.complexity import complexity_suite
+    from mpbench.run.cost.latency import latency_suite
+    from mpbench.run.cost.latency_data import latency_data_suite
     from mpbench.run.precheck import check_before_run
     from mpbench.run.runtime_accuracy import runtime_accuracy_suite
 

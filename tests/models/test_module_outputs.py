@@ -10,13 +10,13 @@ from typing import ClassVar
 import numpy as np
 import pytest
 import torch
-from mpbench.run.chunks import predict_chunk
 from torch import nn
 
 from mpbench.core.contract import LOGITS, PROBABILITIES, module_outputs_of
 from mpbench.core.errors import MpbenchError
 from mpbench.core.task import AV1
 from mpbench.models.base import Batch, TorchModel
+from mpbench.run.chunks import predict_chunk
 from mpbench.run.records import RunError
 from tests.scenes import make_scene
 

@@ -10,7 +10,6 @@ import torch
 
 from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions
-from mpbench.profile import latency_suite
 from mpbench.profile.inputs import batched
 from mpbench.profile.onnx import export_failure, export_onnx
 from mpbench.profile.runtimes import prepare_runtime
@@ -18,6 +17,7 @@ from mpbench.profile.runtimes.ort_static import STATIC_NOTE, shape_key
 from mpbench.profile.settings import CostSettings, ExportShapes
 from mpbench.report.cost_tables import efficiency_table, latency_table, latency_terms_table
 from mpbench.report.runtime_table import runtimes_table
+from mpbench.run.cost import latency as latency_suite
 from mpbench.run.suites import run_suites
 from tests.profile.runtimes.tiny import TinyModel, TinyNet
 from tests.registry_util import temp_model

@@ -110,7 +110,7 @@ class RasterReferenceModel(ReferenceModel):
 class LaneReferenceModel(ReferenceModel):
     """A reference that reads map lanes (`lanes`): context (lanes (B, L, P, 4), lane_mask
     (B, L, P)); `example_inputs(n_agents, n_polylines)` takes the lanelet count, so the map-size
-    sweep (`mpbench.profile.map_sweep`) applies. Sets `lane_settings` from its config."""
+    sweep (`mpbench.run.cost.map_sweep`) applies. Sets `lane_settings` from its config."""
 
     loose_keys = ("seed", "example_lanes")
 

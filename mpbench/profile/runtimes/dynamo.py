@@ -14,7 +14,7 @@ counter moving, which is why a compiled module's first fallback is kept for good
 `quiet_logs()` collects the WARNING records of torch's loggers (dynamo's recompile and
 graph-break warnings print some 30 lines a model) into a list for the run's details, and every
 warning in full, Python `warnings` too, into another for the run's `compile.log`
-(`mpbench.profile.compile_log`).
+(`mpbench.run.cost.compile_log`).
 """
 
 from __future__ import annotations

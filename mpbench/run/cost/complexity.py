@@ -9,7 +9,7 @@ share is unknown). The corrected counters ("fvcore", "torch", "analytic") run ov
 agent sweep; the raw library counters ("fvcore-raw", "torch-raw", "thop") at a few agent counts,
 enough to show their gaps. `gflops_paper_method` is what the paper's script printed: 0.5 x
 fvcore's default MACs, labelled FLOPs. For a map-reading model (VectorNet) the agent sweep holds
-its example map fixed; `mpbench.profile.map_sweep` adds the grid over agents x map polylines.
+its example map fixed; `mpbench.run.cost.map_sweep` adds the grid over agents x map polylines.
 
 `details["complexity"][model]` keeps, per counter and agent count, the ops a counter had no rule
 for (with the MACs they stand for where mpbench has a rule) and the free elementwise ops, and at
@@ -25,9 +25,9 @@ from dataclasses import asdict
 from mpbench.core.contract import TorchPredictor
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
-from mpbench.profile.map_sweep import map_complexity_records
 from mpbench.profile.settings import REFERENCE_COUNTER, CostSettings
 from mpbench.run.context import RunContext, model_meta
+from mpbench.run.cost.map_sweep import map_complexity_records
 from mpbench.run.records import Record, RunError
 
 KIND = "complexity"

@@ -15,8 +15,8 @@ from baselines.constant_velocity import ConstantVelocity
 from mpbench.core.env import usable_cores
 from mpbench.core.task import AV1
 from mpbench.data.bulk import LoadOptions
-from mpbench.profile import latency_suite
 from mpbench.profile.settings import THROUGHPUT_BATCH, CostSettings
+from mpbench.run.cost import latency as latency_suite
 from mpbench.run.suites import run_suites
 from tests.profile.runtimes.tiny import NoLinear, TinyModel
 from tests.registry_util import temp_model
@@ -169,8 +169,8 @@ def test_every_cell_records_its_stability_and_the_run_its_load(run):
 
 
 def test_a_slow_module_is_timed_for_throughput_at_a_smaller_batch():
-    from mpbench.profile.latency_suite import throughput_batch
     from mpbench.profile.settings import THROUGHPUT_BATCH, THROUGHPUT_CALL_S
+    from mpbench.run.cost.latency import throughput_batch
 
     assert throughput_batch(None) == throughput_batch(1.0) == THROUGHPUT_BATCH
     assert throughput_batch(THROUGHPUT_CALL_S * 1e3 / 10) == 10

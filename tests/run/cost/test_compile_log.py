@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import warnings
 
-from mpbench.profile.compile_log import LOG_FILE, log_warnings
 from mpbench.profile.runtimes.dynamo import watch
 from mpbench.profile.runtimes.engine import Engine
+from mpbench.run.cost.compile_log import LOG_FILE, log_warnings
 
 
 def test_python_warnings_in_a_watched_stretch_are_kept_not_shown(recwarn):

@@ -30,8 +30,8 @@ from pathlib import Path
 
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
-from mpbench.profile.latency_data import Bind, RuntimeFactory, eager_runtime
 from mpbench.profile.settings import EXPORT_AGENTS, PARITY_TOLERANCE, STATIC, CostSettings
+from mpbench.run.cost.latency_data import Bind, RuntimeFactory, eager_runtime
 from mpbench.run.records import Record
 
 #: Counters of the grid: the reference and the closed form it is checked against.

@@ -11,11 +11,12 @@ import pytest
 
 from mpbench.core.env import usable_cores
 from mpbench.data.bulk import LoadOptions
-from mpbench.profile import latency_suite, timing
+from mpbench.profile import timing
 from mpbench.profile.settings import CostSettings
 from mpbench.report.cost_tables import latency_table
 from mpbench.report.lookup import FELL_BACK_MARK, REMEASURED_MARK
 from mpbench.report.runtime_table import FELL_BACK, runtimes_table
+from mpbench.run.cost import latency as latency_suite
 from mpbench.run.suites import run_suites
 from tests.profile.runtimes.tiny import TinyLstm
 from tests.registry_util import temp_model

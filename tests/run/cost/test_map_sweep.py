@@ -15,8 +15,9 @@ from mpbench.data.bulk import LoadOptions
 from mpbench.models.registry import create_model
 from mpbench.profile.counting import count_macs
 from mpbench.profile.inputs import agent_axes, encoded_polylines, reads_map_polylines
-from mpbench.profile.latency_data import eager_runtime
-from mpbench.profile.map_sweep import (
+from mpbench.profile.settings import CostSettings
+from mpbench.run.cost.latency_data import eager_runtime
+from mpbench.run.cost.map_sweep import (
     COVERAGE,
     MACS,
     P50,
@@ -25,7 +26,6 @@ from mpbench.profile.map_sweep import (
     map_latency_records,
     onnx_runtime,
 )
-from mpbench.profile.settings import CostSettings
 from mpbench.run.suites import run_suites
 
 COST = CostSettings.of(quick=True)

@@ -10,10 +10,10 @@ import pytest
 
 from mpbench.cli import main
 from mpbench.data.bulk import LoadOptions
-from mpbench.profile import latency_data
-from mpbench.profile.latency_data import KIND, SUMMARY, sample_scenes
 from mpbench.profile.settings import CostSettings
 from mpbench.report.tables import render
+from mpbench.run.cost import latency_data
+from mpbench.run.cost.latency_data import KIND, SUMMARY, sample_scenes
 from mpbench.run.suites import run_suites
 
 DATA = "synthetic:scenes=30,seed=9"

@@ -22,7 +22,7 @@ compiled) and `latency_recompiles` (graphs compiled while timed: the cell is the
 per thread count dynamo's `compile_graphs`, `compile_graph_breaks`, `compile_failed_frames`
 and `compile_limit_hits` (their reasons and torch's warnings in the details), and per model
 `compile_warnings`, the warnings torch gave, which go to `OUT/compile.log`, not the output
-(`mpbench.profile.compile_log`). A model timed at fewer agent counts than asked (a run resumed
+(`mpbench.run.cost.compile_log`). A model timed at fewer agent counts than asked (a run resumed
 with other `--agents`) is timed again at all of them (`_sweeps`). Per model and
 runtime: batched throughput (`throughput_sps`, scenes per second at `THROUGHPUT_BATCH` scenes of
 `TABLE_AGENTS` agents, fewer for a slow module: `throughput_batch`), the fit of p50 against N
@@ -46,8 +46,6 @@ from mpbench.core.device import device_label, place, resolve_device
 from mpbench.core.env import usable_cores
 from mpbench.core.errors import MpbenchError
 from mpbench.core.log import say
-from mpbench.profile.compile_log import log_warnings
-from mpbench.profile.map_sweep import map_latency_records
 from mpbench.profile.settings import (
     MIN_FIT_POINTS,
     REFERENCE_COUNTER,
@@ -59,6 +57,8 @@ from mpbench.profile.settings import (
     ExportShapes,
 )
 from mpbench.run.context import RunContext, model_meta
+from mpbench.run.cost.compile_log import log_warnings
+from mpbench.run.cost.map_sweep import map_latency_records
 from mpbench.run.records import Record, RunError
 
 KIND = "latency"
@@ -387,8 +387,8 @@ def latency_suite(ctx: RunContext, names: Sequence[str], settings: CostSettings)
     """Time each of `names` not yet timed in the run at every count of its sweep."""
     from mpbench.profile.floor import gemm_peak
     from mpbench.profile.inputs import scenes_of
-    from mpbench.profile.stability import mark_thread_collapse
     from mpbench.profile.timing import FULL, QUICK, load_average, memory_method
+    from mpbench.run.cost.marks import mark_thread_collapse
 
     run = ctx.run
     timing = QUICK if settings.quick else FULL
