@@ -20,7 +20,7 @@ then here the flat lane arrays, the successor table, the vehicle slots and the d
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -74,7 +74,20 @@ TINY = 1e-6  #: floor of the curvature and of its segment length, against divisi
 
 
 @dataclass(frozen=True, eq=False)
-class World:
+class _LaneArrays:
+    """The lanes' points and per-lane spans, as `World` holds them (its docstring says what)."""
+
+    pts: np.ndarray
+    heading: np.ndarray
+    vlim: np.ndarray
+    off: np.ndarray
+    n: np.ndarray
+    length: np.ndarray
+    ds: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class World(_LaneArrays):
     """The lanes of one world as flat arrays (L lanes, M points in all).
 
     pts: (M, 2) float64 m, city frame; heading: (M,) rad; vlim: (M,) m/s, curve speed limit.
@@ -94,13 +107,6 @@ class World:
 
     seed: int
     settings: WorldSettings
-    pts: np.ndarray
-    heading: np.ndarray
-    vlim: np.ndarray
-    off: np.ndarray
-    n: np.ndarray
-    length: np.ndarray
-    ds: np.ndarray
     kind: np.ndarray
     turn: np.ndarray
     limit: np.ndarray
@@ -148,19 +154,6 @@ def _speed_limit(line: np.ndarray, a_lat: float, v_max: float) -> np.ndarray:
     dh = np.abs(h[w:] - h[:-w]) / np.maximum(seg[w:] * w, TINY)
     kappa = np.concatenate([np.full(w // 2 + 1, dh[0]), dh, np.full(w - w // 2, dh[-1])])
     return np.minimum(np.sqrt(a_lat / np.maximum(kappa[: len(line)], TINY)), v_max)
-
-
-@dataclass(frozen=True, eq=False)
-class _LaneArrays:
-    """The lanes' points and per-lane spans, as `World` holds them (its docstring says what)."""
-
-    pts: np.ndarray
-    heading: np.ndarray
-    vlim: np.ndarray
-    off: np.ndarray
-    n: np.ndarray
-    length: np.ndarray
-    ds: np.ndarray
 
 
 def _flatten(lines: list[np.ndarray], s: WorldSettings) -> _LaneArrays:
@@ -220,13 +213,7 @@ def build_world(seed: int = 0, settings: WorldSettings = DEFAULT_WORLD) -> World
     return World(
         seed=seed,
         settings=s,
-        pts=flat.pts,
-        heading=flat.heading,
-        vlim=flat.vlim,
-        off=flat.off,
-        n=flat.n,
-        length=flat.length,
-        ds=flat.ds,
+        **{f.name: getattr(flat, f.name) for f in fields(_LaneArrays)},
         kind=np.array(lanes.kind, np.int8),
         turn=turn,
         limit=np.array(lanes.limit),
