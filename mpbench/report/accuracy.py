@@ -42,13 +42,6 @@ OFFICIAL_CRITERION = "fde"
 EMPTY = {"md": "—", "tex": "--", "csv": ""}  #: the cell of a value not measured, per format
 
 
-def __getattr__(name: str):
-    """`COLUMNS`: the columns at the tasks' default Ks, derived from the registry when read."""
-    if name == "COLUMNS":
-        return columns()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 @dataclass
 class Row:
     model: str
