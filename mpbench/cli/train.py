@@ -67,6 +67,12 @@ def _add_recipe_options(tr: argparse.ArgumentParser) -> None:
         type=int,
         help=f"stop after N epochs without a better val metric (default {d.patience}; 0: never)",
     )
+    tr.add_argument(
+        "--stop-smoothing",
+        type=float,
+        help="weight on the past of the moving average of the val metric that --patience counts "
+        f"on (default {d.stop_smoothing:g}; 0: the raw values)",
+    )
     tr.add_argument("--batch", type=int, help=f"global batch (default {d.batch})")
     tr.add_argument("--lr", type=float, help=f"Adam learning rate (default {d.lr:g})")
     tr.add_argument(
@@ -146,7 +152,7 @@ def _settings(args: argparse.Namespace) -> TrainSettings:
     """The TrainSettings of the options given (the defaults for those not given)."""
     given = {
         k: getattr(args, k)
-        for k in ("epochs", "batch", "lr", "delta", "seed")
+        for k in ("epochs", "batch", "lr", "delta", "seed", "stop_smoothing")
         if getattr(args, k) is not None
     }
     if args.patience is not None:

@@ -119,7 +119,8 @@ def training_table(run: RunFile) -> Table:
     caption = (
         "How the learned models' checkpoints were trained (as recorded in each checkpoint by "
         "`mpbench train`): epochs run of the cap, the epoch kept (best on the selection split), "
-        "whether training stopped early (no better selection value within the patience) or "
+        "whether training stopped early (no better selection value, smoothed where its recipe "
+        "says so, within the patience) or "
         "at the cap, the selection value and the mode ranking's top-1 accuracy on that split, "
         "and the minutes the epochs took."
     )

@@ -17,9 +17,11 @@ class TrainSettings:
     Optimiser: Adam, lr 1e-3, default betas, batch 64 (the *global* batch: under torchrun each
     of W processes takes batch / W scenes of it). The paper decays the rate by 0.5 on plateaus;
     patience (epochs without improvement of the validation metric) is not given there: 3 here.
-    Training stops early after `patience` epochs without a better validation metric (None:
-    never), and at `epochs` at the latest: the cap is a bound, not the recipe (the paper does
-    not say how long it trains).
+    Training stops early after `patience` epochs without a better *smoothed* validation metric
+    (None: never; `mpbench.train.stopping`: an exponential moving average with weight
+    `stop_smoothing` on the past, 0 for the raw values), and at `epochs` at the latest: the cap
+    is a bound, not the recipe (the paper does not say how long it trains). The epoch kept is
+    the one of least raw validation metric.
 
     Augmentations, each drawn per scene and per epoch (`mpbench.train.augment`):
     p_rotate: the scene is rotated by k * 90 degrees, k uniform in {1, 2, 3} (inputs, goal
@@ -39,6 +41,7 @@ class TrainSettings:
 
     epochs: int = 100
     patience: int | None = 8
+    stop_smoothing: float = 0.5
     batch: int = 64
     lr: float = 1e-3
     weight_decay: float = 0.0
@@ -81,6 +84,8 @@ class TrainSettings:
         ):
             if getattr(self, name) < 0:
                 raise MpbenchError(f"training setting {name} must not be negative")
+        if not 0.0 <= self.stop_smoothing < 1.0:
+            raise MpbenchError("training setting stop_smoothing must be in [0, 1)")
         if not 0.0 < self.plateau_factor < 1.0:
             raise MpbenchError("training setting plateau_factor must be in (0, 1)")
         for name in ("max_scenes", "max_val_scenes", "num_threads", "micro_batches", "patience"):

@@ -44,6 +44,7 @@ from mpbench.train.build import load_scenes, make_model, seen_digests
 from mpbench.train.data import EncodedSplit, Shards, check_collation, encode_split
 from mpbench.train.loss import loss
 from mpbench.train.settings import TrainSettings
+from mpbench.train.stopping import epochs_since_best
 from mpbench.train.validate import SELECT_SPLIT, evaluate, on_device, select_k
 
 if TYPE_CHECKING:
@@ -361,11 +362,18 @@ class Trainer:
         return improved
 
     def stop_rule(self, epoch: int, val: dict) -> bool:
-        """Stop `patience` epochs after the best (None: never), said in meta["stopped"]."""
+        """Stop `patience` epochs after the best smoothed val value (None: never; the rule of
+        `mpbench.train.stopping`), said in meta["stopped"]."""
         s = self.s
-        stop = s.patience is not None and epoch - self.progress.best["epoch"] >= s.patience
+        if s.patience is None:
+            return False
+        values = [row["val"]["value"] for row in self.progress.history]
+        stop = epochs_since_best(values, s.stop_smoothing) >= s.patience
         if stop:
-            self.meta["stopped"] = f"early: no better val {val['select']} in {s.patience} epochs"
+            smooth = f" (smoothed, weight {s.stop_smoothing:g})" if s.stop_smoothing else ""
+            self.meta["stopped"] = (
+                f"early: no better val {val['select']}{smooth} in {s.patience} epochs"
+            )
         return stop
 
     # --- saving --------------------------------------------------------------------------------

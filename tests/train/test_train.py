@@ -459,7 +459,8 @@ def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, ca
         return {**out, "value": next(script)}
 
     monkeypatch.setattr(trainer, "evaluate", scripted)
-    info = train_standin(tmp_path / "m.pt", cache, epochs=7, max_scenes=16, patience=3)
+    info = train_standin(tmp_path / "m.pt", cache, epochs=7, max_scenes=16, patience=3,
+                         stop_smoothing=0.0)  # fmt: skip
     assert len(info["history"]) == 5 and info["epoch"] == 2
     assert info["stopped"] == "early: no better val minFDE@6 in 3 epochs"
     assert json.loads((tmp_path / "m.json").read_text())["stopped"] == info["stopped"]
@@ -467,6 +468,21 @@ def test_training_stops_patience_epochs_after_the_best_and_keeps_it(tmp_path, ca
     monkeypatch.setattr(trainer, "evaluate", real)
     capped = train_standin(tmp_path / "c.pt", cache, epochs=2, max_scenes=16, patience=None)
     assert len(capped["history"]) == 2 and capped["stopped"] == "at the epoch cap (2)"
+
+
+def test_patience_counts_on_the_smoothed_val_and_the_raw_best_is_kept(tmp_path, cache, monkeypatch):
+    from mpbench.train import trainer
+
+    # a lucky epoch 2, then noise around a falling trend: the raw values stop at epoch 5 (3
+    # epochs after 2), the smoothed ones (weight 0.5: 5, 4.25, 4.38, 4.04, 4.02, 3.51) go on
+    script = iter([5.0, 3.5, 4.5, 3.7, 4.0, 3.0])
+    real = trainer.evaluate
+    monkeypatch.setattr(trainer, "evaluate", lambda *a, **kw: {**real(*a, **kw),
+                                                                "value": next(script)})  # fmt: skip
+    info = train_standin(tmp_path / "m.pt", cache, epochs=6, max_scenes=16, patience=3,
+                         stop_smoothing=0.5)  # fmt: skip
+    assert len(info["history"]) == 6 and info["epoch"] == 6
+    assert info["stopped"] == "at the epoch cap (6)"
 
 
 def test_model_args_shape_the_model_and_are_recorded(tmp_path, cache):
