@@ -68,6 +68,16 @@ class Task:
         """The largest K (6 by default)."""
         return max(self.ks)
 
+    def ks_for(self, modes: int) -> tuple[int, ...]:
+        """The K values a model of `modes` modes is scored at: each of `ks` up to its modes,
+        and its own modes when a K asked is above them, so that no model goes without its
+        best-of-K (a 3-mode model in the default 1, 6 run: K = 1 and 3; a 1-mode model under
+        `--k 3,6`: K = 1). Models with enough modes are scored at the Ks asked only."""
+        fit = [k for k in self.ks if k <= modes]
+        if modes < self.k_multi and modes not in fit:
+            fit.append(modes)
+        return tuple(fit)
+
     def with_ks(self, ks: tuple[int, ...] | None) -> Task:
         """This task scored at the K values `ks` (`--k`; None: as it is)."""
         return self if ks is None else replace(self, ks=tuple(ks))

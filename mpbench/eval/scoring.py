@@ -80,9 +80,8 @@ def chunk_terms(
     scene_maps = maps_of(scenes, maps)
     t, p = pred.trajectories, pred.probabilities
     modes = t.shape[1]
-    ks = [k for k in task.ks if k == 1 or modes >= k]
     return Terms(
-        scores={k: score(t, p, truth, k, settings, scene_maps) for k in ks},
+        scores={k: score(t, p, truth, k, settings, scene_maps) for k in task.ks_for(modes)},
         groups=scene_groups(scenes, task.horizon),
         top1=mode_hits(t, p, truth) if modes > 1 else None,
         with_map=0 if scene_maps is None else sum(m is not None for m in scene_maps),

@@ -45,6 +45,13 @@ def table_ks(run: RunFile | None, records: Sequence[Record]) -> tuple[int, ...]:
     return tuple(sorted(set(own) | found))
 
 
+def scored_at(run: RunFile, model: str, k: int) -> bool:
+    """Whether the run scores `model` at K = `k` (`Task.ks_for` of its modes; True if the run
+    does not know its modes)."""
+    modes = run.models.get(model, {}).get("modes")
+    return modes is None or k in run.header.task_obj().ks_for(int(modes))
+
+
 def multi_k_text(ks: Sequence[int]) -> str:
     """ "K=6", "K=3, 6": the K values above 1, as captions and notes name them."""
     return "K=" + ", ".join(str(k) for k in ks if k > 1)
@@ -76,4 +83,27 @@ def few_modes_notes(run: RunFile, models: Sequence[str], cols: Sequence[Column])
         who = f"model {names[0]} has" if len(names) == 1 else f"models {', '.join(names)} have"
         noun = "mode" if modes == 1 else "modes"
         out.append(f"{MISSING} : {who} {modes} {noun}, fewer than K = {', '.join(map(str, over))}")
+    return out + own_k_notes(run, models, cols)
+
+
+def own_k_notes(run: RunFile, models: Sequence[str], cols: Sequence[Column]) -> list[str]:
+    """Why a row's cells at a K the run did not ask are empty: that K is the own modes of
+    models with fewer than the run's largest K, scored there (`Task.ks_for`) and nowhere else:
+    "— at K = 3: not a K of this run (K = 1, 6); the models of 3 modes are scored at it"."""
+    task = run.header.task_obj()
+    asked = ", ".join(map(str, task.ks))
+    out = []
+    for k in sorted({c.k for c in cols} - set(task.ks)):
+        blank = [m for m in models if not scored_at(run, m, k) and _modes(run, m) > k]
+        if blank:
+            noun = "mode" if k == 1 else "modes"
+            out.append(
+                f"{MISSING} at K = {k}: not a K of this run (K = {asked}); the models of {k} "
+                f"{noun} are scored at it, as their own best-of-K"
+            )
     return out
+
+
+def _modes(run: RunFile, model: str) -> int:
+    modes = run.models.get(model, {}).get("modes")
+    return 0 if modes is None else int(modes)

@@ -15,7 +15,7 @@ import math
 from mpbench.eval.breakdown import CLASSES, KIND, bucket_names
 from mpbench.report.accuracy import caption as accuracy_caption
 from mpbench.report.accuracy import seeds_label
-from mpbench.report.accuracy_columns import multi_k_text
+from mpbench.report.accuracy_columns import multi_k_text, table_ks
 from mpbench.report.layout import Table
 from mpbench.report.lookup import MISSING, find, models_of, pick, raw_cell
 from mpbench.run.records import Record, RunFile
@@ -97,8 +97,9 @@ def breakdown_table(run: RunFile, axis: int = 0) -> Table:
 
 
 def _shown_text(run: RunFile) -> str:
-    """What each row's K shows, for the caption: "minFDE at K=6, FDE at K=1" by default."""
-    multi = [k for k in run.header.task_obj().ks if k > 1]
+    """What each row's K shows, for the caption: "minFDE at K=6, FDE at K=1" by default
+    ("K=3 or 6" with a 3-mode model, scored at its own modes: `Task.ks_for`)."""
+    multi = [k for k in table_ks(run, run.select("accuracy")) if k > 1]
     if not multi:
         return "FDE at K=1"
     return f"minFDE at {multi_k_text(multi).replace(', ', ' or ')}, FDE at K=1"

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from mpbench.core.errors import MpbenchError
 from mpbench.report import accuracy, sessions
-from mpbench.report.accuracy_columns import columns, few_modes_notes, table_ks
+from mpbench.report.accuracy_columns import columns, few_modes_notes, scored_at, table_ks
 from mpbench.report.cost_tables import EFFICIENCY_KINDS, bank_notes, efficiency_table
 from mpbench.report.layout import Table
 from mpbench.report.lookup import (
@@ -140,7 +140,8 @@ def _accuracy_notes(run: RunFile, ask: Ask, rows: list, cols: list) -> list[str]
     for r in rows:
         modes = run.models.get(r.model, {}).get("modes")
         for c in cols:
-            if r.values[c.key] is None and not (modes is not None and c.k > int(modes)):
+            short = modes is not None and c.k > int(modes)
+            if r.values[c.key] is None and not short and scored_at(run, r.model, c.k):
                 missing.setdefault(r.model, []).append(f"K={c.k} {c.metric}")
     out += missing_notes(missing)
     renormalised = accuracy.renormalised_text([x for x in run.records if x.model in names])

@@ -44,25 +44,30 @@ COMPILE = "torch-compile"
 
 
 def accuracy_metric(run: RunFile, model: str) -> tuple[str, int]:
-    """(metric, K) the accuracy change of `model`'s runtimes is given in: minFDE at the run's
-    largest K up to its modes, FDE at K = 1 where none above 1 is."""
+    """(metric, K) the accuracy change of `model`'s runtimes is given in: minFDE at the largest
+    K the run scores it at (`Task.ks_for`: the run's Ks up to its modes, or its own modes
+    below the largest), FDE at K = 1 where none above 1 is."""
     from mpbench.eval.registry import name_of_term
 
     modes = int(run.models.get(model, {}).get("modes") or 1)
-    k = max((k for k in run.header.task_obj().ks if 1 < k <= modes), default=1)
+    k = max((k for k in run.header.task_obj().ks_for(modes) if k > 1), default=1)
     return name_of_term("fde", k), k
 
 
 def _accuracy_text(run: RunFile) -> str:
     """The caption's words on the accuracy metric (`accuracy_metric`)."""
-    multi = [k for k in run.header.task_obj().ks if k > 1]
+    task = run.header.task_obj()
+    multi = [k for k in task.ks if k > 1]
+    modes = {int(m.get("modes") or 1) for m in run.models.values()}
+    between = [m for m in sorted(modes) if 1 < m < task.k_multi and m not in task.ks]
+    own = "".join(f", minFDE@{m} for {m}-mode models" for m in between)  # `Task.ks_for`
     if multi == [K_VALUES[-1]]:
-        return f"minFDE@{multi[0]} for six-mode models, FDE@1 otherwise"
+        return f"minFDE@{multi[0]} for six-mode models{own}, FDE@1 otherwise"
     if not multi:
         return "FDE@1"
     return (
-        f"minFDE at the largest of K = {', '.join(map(str, multi))} up to the model's modes, "
-        "FDE@1 otherwise"
+        f"minFDE at the largest of K = {', '.join(map(str, multi))} up to the model's "
+        f"modes{own}, FDE@1 otherwise"
     )
 
 

@@ -94,6 +94,38 @@ def test_a_three_mode_model_is_scored_at_k3_not_k6(capsys, tmp_path):
     assert_one_line_error(err, "--k 1,3,6 there, 1,6 now")
 
 
+def test_the_default_run_scores_a_three_mode_model_at_its_own_k(capsys, tmp_path):
+    """Without --k (K = 1, 6), a 3-mode model is scored at K = 1 and at its own K = 3
+    (`Task.ks_for`): its row has minADE@3 / minFDE@3 and K = 1 cells, — at K = 6; a 6-mode
+    model is scored at 1 and 6 only, its K = 3 cells — with a note saying why."""
+    assert AV1.ks_for(3) == (1, 3) and AV1.ks_for(6) == AV1.ks_for(8) == (1, 6)
+    assert AV1.with_ks((3, 6)).ks_for(1) == (1,) and AV1.with_ks((1, 3, 6)).ks_for(3) == (1, 3)
+    out = tmp_path / "run"
+    args = ("--suite", "accuracy", "--data", SYN, "--cache-dir", str(tmp_path / "c"))
+    with temp_model("test_three", ThreeModes, modes=3):
+        code, _, _ = run(capsys, "run", "--model", "test_three", "--model", "nearest_neighbour",
+                         *args, "--out", str(out))  # fmt: skip
+    assert code == 0
+    recs = RunFile.load(out).select("accuracy")
+    assert {r.k for r in recs if r.model == "test_three"} == {1, 3, None}
+    assert {r.k for r in recs if r.model == "nearest_neighbour"} == {1, 6, None}
+    md = accuracy_table(RunFile.load(out), "md")
+    head, *rows = md_rows(md)
+    three = next(r for r in rows if r[0] == "test_three")
+    nn = next(r for r in rows if r[0] == "nearest_neighbour")
+    at = {k: [i for i, h in enumerate(head) if h.startswith(f"K={k} ")] for k in (1, 3, 6)}
+    assert [head[i] for i in at[3]][:2] == ["K=3 minADE (m)", "K=3 minFDE (m)"]
+    assert all(three[i] != "—" for i in at[1] + at[3]) and {three[i] for i in at[6]} == {"—"}
+    assert {nn[i] for i in at[3]} == {"—"} and all(nn[i] != "—" for i in at[1] + at[6])
+    assert f"- {NOTE}" in md
+    assert "- — at K = 3: not a K of this run (K = 1, 6); the models of 3 modes" in md
+    from mpbench.report.breakdown import breakdown_table
+    from mpbench.report.runtime_table import accuracy_metric
+
+    assert accuracy_metric(RunFile.load(out), "test_three") == ("minFDE", 3)
+    assert "minFDE at K=3 or 6, FDE at K=1" in breakdown_table(RunFile.load(out), 0).caption
+
+
 def test_score_a_file_at_k_1_3(capsys, tmp_path):
     """`score --k 1,3` of a 3-mode file: records at K = 1 and 3, columns K=1 and K=3 only."""
     from mpbench.data.bulk import LoadOptions
