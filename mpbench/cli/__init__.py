@@ -15,11 +15,14 @@ __all__ = ["build_parser", "main"]
 
 def main(argv: list[str] | None = None) -> int:
     """Run one command: OpenMP's defaults set before anything imports torch
-    (`mpbench.core.env.apply_openmp_defaults`), exit status 2 on an MpbenchError (one line)."""
+    (`mpbench.core.env.apply_openmp_defaults`), exit status 2 on an MpbenchError (one line).
+    With `argv` None (the command line's own process), `train` may execute the process again
+    with glibc's tunables set (`mpbench.train.memory`)."""
     from mpbench.core.env import apply_openmp_defaults
 
     apply_openmp_defaults()
     args = build_parser().parse_args(argv)
+    args.command_line = argv is None  # this process is the command's own: it may execute again
     try:
         return args.func(args)
     except MpbenchError as e:

@@ -116,10 +116,11 @@ def _add_schedule_options(tr: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from mpbench.train import train
-    from mpbench.train.memory import keep_freed_memory
+    from mpbench.train.memory import prepare_training
 
-    keep_freed_memory()
+    prepare_training(restart=getattr(args, "command_line", False))  # before torch loads
+    from mpbench.train import train
+
     device = device_of(args)
     settings = _settings(args)
     _held = _lock_checkpoint(check_out(args.out, folder=False))  # until this returns
