@@ -169,9 +169,9 @@ def main(argv: list[str] | None = None) -> int:
     from mpbench.data.evalset import load_eval_set
     from mpbench.maps.provider import open_maps
     from mpbench.train import TrainSettings
-    from mpbench.train.memory import keep_freed_memory
+    from mpbench.train.memory import prepare_training
 
-    keep_freed_memory()
+    prepare_training(restart=argv is None)  # the command line's own process: no tcache
     ap = argparse.ArgumentParser(prog="python -m mpbench.bench.vectornet_ablation")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--work", type=Path, help="keep the checkpoints here")
