@@ -20,8 +20,20 @@ from mpbench.cli.options import (
     task_of,
 )
 from mpbench.core.errors import MpbenchError
-from mpbench.train.settings import TrainSettings
+from mpbench.train.settings import SELECT_METRICS, TrainSettings
 
+#: The recipe's options that are TrainSettings fields of the same name (None: not given).
+RECIPE_OPTIONS = (
+    "epochs",
+    "batch",
+    "lr",
+    "delta",
+    "alpha",
+    "select_metric",
+    "seed",
+    "stop_smoothing",
+    "p_rotate",
+)
 DESCRIPTION = (
     "The paper's recipe: loss 0.75 NLL + ADE + 0.5 FDE, Adam, LR halved on "
     "plateaus, dropped points, quarter turns and 0.2 m noise. Validates on val each epoch "
@@ -80,6 +92,18 @@ def _add_recipe_options(tr: argparse.ArgumentParser) -> None:
         type=float,
         help=f"weight of the mode-ranking cross-entropy (default {d.delta:g}; 0: the paper's loss)",
     )
+    tr.add_argument(
+        "--alpha",
+        type=float,
+        help=f"weight of the mixture NLL in the loss (default {d.alpha:g}; 0: no NLL)",
+    )
+    tr.add_argument(
+        "--select-metric",
+        choices=SELECT_METRICS,
+        help="the val metric that selects the epoch, steps the plateaus and counts the patience: "
+        "minFDE at the model's K (FDE for one mode), or brier-minFDE, which weighs the most "
+        f"probable mode's probability in (default {d.select_metric})",
+    )
     tr.add_argument("--seed", type=int, help=f"default {d.seed}")
     tr.add_argument(
         "--model-arg",
@@ -97,6 +121,13 @@ def _add_schedule_options(tr: argparse.ArgumentParser) -> None:
     tr.add_argument("--max-val-scenes", type=int, metavar="N", help="only N val scenes")
     tr.add_argument("--threads", type=int, metavar="N", help="torch threads per process")
     tr.add_argument("--no-augment", action="store_true", help="no augmentations")
+    tr.add_argument(
+        "--p-rotate",
+        type=float,
+        metavar="P",
+        help="share of scenes turned by a quarter turn each epoch (default "
+        f"{TrainSettings().p_rotate:g}; 0: none; models that refuse turns train with 0)",
+    )
     tr.add_argument(
         "--resume",
         action="store_true",
@@ -151,11 +182,7 @@ def main(args: argparse.Namespace) -> int:
 
 def _settings(args: argparse.Namespace) -> TrainSettings:
     """The TrainSettings of the options given (the defaults for those not given)."""
-    given = {
-        k: getattr(args, k)
-        for k in ("epochs", "batch", "lr", "delta", "seed", "stop_smoothing")
-        if getattr(args, k) is not None
-    }
+    given = {k: getattr(args, k) for k in RECIPE_OPTIONS if getattr(args, k) is not None}
     if args.patience is not None:
         given["patience"] = args.patience or None
     return TrainSettings(

@@ -43,10 +43,13 @@ Deviations from the paper and its public code (mapfe4mp `social_set_transformer_
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import torch
 from torch import Tensor, nn
 
 from mpbench.core.contract import MapLookup
+from mpbench.core.errors import MpbenchError
 from mpbench.core.scene import Scene
 from mpbench.core.task import DEFAULT_TASK, Task
 from mpbench.models.base import Batch, TorchModel
@@ -54,6 +57,15 @@ from mpbench.models.blocks import ISAB, MAB, PMA, SAB
 from mpbench.models.features import INPUT_SCALE, POS_SCALE
 from mpbench.models.lstm_mhsa import encode_batch, example_batch
 from mpbench.models.registry import register_model
+
+#: What a mode's logit is computed from (the model argument `scorer`): "linear", a Linear on the
+#: mode's query after the SAB (the first recipe); "mlp", an MLP (Linear, ReLU, Linear) on that
+#: query; "endpoint", an MLP on the query and the mode's own end point; "focal_endpoint", an MLP on
+#: the focal agent's encoded token and the mode's end point (VectorNet's scorer reads its context
+#: and the end point). End points enter detached: the ranking does not move the trajectories.
+SCORERS = ("linear", "mlp", "endpoint", "focal_endpoint")
+#: The scorers that read the mode's end point.
+ENDPOINT_SCORERS = ("endpoint", "focal_endpoint")
 
 
 class SetTransformerNet(nn.Module):
@@ -71,9 +83,12 @@ class SetTransformerNet(nn.Module):
         ln: bool,
         t_obs: int,
         horizon: int,
+        scorer: str = "linear",
+        detach_scores: bool = False,
     ):
         super().__init__()
         self.horizon, self.use_goals = horizon, goals
+        self.scorer, self.detach_scores = scorer, detach_scores
         self.register_buffer("scale", torch.tensor(INPUT_SCALE), persistent=False)
         self.token = nn.Linear(5 * t_obs, dim)
         self.focal = nn.Parameter(torch.zeros(dim))
@@ -84,7 +99,11 @@ class SetTransformerNet(nn.Module):
         self.pma = PMA(dim, heads, modes, ln)
         self.sab = SAB(dim, dim, heads, ln)
         self.traj_head = nn.Linear(dim, 2 * horizon)
-        self.score_head = nn.Linear(dim, 1)
+        if scorer == "linear":
+            self.score_head = nn.Linear(dim, 1)
+        else:
+            width = dim + 2 * (scorer in ENDPOINT_SCORERS)
+            self.score_head = nn.Sequential(nn.Linear(width, dim), nn.ReLU(), nn.Linear(dim, 1))
 
     def forward(self, traj: Tensor, agent_mask: Tensor, goals: Tensor | None = None):
         x = traj * self.scale
@@ -95,8 +114,19 @@ class SetTransformerNet(nn.Module):
         if self.use_goals:
             q = self.goal_mab(q, self.goal_embed(goals * POS_SCALE))
         q = self.sab(self.pma.mab(q, tok, agent_mask))
-        disp = self.traj_head(q).unflatten(-1, (self.horizon, 2))
-        return disp.cumsum(dim=2), self.score_head(q)[..., 0]
+        trajs = self.traj_head(q).unflatten(-1, (self.horizon, 2)).cumsum(dim=2)
+        return trajs, self.scores(q, tok[:, :1], trajs)
+
+    def scores(self, q: Tensor, focal: Tensor, trajs: Tensor) -> Tensor:
+        """The modes' logits (B, K) from what `scorer` reads (`SCORERS`): the queries q (B, K,
+        dim) or the focal token (B, 1, dim), detached with `detach_scores` (the ranking's
+        gradient then trains the score head alone), and the end points of trajs (detached)."""
+        feat = focal.expand_as(q) if self.scorer == "focal_endpoint" else q
+        if self.detach_scores:
+            feat = feat.detach()
+        if self.scorer in ENDPOINT_SCORERS:
+            feat = torch.cat([feat, trajs[:, :, -1].detach() * POS_SCALE], dim=-1)
+        return self.score_head(feat)[..., 0]
 
 
 class SetTransformer(TorchModel):
@@ -105,6 +135,13 @@ class SetTransformer(TorchModel):
     name = "set_transformer"
     modes = 6
     goals = False
+    #: The values of the options that rebuild (and describe) the checkpoints written before
+    #: they existed: the Linear score head on live queries, trained with quarter turns.
+    legacy_config: ClassVar[dict] = {
+        "scorer": "linear",
+        "detach_scores": False,
+        "quarter_turns": True,
+    }
 
     def __init__(
         self,
@@ -115,9 +152,18 @@ class SetTransformer(TorchModel):
         blocks: int = 2,
         ln: bool = False,
         n_goals: int = 32,
+        scorer: str = "linear",
+        detach_scores: bool = False,
+        quarter_turns: bool = True,
         seed: int = 0,
     ):
-        kw = dict(dim=dim, heads=heads, inducing=inducing, blocks=blocks, ln=ln, seed=seed)
+        if scorer not in SCORERS:
+            raise MpbenchError(
+                f"model {self.name!r}: scorer must be one of {', '.join(SCORERS)}, got {scorer!r}"
+            )
+        kw = dict(dim=dim, heads=heads, inducing=inducing, blocks=blocks, ln=ln, seed=seed,
+                  scorer=scorer, detach_scores=bool(detach_scores),
+                  quarter_turns=bool(quarter_turns))  # fmt: skip
         if self.goals:
             kw["n_goals"] = n_goals  # GoalSettings.n_goals; the module takes any G
         super().__init__(task, **kw)
@@ -134,10 +180,23 @@ class SetTransformer(TorchModel):
             ln=c["ln"],
             t_obs=self.task.t_obs,
             horizon=self.task.horizon,
+            scorer=c["scorer"],
+            detach_scores=c["detach_scores"],
         )
 
     def encode(self, scenes: list[Scene], maps: MapLookup | None = None) -> Batch:
         return encode_batch(scenes, maps, self.config.get("n_goals"), self.task)
+
+    def augment_layout(self):
+        """For `mpbench train`'s augmentations: the layout the trainer reads off the inputs
+        (`mpbench.train.augment.layout_of`), with quarter turns only if `quarter_turns` (False:
+        the trainer sets p_rotate to 0 and records it)."""
+        from dataclasses import replace
+
+        from mpbench.train.augment import layout_of
+
+        derived = layout_of(None, self.example_inputs(2))  # None: no layout of its own
+        return replace(derived, quarter_turns=self.config["quarter_turns"])
 
     def example_inputs(self, n_agents: int) -> tuple[Tensor, ...]:
         return example_batch(n_agents, self.config.get("n_goals"), self.task)

@@ -6,6 +6,9 @@ from dataclasses import dataclass, fields
 
 from mpbench.core.errors import MpbenchError
 
+#: The val metrics an epoch may be selected on (`TrainSettings.select_metric`).
+SELECT_METRICS = ("minFDE", "brier-minFDE")
+
 
 @dataclass(frozen=True)
 class TrainSettings:
@@ -14,6 +17,9 @@ class TrainSettings:
     Loss weights: alpha * NLL + beta * ADE + gamma * FDE (alpha 0.75, beta 1, gamma 0.5), plus
     ours: delta * the cross-entropy of the mode probabilities against the mode of least FDE
     (`mpbench.train.loss`; 0 gives the paper's loss).
+    select_metric: what on val selects the epoch, steps the plateaus and counts the patience:
+    "minFDE" at the model's K (FDE for one mode), or "brier-minFDE" (minFDE + (1 - p)^2, p the
+    probability of that mode), which looks at the ranking too (`SELECT_METRICS`).
     Optimiser: Adam, lr 1e-3, default betas, batch 64 (the *global* batch: under torchrun each
     of W processes takes batch / W scenes of it). The paper decays the rate by 0.5 on plateaus;
     patience (epochs without improvement of the validation metric) is not given there: 3 here.
@@ -49,6 +55,7 @@ class TrainSettings:
     beta: float = 1.0
     gamma: float = 0.5
     delta: float = 1.0
+    select_metric: str = "minFDE"
     plateau_factor: float = 0.5
     plateau_patience: int = 3
     augment: bool = True
@@ -84,6 +91,11 @@ class TrainSettings:
         ):
             if getattr(self, name) < 0:
                 raise MpbenchError(f"training setting {name} must not be negative")
+        if self.select_metric not in SELECT_METRICS:
+            raise MpbenchError(
+                f"training setting select_metric must be one of {', '.join(SELECT_METRICS)}, "
+                f"got {self.select_metric!r}"
+            )
         if not 0.0 <= self.stop_smoothing < 1.0:
             raise MpbenchError("training setting stop_smoothing must be in [0, 1)")
         if not 0.0 < self.plateau_factor < 1.0:

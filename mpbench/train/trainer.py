@@ -341,12 +341,9 @@ class Trainer:
 
     def validate(self) -> dict:
         """Process 0's metrics on val (`evaluate`), on every process (the schedule must agree)."""
-        r = self.run
-        val = (
-            evaluate(self.module, self.data.val, self.model.modes, r.task, r.device, r.select_ks)
-            if self.lead
-            else None
-        )
+        r, split = self.run, self.data.val
+        args = (self.model.modes, r.task, r.device, r.select_ks, self.s.select_metric)
+        val = evaluate(self.module, split, *args) if self.lead else None
         return r.group.from_zero(val)
 
     def keep_if_best(self, epoch: int, val: dict) -> bool:

@@ -3,7 +3,8 @@
 `evaluate` runs the module in eval mode over the encoded split in batches of `VAL_BATCH` and
 scores it by the task's rules; its "value" is what the epoch kept and the learning rate's
 plateaus are decided on (`select_k`: minFDE at K = min(task.k_multi, modes), FDE for one mode;
-with `--k` given, at the largest K asked up to the model's modes), its "select" says which
+with `--k` given, at the largest K asked up to the model's modes; `metric` "brier-minFDE" takes
+that K's brier-minFDE instead, `TrainSettings.select_metric`), its "select" says which
 ("minFDE@3"), and the checkpoint's meta records it.
 """
 
@@ -16,6 +17,8 @@ from mpbench.core.errors import MpbenchError
 from mpbench.core.task import Task
 from mpbench.train.data import EncodedSplit
 
+#: The selection metric that weighs the ranking in (`TrainSettings.select_metric`).
+BRIER = "brier-minFDE"
 #: Scenes per validation forward.
 VAL_BATCH = 256
 #: The split that selects the epoch and drives the plateau schedule (recorded as "selected_on").
@@ -39,7 +42,9 @@ def select_k(modes: int, task: Task, ks: tuple[int, ...] | None = None) -> int:
     return max(fit)
 
 
-def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None, ks=None) -> dict:
+def evaluate(
+    module, split: EncodedSplit, modes: int, task: Task, device=None, ks=None, metric="minFDE"
+) -> dict:
     """Validation metrics in the agent frame (displacements do not depend on it): K=1 (ADE,
     FDE, MR of the most probable mode) and the K of `select_k` (`ks`: the `--k` given, or
     None) if above 1, by the task's miss threshold and best-mode rule; the batches run on
@@ -70,6 +75,8 @@ def evaluate(module, split: EncodedSplit, modes: int, task: Task, device=None, k
     if modes > 1:
         out["mode_top1"] = mode_top1(t, p, y)
     name = name_of_term("fde", k_sel)  # minFDE, FDE at K = 1
+    if metric == BRIER and k_sel > 1:  # brier-minFDE has no K = 1 form: FDE for one mode
+        name = BRIER
     out["select"] = f"{name}@{k_sel}"
     out["value"] = out[f"k{k_sel}"][name]
     return out

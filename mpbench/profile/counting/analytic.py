@@ -111,8 +111,17 @@ def _set_transformer(model: Any, n: int, n_polylines: int | None = None) -> dict
     out.update(_prefixed("PMA", mab_macs(k, n, d, d, d)))
     out.update(_prefixed("SAB", mab_macs(k, k, d, d, d)))
     out["trajectory head"] = linear_layer_macs(k, d, 2 * model.task.horizon)
-    out["score head"] = linear_layer_macs(k, d, 1)
+    out["score head"] = _score_head(c.get("scorer", "linear"), k, d)
     return out
+
+
+def _score_head(scorer: str, k: int, d: int) -> int:
+    """`set_transformer`'s score head on k modes: "linear" a Linear(d, 1) per mode, else an MLP
+    Linear(w, d) -> Linear(d, 1), w = d (the query or the focal token) + 2 for the end point."""
+    if scorer == "linear":
+        return linear_layer_macs(k, d, 1)
+    width = d + 2 * (scorer in ("endpoint", "focal_endpoint"))
+    return linear_layer_macs(k, width, d) + linear_layer_macs(k, d, 1)
 
 
 def vectornet_polylines(model: Any, n: int, n_polylines: int | None = None) -> int:

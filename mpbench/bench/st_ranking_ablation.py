@@ -1,0 +1,223 @@
+"""Why the Set Transformer's most probable mode is no better than chance: an ablation (issue 33).
+
+Each variant is one `mpbench train` command on the real Argoverse 1 sample's train part (the
+recipe of results/av1_sample/TRAINING.md, plus the variant's options), one training per model and
+seed, its epoch kept on val. A row reports the kept epoch's **val** figures (the test part is
+never loaded here): the mode ranking's top-1 accuracy, K = 1 FDE, minFDE@6, with the epochs run
+(kept) and the minutes the epochs took, as mean ± std over the seeds:
+
+    python -m mpbench.bench.st_ranking_ablation --out results/st_ranking_ablation \\
+        --work /work/ckpt/st_ablation --variants base,scorer_mlp --seeds 0,1,2
+
+A training whose checkpoint is in --work already is read, not run again (several invocations
+may fill one folder); `ablation.json` holds every training's command, figures and environment,
+`ablation.md` the table. Never commit --work: the weights are trained on Argoverse data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+#: The data, map and recipe of results/av1_sample/TRAINING.md, every row's common part.
+DATA = "av1:../shared/data/argoverse1/av1-sample.tar.xz"
+MAP = "osm:../shared/data/osm/argoverse-navmap"
+RECIPE = ("--epochs", "100", "--batch", "64", "--lr", "1e-3", "--threads", "1")
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    what: str
+    options: tuple[str, ...] = ()  #: `mpbench train` options over the recipe
+
+
+def _arg(key: str, value: str) -> tuple[str, str]:
+    return ("--model-arg", f"{key}={value}")
+
+
+#: The Set Transformer's options as they were before this ablation (its first recipe), given in
+#: every command so that a row means the same whatever the defaults (a later `--model-arg` of
+#: the same key, a variant's, wins).
+BASE = (*_arg("scorer", "linear"), *_arg("detach_scores", "false"), *_arg("quarter_turns", "true"))
+
+VARIANTS = (
+    Variant("base", "as trained today: Linear score head on each mode's query, CE weight 1"),
+    Variant("no_ce", "the paper's loss: no ranking cross-entropy (delta 0)", ("--delta", "0")),
+    Variant("ce_x5", "ranking cross-entropy weight 5", ("--delta", "5")),
+    Variant("no_nll", "no mixture NLL (alpha 0): the CE alone ranks", ("--alpha", "0")),
+    Variant("detached", "the Linear score head on detached queries", _arg("detach_scores", "true")),
+    Variant(
+        "brier_select",
+        "epoch, plateaus, patience on val brier-minFDE@6",
+        ("--select-metric", "brier-minFDE"),
+    ),
+    Variant(
+        "no_turns", "no quarter-turn augmentation (VectorNet trains without)", ("--p-rotate", "0")
+    ),
+    Variant("scorer_mlp", "an MLP score head on each mode's query", _arg("scorer", "mlp")),
+    Variant(
+        "scorer_endpoint",
+        "an MLP on the mode's query and its end point",
+        _arg("scorer", "endpoint"),
+    ),
+    Variant(
+        "scorer_focal_endpoint",
+        "an MLP on the focal token and the mode's end point",
+        _arg("scorer", "focal_endpoint"),
+    ),
+    Variant(
+        "mlp_no_turns",
+        "scorer_mlp without quarter turns",
+        (*_arg("scorer", "mlp"), "--p-rotate", "0"),
+    ),
+    Variant(
+        "endpoint_no_turns",
+        "scorer_endpoint without quarter turns",
+        (*_arg("scorer", "endpoint"), "--p-rotate", "0"),
+    ),
+    Variant(
+        "mlp_brier",
+        "scorer_mlp, selected on brier-minFDE@6",
+        (*_arg("scorer", "mlp"), "--select-metric", "brier-minFDE"),
+    ),
+    Variant(
+        "mlp_ce_x5",
+        "scorer_mlp, ranking cross-entropy weight 5",
+        (*_arg("scorer", "mlp"), "--delta", "5"),
+    ),
+    Variant(
+        "endpoint_detached",
+        "scorer_endpoint on detached queries",
+        (*_arg("scorer", "endpoint"), *_arg("detach_scores", "true")),
+    ),
+    Variant(
+        "endpoint_brier",
+        "scorer_endpoint, selected on brier-minFDE@6",
+        (*_arg("scorer", "endpoint"), "--select-metric", "brier-minFDE"),
+    ),
+)
+
+
+def command(model: str, v: Variant, seed: int, out: Path) -> list[str]:
+    """The `mpbench train` command of one training: the base recipe's model options spelled
+    out (`BASE`, the defaults the rows were trained against), then the variant's."""
+    return ["mpbench", "train", model, "--data", DATA, "--map", MAP, "--out", str(out),
+            *RECIPE, "--seed", str(seed), *BASE, *v.options]  # fmt: skip
+
+
+def figures(sidecar: Path) -> dict:
+    """The kept epoch's val figures and the training's length from a checkpoint's sidecar."""
+    info = json.loads(sidecar.read_text())
+    val = info["val"]
+    return {
+        "top1": val["mode_top1"],
+        "fde1": val["k1"]["FDE"],
+        "minfde6": val["k6"]["minFDE"],
+        "epochs": len(info["history"]),
+        "kept": info["epoch"],
+        "minutes": sum(r["train_seconds"] + r["val_seconds"] for r in info["history"]) / 60,
+        "stopped": info["stopped"],
+    }
+
+
+def _mean_std(values: list[float], digits: int) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.{digits}f}"
+    return f"{np.mean(values):.{digits}f} ± {np.std(values, ddof=1):.{digits}f}"
+
+
+def table(rows: list[dict], variants: dict[str, Variant]) -> str:
+    """One line per (model, variant): the figures' mean ± sample std over its seeds."""
+    from tabulate import tabulate
+
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["model"], r["variant"]), []).append(r)
+    order = list(variants)
+    body = []
+    for (model, name), rs in sorted(groups.items(), key=lambda g: (g[0][0], order.index(g[0][1]))):
+        f = [r["figures"] for r in sorted(rs, key=lambda r: r["seed"])]
+        body.append([
+            model, name, variants[name].what, ",".join(str(r["seed"]) for r in rs),
+            _mean_std([x["top1"] for x in f], 2), _mean_std([x["fde1"] for x in f], 2),
+            _mean_std([x["minfde6"] for x in f], 2),
+            ", ".join(f"{x['epochs']} ({x['kept']})" for x in f),
+            _mean_std([x["minutes"] for x in f], 1),
+        ])  # fmt: skip
+    head = ["model", "variant", "change", "seeds", "val top-1", "val K=1 FDE", "val minFDE@6",
+            "epochs (kept)", "minutes"]  # fmt: skip
+    return tabulate(body, headers=head, tablefmt="github", disable_numparse=True)
+
+
+def run_one(model: str, v: Variant, seed: int, work: Path) -> dict:
+    """Train one (model, variant, seed) unless its checkpoint exists; its row."""
+    from mpbench.core.env import environment
+    from mpbench.core.paths import shown_command
+
+    out = work / model / v.name / f"seed{seed}.pt"
+    argv = command(model, v, seed, out)
+    sidecar = out.with_suffix(".json")
+    if not sidecar.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        print(f"{model} {v.name} seed {seed}: training", flush=True)
+        subprocess.run([sys.executable, "-m", "mpbench", *argv[1:]], check=True)
+    shown = shown_command(argv)
+    return {"model": model, "variant": v.name, "seed": seed, "command": shown,
+            "figures": figures(sidecar), "env": environment(shown)}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    from mpbench.core.atomic import atomic_write_json, atomic_write_text
+    from mpbench.core.env import environment, provenance
+    from mpbench.core.paths import shown_json, shown_text
+
+    known = {v.name: v for v in VARIANTS}
+    ap = argparse.ArgumentParser(prog="python -m mpbench.bench.st_ranking_ablation")
+    ap.add_argument("--out", type=Path, required=True, help="ablation.md and ablation.json")
+    ap.add_argument("--work", type=Path, required=True, help="checkpoints (outside the repo)")
+    ap.add_argument("--variants", default=",".join(known))
+    ap.add_argument("--models", default="set_transformer")
+    ap.add_argument("--seeds", default="0,1,2")
+    args = ap.parse_args(argv)
+    names = args.variants.split(",")
+    bad = [n for n in names if n not in known]
+    if bad:
+        ap.error(f"--variants: unknown {bad}; known: {', '.join(known)}")
+    seeds = [int(s) for s in args.seeds.split(",")]
+    args.out.mkdir(parents=True, exist_ok=True)
+    done_file = args.out / "ablation.json"
+
+    def recorded() -> list[dict]:  # re-read: several invocations may fill one folder
+        return json.loads(done_file.read_text())["rows"] if done_file.exists() else []
+
+    for model in args.models.split(","):
+        for name in names:
+            for seed in seeds:
+                key = (model, name, seed)
+                if any((r["model"], r["variant"], r["seed"]) == key for r in recorded()):
+                    continue
+                row = run_one(model, known[name], seed, args.work)
+                kept = [r for r in recorded() if (r["model"], r["variant"], r["seed"]) != key]
+                atomic_write_json(done_file, shown_json({"rows": [*kept, row]}))
+    rows = recorded()
+    text = (
+        "Set Transformer ranking ablation: each row one `mpbench train` recipe on the AV1 "
+        "sample's train part, its kept epoch's figures on the val part (mean ± std over the "
+        "seeds).\n\n" + table(rows, known) + "\n\nEach training's command:\n\n"
+        + "\n".join(f"- `{r['command']}`" for r in rows)
+        + "\n\n" + provenance(environment()) + "\n"
+    )  # fmt: skip
+    atomic_write_text(args.out / "ablation.md", shown_text(text))
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,44 @@
+"""The Set Transformer ranking ablation's rows (the benchmark itself trains on the AV1 sample, by
+hand): each variant's command parses as `mpbench train` and builds its model, so that no row fails
+minutes into a run; the table reads a checkpoint's sidecar."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from mpbench.bench.st_ranking_ablation import VARIANTS, command, figures, table
+from mpbench.cli import build_parser
+from mpbench.cli.train import _model_args, _settings
+from mpbench.models.registry import create_model
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=lambda v: v.name)
+def test_each_variant_is_a_train_command_that_builds_its_model(variant, tmp_path):
+    argv = command("set_transformer_goals", variant, 1, tmp_path / "s.pt")
+    args = build_parser().parse_args(argv[1:])
+    settings = _settings(args)
+    assert settings.seed == 1 and settings.num_threads == 1
+    model_args = _model_args(args.model_arg)
+    model = create_model(args.model, pretrained=False, **model_args)
+    assert all(model.config[k] == v for k, v in model_args.items())
+
+
+def test_variant_names_are_unique():
+    names = [v.name for v in VARIANTS]
+    assert len(names) == len(set(names))
+
+
+def test_a_row_is_the_kept_epochs_val_figures(tmp_path):
+    val = {"mode_top1": 0.4, "k1": {"FDE": 6.0}, "k6": {"minFDE": 2.8}}
+    rows = [{"train_seconds": 50.0, "val_seconds": 10.0}] * 3
+    sidecar = tmp_path / "seed0.json"
+    sidecar.write_text(json.dumps({"val": val, "epoch": 2, "history": rows, "stopped": "early"}))
+    f = figures(sidecar)
+    assert (f["top1"], f["fde1"], f["minfde6"], f["epochs"], f["kept"], f["minutes"]) == (
+        0.4, 6.0, 2.8, 3, 2, 3.0,
+    )  # fmt: skip
+    line = table([{"model": "m", "variant": VARIANTS[0].name, "seed": 0, "figures": f}],
+                 {v.name: v for v in VARIANTS})  # fmt: skip
+    assert "| 0.40 " in line and "| 6.00 " in line and "3 (2)" in line

@@ -1,0 +1,97 @@
+"""The Set Transformer's score head options (issue 33, item 1): what each `scorer` reads, the
+gradient paths `detach_scores` and the end points leave, and checkpoints written before them."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from mpbench.core.errors import MpbenchError
+from mpbench.models.registry import create_model
+from mpbench.models.set_transformer import ENDPOINT_SCORERS, SCORERS
+
+MODELS = ("set_transformer", "set_transformer_goals")
+AGENTS = 5
+
+
+def _model(name: str, **kw):
+    return create_model(name, pretrained=False, **kw)
+
+
+def _grads(module, inputs) -> dict[str, torch.Tensor | None]:
+    """Each parameter's gradient of the logits' sum (None: the logits do not depend on it)."""
+    module.zero_grad(set_to_none=True)
+    _, logits = module(*inputs)
+    logits.sum().backward()
+    return {n: p.grad for n, p in module.named_parameters()}
+
+
+def _moved(grad: torch.Tensor | None) -> bool:
+    return grad is not None and bool(grad.abs().sum() > 0)
+
+
+@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("scorer", SCORERS)
+def test_each_scorer_builds_and_gives_one_finite_logit_per_mode(name, scorer):
+    model = _model(name, scorer=scorer)
+    trajs, logits = model.module(*model.example_inputs(AGENTS))
+    assert trajs.shape == (1, 6, 30, 2) and logits.shape == (1, 6)
+    assert torch.isfinite(logits).all() and model.config["scorer"] == scorer
+
+
+def test_an_unknown_scorer_is_one_line_naming_the_choices():
+    with pytest.raises(MpbenchError, match="scorer must be one of linear, mlp, endpoint"):
+        _model("set_transformer", scorer="nope")
+
+
+@pytest.mark.parametrize("scorer", SCORERS)
+def test_end_points_enter_the_score_detached_and_only_where_named(scorer):
+    """An end-point scorer's logits change when the trajectories move (it reads them), and give
+    the trajectory head no gradient (the ranking does not move the modes)."""
+    model = _model("set_transformer", scorer=scorer)
+    module, inputs = model.module, model.example_inputs(AGENTS)
+    with torch.no_grad():
+        before = module(*inputs)[1].clone()
+        module.traj_head.bias.add_(1.0)  # every mode's end point moves
+        after = module(*inputs)[1]
+    assert (not torch.equal(before, after)) == (scorer in ENDPOINT_SCORERS)
+    assert not _moved(_grads(module, inputs)["traj_head.weight"])
+
+
+@pytest.mark.parametrize("scorer", SCORERS)
+def test_detached_scores_train_the_score_head_alone(scorer):
+    """With detach_scores the ranking's gradient stops at the score head; without, it reaches
+    the encoder (the token embedding) through the queries or the focal token."""
+    inputs = None
+    for detach in (False, True):
+        model = _model("set_transformer_goals", scorer=scorer, detach_scores=detach)
+        inputs = inputs or model.example_inputs(AGENTS)
+        grads = _grads(model.module, inputs)
+        assert all(_moved(g) for n, g in grads.items() if n.startswith("score_head."))
+        assert _moved(grads["token.weight"]) != detach
+        assert _moved(grads["goal_embed.0.weight"]) == (not detach and scorer != "focal_endpoint")
+
+
+def test_checkpoints_written_before_the_options_load_as_the_linear_scorer(tmp_path):
+    old = _model("set_transformer", scorer="linear", detach_scores=False)
+    path = old.save_checkpoint(tmp_path / "old.pt")
+    ckpt = torch.load(path, weights_only=True)
+    for key in ("scorer", "detach_scores"):
+        del ckpt["config"][key]
+    torch.save(ckpt, path)
+    loaded = create_model("set_transformer", checkpoint=path)
+    assert loaded.config["scorer"] == "linear" and loaded.config["detach_scores"] is False
+    inputs = old.example_inputs(AGENTS)
+    assert torch.equal(loaded.module(*inputs)[1], old.module(*inputs)[1])
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_the_augment_layout_is_the_derived_one_with_turns_as_configured(name):
+    from dataclasses import replace
+
+    from mpbench.train.augment import layout_of
+
+    for turns in (True, False):
+        model = _model(name, quarter_turns=turns)
+        derived = layout_of(None, model.example_inputs(AGENTS))
+        assert model.augment_layout() == replace(derived, quarter_turns=turns)
