@@ -28,7 +28,7 @@
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
-MODELS=(lstm_mhsa lstm_mhsa_goals set_transformer set_transformer_goals vectornet)
+MODELS=(lstm_mhsa lstm_mhsa_goals set_transformer set_transformer_goals set_transformer_paper vectornet)
 TASK="${TASK:-av1}"
 case "$TASK" in
   av1|av2) ;;

@@ -4,8 +4,9 @@
 
 runs `mpbench run`'s complexity and latency suites (`mpbench.run.suites.run_suites`) on every
 system of the paper's Table 2 (`mpbench.report.table2.SYSTEMS`: the five reference
-architectures, the paper's four models, VectorNet) at the scene size of the table,
-`PAPER_SCENE_AGENTS` agents, into `--out`, then writes beside its `run.json` the usual tables
+architectures, the paper's four models and the authors' own Set Transformer configuration,
+VectorNet) at the scene size of the table, `PAPER_SCENE_AGENTS` agents, into `--out`, then
+writes beside its `run.json` the usual tables
 (`efficiency.md`, `latency.md`, `map_size.md`, `paper-check.md`, now with the table re-ranked by
 measured cost) and `table2.md` / `.tex` / `.csv` (the table itself and its agent sweep), each
 with the command and environment. MACs are counted over the agent sweep; latency is timed at the

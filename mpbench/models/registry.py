@@ -39,6 +39,7 @@ BUILTIN_MODULES = (
     "baselines",
     "mpbench.models.lstm_mhsa",
     "mpbench.models.set_transformer",
+    "mpbench.models.set_transformer_paper",
     "mpbench.models.reference",
 )
 

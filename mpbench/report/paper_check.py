@@ -23,7 +23,13 @@ from mpbench.run.records import RunFile
 
 #: Published row -> the registered models of the same architecture.
 SAME_ARCHITECTURE = {
-    "Ours": ("set_transformer_goals", "set_transformer", "lstm_mhsa_goals", "lstm_mhsa"),
+    "Ours": (
+        "set_transformer_goals",
+        "set_transformer",
+        "set_transformer_paper",
+        "lstm_mhsa_goals",
+        "lstm_mhsa",
+    ),
     "VectorNet": ("vectornet",),
 }
 
@@ -142,8 +148,9 @@ def paper_check(run: RunFile) -> str:
     lines += ranking_section(run)
     lines += [
         "The architectures are mpbench's sound versions of the paper's models (see each "
-        "model's docstring for the deviations: e.g. the Set Transformer predicts 6 modes, "
-        "not the public code's 3). ADE is not compared here: the published figure is on the "
+        "model's docstring for the deviations: e.g. `set_transformer` predicts 6 modes), "
+        "beside `set_transformer_paper`, the public code's own configuration (3 modes, its "
+        "100,605 parameters). ADE is not compared here: the published figure is on the "
         "Argoverse 1 test set, this run's on its own data.",
         "",
     ]

@@ -34,7 +34,13 @@ SYSTEMS: dict[str, tuple[str, ...]] = {
     "R18-k3-c1-r100": ("r18_k3_c1_r100",),
     "R18-k3-c1-r400": ("r18_k3_c1_r400",),
     "VectorNet": ("vectornet",),
-    "Ours": ("set_transformer_goals", "set_transformer", "lstm_mhsa_goals", "lstm_mhsa"),
+    "Ours": (
+        "set_transformer_goals",
+        "set_transformer",
+        "set_transformer_paper",
+        "lstm_mhsa_goals",
+        "lstm_mhsa",
+    ),
 }
 #: A measured parameter count this far off the published one (relative) is flagged.
 PARAMS_GAP = 0.20
@@ -55,9 +61,10 @@ GAP_NOTES: dict[str, str] = {
 }
 GAP_NOTES["R18-k3-c1-r400"] = GAP_NOTES["R18-k3-c1-r100"]
 GAP_NOTES["Ours"] = (
-    "one published row for four models: its 0.1 M is the transformers' (0.11 M, and 0.13 M "
-    "with goals, whose goal encoder and goal attention are mpbench's reading of the paper); "
-    "the LSTMs are 0.02-0.03 M."
+    "one published row for five models: its 0.1 M is the transformers' (the authors' own 3-mode "
+    "configuration, set_transformer_paper, 0.1006 M; mpbench's 6-mode set_transformer 0.11 M, "
+    "and 0.13 M with goals, whose goal encoder and goal attention are mpbench's reading of the "
+    "paper); the LSTMs are 0.02-0.03 M."
 )
 TABLE2_RUNTIMES_THREADS = 1
 

@@ -35,6 +35,7 @@ SIZE_RANGE = {
     "lstm_mhsa_goals": (10_000, 50_000),
     "set_transformer": (80_000, 140_000),
     "set_transformer_goals": (80_000, 160_000),
+    "set_transformer_paper": (100_605, 100_605),  # the authors' class, layer for layer
     "vectornet": (50_000, 100_000),
 }
 
@@ -85,6 +86,8 @@ def _extra_weights(name: str, a: Task, b: Task) -> int:
         return (c["dim"] + 1) * 2 * dh
     if name == "ctsconv":  # each car's features are 3 per observed step (first layer)
         return 3 * dt * (8 * 8 * 32 + 32)
+    if name == "set_transformer_paper":  # the first ISAB's k, v and q read 2 values a step
+        return 3 * 2 * (b.t_obs - a.t_obs) * c["dim"] + (c["dim"] + 1) * 2 * (b.horizon - a.horizon)
     if name.startswith("set_transformer"):
         return 5 * (b.t_obs - a.t_obs) * c["dim"] + (c["dim"] + 1) * 2 * (b.horizon - a.horizon)
     if name == "vectornet":  # the output layer, per mode; the head and scorer read every step

@@ -124,6 +124,23 @@ def _score_head(scorer: str, k: int, d: int) -> int:
     return linear_layer_macs(k, width, d) + linear_layer_macs(k, d, 1)
 
 
+def _set_transformer_paper(model: Any, n: int, n_polylines: int | None = None) -> dict[str, int]:
+    """`set_transformer_paper`: the first ISAB reads 2 T displacements per agent, a position
+    embedding joins its output, then one ISAB, PMA, SAB and the heads as `set_transformer`'s."""
+    c = model.config
+    d, m, k, tokens = c["dim"], c["inducing"], model.modes, 2 * model.task.t_obs
+    out = _prefixed("ISAB 0 inducing->agents", mab_macs(m, n, d, tokens, d))
+    out.update(_prefixed("ISAB 0 agents->inducing", mab_macs(n, m, tokens, d, d)))
+    out["position embedding"] = linear_layer_macs(n, 2, d)
+    out.update(_prefixed("ISAB 1 inducing->agents", mab_macs(m, n, d, d, d)))
+    out.update(_prefixed("ISAB 1 agents->inducing", mab_macs(n, m, d, d, d)))
+    out.update(_prefixed("PMA", mab_macs(k, n, d, d, d)))
+    out.update(_prefixed("SAB", mab_macs(k, k, d, d, d)))
+    out["trajectory head"] = linear_layer_macs(k, d, 2 * model.task.horizon)
+    out["score head"] = linear_layer_macs(k, d, 1)
+    return out
+
+
 def vectornet_polylines(model: Any, n: int, n_polylines: int | None = None) -> int:
     """Polylines P of `example_inputs(n, n_polylines)`: one per agent (every made-up agent has a
     valid point) and `n_polylines` lanes (None: `example_map_polylines`)."""
@@ -158,4 +175,5 @@ for _name in ("lstm_mhsa", "lstm_mhsa_goals"):
     register_analytic(_name)(_lstm_mhsa)
 for _name in ("set_transformer", "set_transformer_goals"):
     register_analytic(_name)(_set_transformer)
+register_analytic("set_transformer_paper")(_set_transformer_paper)
 register_analytic("vectornet")(_vectornet)
