@@ -132,7 +132,8 @@ def paper_check(run: RunFile) -> str:
             by_paper = agents_matching(_paper_gflops(run, m), rep.gflops)
             lines.append(
                 f"| {m} | {fmt(None if params is None else params / 1e6, '.4f')} "
-                f"| {fmt(paper, '.5f')} | {fmt(correct, '.5f')} | {fmt(ratio, '.1f')}x "
+                f"| {fmt(paper, '.5f')} | {fmt(correct, '.5f')} "
+                f"| {MISSING if ratio is None else f'{ratio:.1f}x'} "
                 f"| {MISSING if seen is None else f'{100 * seen:.0f} %'} "
                 f"| {_n(match) if curve else MISSING} "
                 f"| {_n(by_paper) if paper is not None else MISSING} |"

@@ -45,6 +45,7 @@ def test_counts_only_writes_the_table_and_the_paper_check(counted):
     assert "Command" in md or "command" in md
     check = (counted / "paper-check.md").read_text()
     assert "re-ranked by measured cost" in check and "published order by FLOPs" in check
+    assert "| set_transformer_paper | — | — | — | — |" in check and "—x" not in check  # unmeasured
 
 
 def test_latency_on_one_runtime(tmp_path):
