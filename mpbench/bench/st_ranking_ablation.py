@@ -10,14 +10,16 @@ never loaded here): the mode ranking's top-1 accuracy, K = 1 FDE, minFDE@6, with
         --work /work/ckpt/st_ablation --variants base,scorer_mlp --seeds 0,1,2
 
 A training whose checkpoint is in --work already is read, not run again (several invocations
-may fill one folder); `ablation.json` holds every training's command, figures and environment,
-`ablation.md` the table. Never commit --work: the weights are trained on Argoverse data.
+may fill one folder; `--collect` trains nothing and makes the table of what --work holds);
+`ablation.json` holds every training's command, figures and environment, `ablation.md` the
+table. Never commit --work: the weights are trained on Argoverse data.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -81,6 +83,11 @@ VARIANTS = (
         "endpoint_no_turns",
         "scorer_endpoint without quarter turns",
         (*_arg("scorer", "endpoint"), "--p-rotate", "0"),
+    ),
+    Variant(
+        "mlp_no_turns_ce_x5",
+        "mlp_no_turns, ranking cross-entropy weight 5",
+        (*_arg("scorer", "mlp"), "--p-rotate", "0", "--delta", "5"),
     ),
     Variant(
         "mlp_brier",
@@ -159,7 +166,7 @@ def table(rows: list[dict], variants: dict[str, Variant]) -> str:
 def run_one(model: str, v: Variant, seed: int, work: Path) -> dict:
     """Train one (model, variant, seed) unless its checkpoint exists; its row."""
     from mpbench.core.env import environment
-    from mpbench.core.paths import shown_command
+    from mpbench.core.paths import shown_text
 
     out = work / model / v.name / f"seed{seed}.pt"
     argv = command(model, v, seed, out)
@@ -168,7 +175,7 @@ def run_one(model: str, v: Variant, seed: int, work: Path) -> dict:
         out.parent.mkdir(parents=True, exist_ok=True)
         print(f"{model} {v.name} seed {seed}: training", flush=True)
         subprocess.run([sys.executable, "-m", "mpbench", *argv[1:]], check=True)
-    shown = shown_command(argv)
+    shown = shown_text(shlex.join(argv))  # --out under --work: $WORK/MODEL/VARIANT/seedS.pt
     return {"model": model, "variant": v.name, "seed": seed, "command": shown,
             "figures": figures(sidecar), "env": environment(shown)}  # fmt: skip
 
@@ -185,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variants", default=",".join(known))
     ap.add_argument("--models", default="set_transformer")
     ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument(
+        "--collect", action="store_true", help="train nothing: rows of the trainings --work holds"
+    )
     args = ap.parse_args(argv)
     names = args.variants.split(",")
     bad = [n for n in names if n not in known]
@@ -202,6 +212,9 @@ def main(argv: list[str] | None = None) -> int:
             for seed in seeds:
                 key = (model, name, seed)
                 if any((r["model"], r["variant"], r["seed"]) == key for r in recorded()):
+                    continue
+                sidecar = args.work / model / name / f"seed{seed}.json"
+                if args.collect and not sidecar.exists():
                     continue
                 row = run_one(model, known[name], seed, args.work)
                 kept = [r for r in recorded() if (r["model"], r["variant"], r["seed"]) != key]

@@ -5,7 +5,7 @@ Both are made for a task (`mpbench.core.task.Task`): T = `task.t_obs` observed s
 counts and sizes below are Argoverse 1's task (T = 20, H = 30, the default); Argoverse 2's (T =
 50, H = 60) has 5 T = 250 values per token and 2 H = 120 outputs per mode.
 
-`set_transformer` (input "Traj."), 111,741 parameters with the defaults:
+`set_transformer` (input "Traj."), 116,029 parameters with the defaults:
   1. one token per agent: its observed window (`mpbench.models.features`: x, y, dx, dy, valid
      over T = 20 steps, scaled by `INPUT_SCALE`, 5 T = 100 values) -> Linear(100, 64); a learned
      64-d focal vector is added to the agent flagged focal;
@@ -14,11 +14,24 @@ counts and sizes below are Argoverse 1's task (T = 20, H = 30, the default); Arg
   3. decoder: k = 6 learnable seeds, each plus the focal agent's encoded token, attend to the
      encoded agents (PMA, padding masked), then one SAB across the 6 modes;
   4. heads: Linear(64, 2 H = 60) per mode -> H displacements whose running sum is the trajectory;
-     Linear(64, 1) per mode -> its logit (softmax -> confidences in `predict`).
-`set_transformer_goals` (input "Map* + Traj."), 132,733 parameters: goal points (B, G, 2)
+     an MLP Linear(64 + 2, 64) + ReLU + Linear(64, 1) on each mode's query and its own end point
+     (detached, scaled by `POS_SCALE`) -> its logit (softmax -> confidences in `predict`;
+     `scorer`, `SCORERS`).
+`set_transformer_goals` (input "Map* + Traj."), 137,021 parameters: goal points (B, G, 2)
 (`mpbench.models.goals.goal_points_batch`, G = 32 by default) -> Linear(2, 64) + ReLU + Linear(64,
 64); the decoder's queries (seeds + focal token) first attend to the goal embeddings (a MAB: each
 mode draws its own goal summary), then to the agents as above.
+
+The mode ranking (issue 33; `results/st_ranking_ablation/`): the first recipe scored each mode by
+a Linear on its query, and its most probable mode was no better than chance on real data (AV1
+sample val top-1 0.15, K = 1 FDE 11.0 m against constant velocity's 7.2): its six probabilities
+were all but equal (logits 0.12 apart), the head had not learnt even which mode wins most often.
+A linear function of a mode's query cannot tell which of six similar forward modes fits the
+scene; an MLP on the query and the mode's end point, as VectorNet's scorer reads its end points,
+can (`scorer="endpoint"`, the default: val top-1 0.42, K = 1 FDE 6.1 m, minFDE@6 unchanged).
+Checkpoints written before load as the Linear head they were trained with (`legacy_config`).
+`quarter_turns=False` (never turned in training, as VectorNet) improves minFDE@6 on real data
+(2.8 -> 2.3-2.6 m) but lowers top-1 (0.3): a choice, not the default.
 
 Deviations from the paper and its public code (mapfe4mp `social_set_transformer_mm.py`,
 ~100.6 k parameters: a 40-d token of 20 displacements per agent, two ISAB of width 64, 4 heads,
@@ -152,7 +165,7 @@ class SetTransformer(TorchModel):
         blocks: int = 2,
         ln: bool = False,
         n_goals: int = 32,
-        scorer: str = "linear",
+        scorer: str = "endpoint",
         detach_scores: bool = False,
         quarter_turns: bool = True,
         seed: int = 0,

@@ -42,3 +42,21 @@ def test_a_row_is_the_kept_epochs_val_figures(tmp_path):
     line = table([{"model": "m", "variant": VARIANTS[0].name, "seed": 0, "figures": f}],
                  {v.name: v for v in VARIANTS})  # fmt: skip
     assert "| 0.40 " in line and "| 6.00 " in line and "3 (2)" in line
+
+
+def test_collect_trains_nothing_and_tables_the_sidecars_work_holds(tmp_path):
+    from mpbench.bench.st_ranking_ablation import main
+
+    work, out = tmp_path / "work", tmp_path / "out"
+    val = {"mode_top1": 0.5, "k1": {"FDE": 5.0}, "k6": {"minFDE": 2.5}}
+    rows = [{"train_seconds": 30.0, "val_seconds": 30.0}]
+    (work / "set_transformer" / "base").mkdir(parents=True)
+    (work / "set_transformer" / "base" / "seed0.json").write_text(
+        json.dumps({"val": val, "epoch": 1, "history": rows, "stopped": "early"})
+    )
+    args = ["--out", str(out), "--work", str(work), "--collect", "--variants", "base,no_turns"]
+    assert main(args) == 0
+    recorded = json.loads((out / "ablation.json").read_text())["rows"]
+    assert [(r["variant"], r["seed"]) for r in recorded] == [("base", 0)]
+    assert "--model-arg scorer=linear" in recorded[0]["command"]  # the rows' base, spelled out
+    assert "| 0.50 " in (out / "ablation.md").read_text()
