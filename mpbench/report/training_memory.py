@@ -54,8 +54,9 @@ def _speed(rows: list[dict], row: dict, s: dict) -> str:
     """CPU speed against the same model's BEFORE row (its CPU per epoch over this one's)."""
     if row["allocator"] == BEFORE:
         return "1.00"
-    ref = [r for r in rows if r["model"] == row["model"] and r["allocator"] == BEFORE
-           and r["scenes"] == row["scenes"] and r.get("epochs")]  # fmt: skip
+    same = ("model", "scenes", "epochs_asked")
+    ref = [r for r in rows if r["allocator"] == BEFORE and r.get("epochs")
+           and all(r[k] == row[k] for k in same)]  # fmt: skip
     return f"{summary(ref[0])['cpu_s'] / s['cpu_s']:.2f}" if ref and s["cpu_s"] else "-"
 
 
@@ -82,12 +83,16 @@ def verdict(rows: list[dict]) -> str:
     lines = []
     for r in sorted((r for r in rows if r["allocator"] == AFTER), key=lambda r: r["model"]):
         s = summary(r)
-        ok = "failed" not in r and s["peak_gb"] <= TARGET_GB
+        ok = s["peak_gb"] <= TARGET_GB
         speed = _speed(rows, r, s)
         fast = speed != "-" and float(speed) >= TARGET_SPEED
-        lines.append(f"- {r['model']} ({r['scenes']:,} scenes): peak {s['peak_gb']:.2f} GB "
-                     f"({'within' if ok else 'over'} {TARGET_GB:g} GB), CPU speed {speed} of "
-                     f"before ({'at least' if fast else 'below'} {TARGET_SPEED:.0%})")  # fmt: skip
+        within = f"{'within' if ok else 'over'} {TARGET_GB:g} GB"
+        if "failed" in r:
+            within += f"; stopped after {len(r.get('epochs', []))} epochs"
+        lines.append(f"- {r['model']} ({r['scenes']:,} scenes, {r['epochs_asked']} epochs "
+                     f"asked): peak {s['peak_gb']:.2f} GB ({within}), CPU speed "
+                     f"{speed} of before ({'at least' if fast else 'below'} "
+                     f"{TARGET_SPEED:.0%})")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -116,9 +121,10 @@ def render(rows: list[dict], command: str) -> str:
         "",
         verdict(rows),
         "",
-        "Made by",
+        "Made by (each row's command is in `training_memory.json`; a folder's rows may come "
+        "from several)",
         "",
         "```bash",
-        command,
+        *sorted({r.get("command", command) for r in rows} | {command}),
         "```",
     ])  # fmt: skip

@@ -10,17 +10,22 @@ trainings). `lstm_mhsa_goals` at the AV2 task (1,000 scenes, 1 thread) pays it t
 CPU an epoch, 4.6 of it system time, against 8.5 s (0.8) with mmap off (not side by side: the
 machine was busier for the first).
 
-With mmap off, though, the heap fragmented epoch after epoch: `lstm_mhsa_goals` at the AV2 task,
-1,000 scenes, 1 thread, held 0.23 GB at the end of each epoch but 1.7, 2.6, 3.2 and 3.5 GB of
-free heap after epochs 1 to 4 (RSS 2.4, 3.3, 3.9, 4.2 GB; 12.7-16.2 GB on 4,000 scenes). The
-cause is glibc's per-thread cache (tcache) of small freed blocks (up to 1 KB, 7 of each size): a
-block in it counts as in use, so the small tensors and objects a step carves out of a large
-freed region pin it in pieces that the next large request cannot use, and the heap grows
-instead. With the cache off (`glibc.malloc.tcache_count=0`) the same training settles in its
-second epoch: 0.5-0.6 GB free, RSS 1.25, 1.33, 1.33, 1.33 GB (glibc's defaults: 1.38 GB, at
-13.4 s of CPU an epoch). It is no slower: side by side on 2,000 scenes, the first epoch took
-17.9 s of CPU (0.6 s system) against 21.1 s (3.4 s) with the cache, its peak 1.51 against
-3.98 GB. results/training_memory/ measures every shipped model both ways on 4,000 scenes.
+With mmap off, though, the heap fragmented, and the peak grew with the epochs, in jumps and by
+amounts that vary from run to run (`lstm_mhsa_goals` at the AV2 task on 4,000 scenes: 12.7-16.2
+GB of RSS after 39-58 epochs). The cause is glibc's per-thread cache (tcache) of small freed
+blocks (up to 1 KB, 7 of each size): a block in it counts as in use, so the small tensors and
+objects a step carves out of a large freed region pin it in pieces that the next large request
+cannot use, and the heap grows instead. With the cache off (`glibc.malloc.tcache_count=0`) the
+heap's free part stays small and the peak is nearly flat after the first epoch (at most 0.02 GB
+more an epoch over 4). `lstm_mhsa_goals`, AV2 task, 1 thread, cache on against off: on 1,000
+scenes (not side by side; the first process had made the synthetic world before) RSS 2.4, 3.3,
+3.9, 4.2 GB after epochs 1 to 4 against 1.25, 1.33, 1.33, 1.33 GB; on 4,000 scenes, side by
+side, 2.58, 2.86, 2.87, 2.87 against 1.50, 1.52, 1.55, 1.57 (a second pair: 2.51, 2.51, 3.06,
+3.07 against 1.68 in all four), at the same CPU per epoch (31.6 against 31.2 s); `mpbench
+train`'s own check (2,000 scenes, 6 epochs) peaked at 5.26 GB, still rising when stopped in
+epoch 3, against 1.53 GB. results/training_memory/ measures every shipped model both ways on
+4,000 scenes: at most 2.29 GB (VectorNet) with the cache off, at 0.99-1.05 of the CPU speed with
+it on.
 
 `TRAINING` is that setting: mmap off (M_MMAP_MAX 0), no trimming (M_TRIM_THRESHOLD), no tcache.
 The first two are `mallopt` calls (`set_allocator`); the cache is read from the environment's

@@ -39,7 +39,10 @@ def test_the_table_gives_speed_against_before_and_checks_the_target():
     rows = [_row("keep_freed", 10.0, [4.0, 5.5, 6.0]), _row("training", 8.0, [1.2, 1.3, 1.3])]
     text = render(rows, "python -m mpbench.bench.training_memory --out X")
     assert "| 1.25 " in text  # 10 s of CPU an epoch before, 8 s now
-    assert "lstm_mhsa (4,000 scenes): peak 1.30 GB (within 3 GB), CPU speed 1.25" in text
+    assert (
+        "lstm_mhsa (4,000 scenes, 3 epochs asked): peak 1.30 GB (within 3 GB), CPU speed 1.25"
+        in text
+    )
     slow = render([rows[0], _row("training", 12.0, [3.5, 3.5, 3.5])], "x")
     assert "peak 3.50 GB (over 3 GB), CPU speed 0.83 of before (below 90%)" in slow
 
@@ -47,6 +50,8 @@ def test_the_table_gives_speed_against_before_and_checks_the_target():
 def test_a_stopped_training_says_so():
     row = _row("keep_freed", 10.0, [4.0, 7.9], failed="exit 1: out of memory")
     assert "stopped: exit 1: out of memory" in render([row], "x")
+    after = _row("training", 10.0, [1.5, 1.6], failed="stopped by hand")
+    assert "peak 1.60 GB (within 3 GB; stopped after 2 epochs)" in render([row, after], "x")
 
 
 def test_a_snapshot_reads_this_process():
