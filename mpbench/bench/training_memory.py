@@ -32,7 +32,8 @@ from dataclasses import asdict
 from pathlib import Path
 
 #: The shipped learned models (`mpbench/models/checkpoints/av2/`).
-MODELS = ("vectornet", "set_transformer", "set_transformer_goals", "lstm_mhsa", "lstm_mhsa_goals")
+MODELS = ("vectornet", "set_transformer", "set_transformer_goals", "set_transformer_paper",
+          "lstm_mhsa", "lstm_mhsa_goals")  # fmt: skip
 ALLOCATORS = ("keep_freed", "training")  #: before, after
 SCENES, VAL_SCENES, EPOCHS = 4000, 200, 5
 #: A child's data limit (RLIMIT_DATA: the heap cannot grow past it), for a machine of 24 GB that

@@ -79,3 +79,16 @@ def test_the_tunable_is_added_to_the_callers_and_never_overrides_it():
     assert tunables_env(TRAINING, mine) == f"{mine}:{TCACHE_COUNT}=0"
     assert tunables_env(TRAINING, f"{mine}:{TCACHE_COUNT}=3") is None  # the caller's choice
     assert tunables_env(Allocator(mmap_max=0), mine) is None  # nothing to add: no restart
+
+
+def test_mpbench_train_restarts_only_as_the_command_lines_own_process(tmp_path, monkeypatch):
+    from mpbench import cli
+    from mpbench.train import memory
+
+    asked = []
+    monkeypatch.setattr(memory, "prepare_training", lambda restart: asked.append(restart))
+    argv = ["train", "no_such_model", "--out", str(tmp_path / "c.pt")]
+    assert cli.main(argv) == 2  # in-process (tests, scripts): never executed again
+    monkeypatch.setattr(sys, "argv", ["mpbench", *argv])
+    assert cli.main() == 2  # the command line: its own process
+    assert asked == [False, True]
