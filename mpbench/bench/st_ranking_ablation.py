@@ -134,6 +134,11 @@ def figures(sidecar: Path) -> dict:
     }
 
 
+def _finished(sidecar: Path) -> bool:
+    """Whether the training of this sidecar has ended (a running one's has no "stopped" yet)."""
+    return sidecar.exists() and "stopped" in json.loads(sidecar.read_text())
+
+
 def _mean_std(values: list[float], digits: int) -> str:
     if len(values) == 1:
         return f"{values[0]:.{digits}f}"
@@ -214,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
                 if any((r["model"], r["variant"], r["seed"]) == key for r in recorded()):
                     continue
                 sidecar = args.work / model / name / f"seed{seed}.json"
-                if args.collect and not sidecar.exists():
+                if args.collect and not _finished(sidecar):
                     continue
                 row = run_one(model, known[name], seed, args.work)
                 kept = [r for r in recorded() if (r["model"], r["variant"], r["seed"]) != key]

@@ -28,7 +28,7 @@ sample val top-1 0.15, K = 1 FDE 11.0 m against constant velocity's 7.2): its si
 were all but equal (logits 0.12 apart), the head had not learnt even which mode wins most often.
 A linear function of a mode's query cannot tell which of six similar forward modes fits the
 scene; an MLP on the query and the mode's end point, as VectorNet's scorer reads its end points,
-can (`scorer="endpoint"`, the default: val top-1 0.42, K = 1 FDE 6.1 m, minFDE@6 unchanged).
+can (`scorer="endpoint"`, the default: val top-1 0.40 ± 0.03, K = 1 FDE 6.2 m over 3 seeds).
 Checkpoints written before load as the Linear head they were trained with (`legacy_config`).
 `quarter_turns=False` (never turned in training, as VectorNet) improves minFDE@6 on real data
 (2.8 -> 2.3-2.6 m) but lowers top-1 (0.3): a choice, not the default.
