@@ -109,6 +109,26 @@ VARIANTS = (
         "scorer_endpoint, selected on brier-minFDE@6",
         (*_arg("scorer", "endpoint"), "--select-metric", "brier-minFDE"),
     ),
+    Variant(
+        "endpoint_ce_x2",
+        "scorer_endpoint, ranking cross-entropy weight 2",
+        (*_arg("scorer", "endpoint"), "--delta", "2"),
+    ),
+    Variant(
+        "endpoint_ce_x5",
+        "scorer_endpoint, ranking cross-entropy weight 5",
+        (*_arg("scorer", "endpoint"), "--delta", "5"),
+    ),
+    Variant(
+        "endpoint_brier_ce_x2",
+        "endpoint_brier, ranking cross-entropy weight 2",
+        (*_arg("scorer", "endpoint"), "--select-metric", "brier-minFDE", "--delta", "2"),
+    ),
+    Variant(
+        "endpoint_brier_ce_x5",
+        "endpoint_brier, ranking cross-entropy weight 5",
+        (*_arg("scorer", "endpoint"), "--select-metric", "brier-minFDE", "--delta", "5"),
+    ),
 )
 
 
