@@ -17,15 +17,15 @@ blocks (up to 1 KB, 7 of each size): a block in it counts as in use, so the smal
 objects a step carves out of a large freed region pin it in pieces that the next large request
 cannot use, and the heap grows instead. With the cache off (`glibc.malloc.tcache_count=0`) the
 heap's free part stays small and the peak is nearly flat after the first epoch (at most 0.02 GB
-more an epoch over 4). `lstm_mhsa_goals`, AV2 task, 1 thread, cache on against off: on 1,000
-scenes (not side by side; the first process had made the synthetic world before) RSS 2.4, 3.3,
-3.9, 4.2 GB after epochs 1 to 4 against 1.25, 1.33, 1.33, 1.33 GB; on 4,000 scenes, side by
-side, 2.58, 2.86, 2.87, 2.87 against 1.50, 1.52, 1.55, 1.57 (a second pair: 2.51, 2.51, 3.06,
-3.07 against 1.68 in all four), at the same CPU per epoch (31.6 against 31.2 s); `mpbench
-train`'s own check (2,000 scenes, 6 epochs) peaked at 5.26 GB, still rising when stopped in
-epoch 3, against 1.53 GB. results/training_memory/ measures every shipped model both ways on
-4,000 scenes: at most 2.29 GB (VectorNet) with the cache off, at 0.99-1.05 of the CPU speed with
-it on.
+more an epoch over 4; 1.63 to 1.77 GB over 12, one step in epoch 7). `lstm_mhsa_goals`, AV2
+task, 1 thread, cache on against off: on 1,000 scenes (not side by side; the first process had
+made the synthetic world before) RSS 2.4, 3.3, 3.9, 4.2 GB after epochs 1 to 4 against 1.25,
+1.33, 1.33, 1.33 GB; on 4,000 scenes, side by side, 2.58, 2.86, 2.87, 2.87 against 1.50, 1.52,
+1.55, 1.57 (a second pair: 2.51, 2.51, 3.06, 3.07 against 1.68 in all four), at the same CPU per
+epoch (31.6 against 31.2 s); `mpbench train`'s own check (2,000 scenes, 6 epochs) peaked at 5.26
+GB, still rising when stopped in epoch 3, against 1.53 GB. results/training_memory/ measures
+every shipped model both ways on 4,000 scenes: at most 2.29 GB (VectorNet) with the cache off,
+at 0.99-1.05 of the CPU speed with it on.
 
 `TRAINING` is that setting: mmap off (M_MMAP_MAX 0), no trimming (M_TRIM_THRESHOLD), no tcache.
 The first two are `mallopt` calls (`set_allocator`); the cache is read from the environment's
