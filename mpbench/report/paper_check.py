@@ -18,20 +18,11 @@ import math
 from mpbench.core.task import AV1 as PAPER_TASK
 from mpbench.report.lookup import MISSING, fmt, models_of, pick, table_agents
 from mpbench.report.measured import measured_text
-from mpbench.report.table2 import ranking_section
+from mpbench.report.table2 import SYSTEMS, ranking_section
 from mpbench.run.records import RunFile
 
-#: Published row -> the registered models of the same architecture.
-SAME_ARCHITECTURE = {
-    "Ours": (
-        "set_transformer_goals",
-        "set_transformer",
-        "set_transformer_paper",
-        "lstm_mhsa_goals",
-        "lstm_mhsa",
-    ),
-    "VectorNet": ("vectornet",),
-}
+#: Published row -> the registered models of the same architecture (Table 2's own mapping).
+SAME_ARCHITECTURE = {row: SYSTEMS[row] for row in ("Ours", "VectorNet")}
 
 
 def _gflops(run: RunFile, model: str) -> dict[int, float]:
