@@ -200,16 +200,12 @@ class SetTransformer(TorchModel):
     def encode(self, scenes: list[Scene], maps: MapLookup | None = None) -> Batch:
         return encode_batch(scenes, maps, self.config.get("n_goals"), self.task)
 
-    def augment_layout(self):
-        """For `mpbench train`'s augmentations: the layout the trainer reads off the inputs
-        (`mpbench.train.augment.layout_of`), with quarter turns only if `quarter_turns` (False:
-        the trainer sets p_rotate to 0 and records it)."""
-        from dataclasses import replace
-
-        from mpbench.train.augment import layout_of
-
-        derived = layout_of(None, self.example_inputs(2))  # None: no layout of its own
-        return replace(derived, quarter_turns=self.config["quarter_turns"])
+    @property
+    def augment_quarter_turns(self) -> bool:
+        """For `mpbench train`'s augmentations (the layout the trainer reads off the inputs,
+        `mpbench.train.augment.layout_of`): quarter turns only if `quarter_turns` (False: the
+        trainer sets p_rotate to 0 and records it)."""
+        return bool(self.config["quarter_turns"])
 
     def example_inputs(self, n_agents: int) -> tuple[Tensor, ...]:
         return example_batch(n_agents, self.config.get("n_goals"), self.task)

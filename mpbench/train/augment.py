@@ -190,7 +190,8 @@ def layout_of(model, inputs: tuple | None = None) -> Layout | None:
     (velocity re-derived after noise / drops), its agents focal first; a bool (B, A) input is
     its `agent_mask`; other bool inputs are masks and float (B, N, 2) inputs points (goal
     points), rotated. Any other float input is unknown: then None (no augmentation), since
-    rotating some inputs and not others would teach the model nonsense.
+    rotating some inputs and not others would teach the model nonsense. A model whose
+    `augment_quarter_turns` is False gets that layout without quarter turns.
     """
     layout = getattr(model, "augment_layout", None)
     if layout is not None:
@@ -223,4 +224,7 @@ def layout_of(model, inputs: tuple | None = None) -> Layout | None:
             points.append(Points(i))
         else:
             return None
-    return Layout(tuple(tracks), tuple(points)) if tracks else None
+    if not tracks:
+        return None
+    turns = bool(getattr(model, "augment_quarter_turns", True))
+    return Layout(tuple(tracks), tuple(points), quarter_turns=turns)

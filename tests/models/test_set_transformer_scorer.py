@@ -94,7 +94,9 @@ def test_the_augment_layout_is_the_derived_one_with_turns_as_configured(name):
     for turns in (True, False):
         model = _model(name, quarter_turns=turns)
         derived = layout_of(None, model.example_inputs(AGENTS))
-        assert model.augment_layout() == replace(derived, quarter_turns=turns)
+        assert derived.quarter_turns  # a model that says nothing keeps the turns
+        got = layout_of(model, model.example_inputs(AGENTS))
+        assert got == replace(derived, quarter_turns=turns)
 
 
 @pytest.mark.parametrize("name", MODELS)
