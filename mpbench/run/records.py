@@ -3,16 +3,17 @@
 `DIR/run.json` is the one thing tables read (`mpbench.report`), never the models or the data:
 
 ```
-{"schema": 1,
+{"schema": 2,
  "header": {mpbench version, created, command, git sha and dirty flag, python, platform, CPU,
             cores, threads (torch / BLAS settings where known), package versions,
             data spec, split, content hash of the evaluated data, map spec, metric settings,
             scenes evaluated and excluded, notes},
  "sessions": [{started, command, git sha, dirty}, ...],   # one per `mpbench run` into DIR
  "models": {name: {family, input_kind, modes, needs_map, qualname, predictions?}},
- "records": [{model, metric, value, k, split, n, kind, min_criterion,
-              n_agents?, n_polylines?, n_scored?, counter?, runtime?, threads?, batch?, device?,
-              source?, scene_id?, group?, session?}, ...],
+ "records": {"fields": [model, metric, value, k, n, kind, split, min_criterion, session,
+                        n_agents, runtime, threads, batch, counter, n_polylines, n_scored,
+                        device, source, scene_id, group, std, n_seeds],
+             "rows": [[one record's values in that order, trailing nulls left off], ...]},
  "details": {kind: {model: {...}}},   # structured results behind the records (op lists, parity)
  "errors": [{model, scene_id, message}, ...]}
 ```
@@ -30,9 +31,10 @@ CPU), "complexity-scored" and "latency-scored" (a joint task's: the same of pred
 timings over a dataset's own scenes, one record per `scene_id` of `source`, and their
 percentiles) or "breakdown" (accuracy over the scenes of one `group`:
 a trajectory class of the focal agent, "class=left", or an agent-count bucket,
-"agents=11-30"; `mpbench.eval.breakdown`). The cost, scene and group fields are absent from
-accuracy records in the file. `details` keeps what is not one number: which ops a counter had
-no rule for, ONNX parity, the machine's GEMM peak.
+"agents=11-30"; `mpbench.eval.breakdown`). The cost, scene and group fields are unset on
+accuracy records (null in their rows). Schema 1 wrote each record as a dict of its fields;
+`mpbench.run.record_rows` reads both (`record_dicts`). `details` keeps what is not one
+number: which ops a counter had no rule for, ONNX parity, the machine's GEMM peak.
 
 The whole file is rewritten atomically (`mpbench.core.atomic`) after each model, so a run killed
 midway keeps every model that finished; re-running into the same DIR skips models already recorded.
@@ -61,8 +63,11 @@ from mpbench.core.atomic import atomic_write_text
 from mpbench.core.env import thread_settings
 from mpbench.core.errors import MpbenchError
 from mpbench.core.locks import Lock, lock_run_folder
+from mpbench.run.record_rows import dumps_rows, record_dicts, to_rows
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: The schemas this mpbench reads: 1 (records as dicts), 2 (records as rows, `record_rows`).
+READS = (1, 2)
 RUN_FILE = "run.json"
 KINDS = (
     "accuracy", "breakdown", "complexity", "latency", "latency-data", "complexity-scored",
@@ -283,7 +288,7 @@ class RunError:
 
 def dumps_run(doc: dict) -> str:
     """A run file's text: indented JSON, with each record on one line of its own (a full run
-    holds some 14,000 records: indented one field a line they would triple the file, and a
+    holds some 20,000 records: indented one field a line they would triple the file, and a
     line per record still diffs record by record)."""
 
     def block(value) -> str:
@@ -291,7 +296,9 @@ def dumps_run(doc: dict) -> str:
 
     parts = []
     for key, value in doc.items():
-        if key == "records" and value:
+        if key == "records" and isinstance(value, dict):
+            text = dumps_rows(value, "  ")
+        elif key == "records" and value:
             lines = ",\n".join("    " + json.dumps(r, separators=(", ", ": ")) for r in value)
             text = "[\n" + lines + "\n  ]"
         else:
@@ -338,15 +345,16 @@ class RunFile:
             raise MpbenchError(f"{path}: not a readable run file ({e})") from None
         if not isinstance(d, dict) or "schema" not in d or "header" not in d:
             raise MpbenchError(f"{path}: not an mpbench run file (no schema and header)")
-        if d["schema"] != SCHEMA_VERSION:
+        if d["schema"] not in READS:
             raise MpbenchError(
-                f"{path}: run file schema {d['schema']}, this mpbench reads {SCHEMA_VERSION}"
+                f"{path}: run file schema {d['schema']}, this mpbench reads "
+                + " and ".join(map(str, READS))
             )
         try:
             return cls(
                 path,
                 RunHeader.from_json(d["header"]),
-                [Record.from_json(r) for r in d.get("records", [])],
+                [Record.from_json(r) for r in record_dicts(d)],
                 [RunError(**e) for e in d.get("errors", [])],
                 d.get("models", {}),
                 d.get("sessions", []),
@@ -473,7 +481,7 @@ class RunFile:
             "header": self.header.to_json(),
             "sessions": self.sessions,
             "models": self.models,
-            "records": [r.to_json() for r in self.records],
+            "records": to_rows([r.to_json() for r in self.records]),
             "details": self.details,
             "errors": [asdict(e) for e in self.errors],
         }

@@ -13,6 +13,7 @@ from mpbench.report.accuracy import accuracy_table
 from mpbench.report.cost_tables import efficiency_table, latency_table
 from mpbench.report.layout import render_table
 from mpbench.report.sessions import HEADER, provenance, row_sessions
+from mpbench.run.record_rows import record_dicts
 from mpbench.run.records import Record, RunFile, RunHeader
 from tests.report.helpers import balanced, columns, md_rows, tex_rows
 
@@ -102,8 +103,9 @@ def test_one_session_shows_only_the_header(tmp_path):
 def test_records_without_a_session_are_session_zero(tmp_path):
     run = two_sessions(tmp_path)
     d = json.loads(run.path.read_text())
+    d["schema"], d["records"] = 1, record_dicts(d)  # as schema 1 wrote it, before sessions
     for r in d["records"]:
-        r.pop("session", None)  # a file written before records named their session
+        r.pop("session", None)
     run.path.write_text(json.dumps(d))
     old = RunFile.load(tmp_path)
     assert row_sessions(old.records, "b_net", ("accuracy",)) == (0,)

@@ -16,6 +16,7 @@ from baselines.constant_velocity import ConstantVelocity
 from mpbench.core import atomic
 from mpbench.core.errors import MpbenchError
 from mpbench.core.locks import RUN_LOCK
+from mpbench.run.record_rows import record_dicts, to_rows
 from mpbench.run.records import SCHEMA_VERSION, Record, RunError, RunFile, RunHeader
 from mpbench.run.suites import run_accuracy
 from tests.registry_util import temp_model
@@ -50,7 +51,7 @@ def test_records_round_trip_nan_as_null(tmp_path):
     run = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
     run.add([rec("a"), rec("a", "DAC", math.nan)], {"a": {"input_kind": "Traj."}})
     d = json.loads((tmp_path / "run.json").read_text())
-    assert d["records"][1]["value"] is None
+    assert record_dicts(d)[1]["value"] is None and d["records"]["rows"][1][2] is None
     back = RunFile.load(tmp_path / "run.json")
     assert back.records[0] == replace(rec("a"), session=0) and math.isnan(back.records[1].value)
     assert back.models == {"a": {"input_kind": "Traj."}}
@@ -263,19 +264,61 @@ def test_the_run_file_holds_one_record_a_line_and_reads_back_the_same():
 
     from mpbench.run.records import dumps_run
 
+    records = [
+        {"model": "m", "metric": "ADE", "value": 1.5, "k": 1, "split": "test", "n": 2,
+         "kind": "accuracy", "min_criterion": None, "session": 0},
+        {"model": "m", "metric": "latency_p50_ms", "value": None, "k": None, "split": "test",
+         "n": 1, "kind": "latency", "min_criterion": None, "session": 1, "runtime": "onnxruntime",
+         "group": "class=left"},
+    ]  # fmt: skip
     doc = {
-        "schema": 1,
+        "schema": 2,
         "header": {"data": "synthetic", "notes": ["a", "b"]},
-        "records": [{"model": "m", "metric": "ADE", "value": 1.5}, {"model": "m", "value": None}],
+        "records": to_rows(records),
         "details": {},
         "errors": [],
     }
     text = dumps_run(doc)
-    assert json.loads(text) == doc
+    assert json.loads(text) == doc and record_dicts(json.loads(text)) == records
     lines = text.splitlines()
-    assert '    {"model": "m", "metric": "ADE", "value": 1.5},' in lines
-    assert '    {"model": "m", "value": null}' in lines
-    assert json.loads(dumps_run({**doc, "records": []})) == {**doc, "records": []}
+    assert '      ["m", "ADE", 1.5, 1, 2, "accuracy", "test", null, 0],' in lines
+    assert any(line.endswith('"onnxruntime", null, null, null, null, null, null, null, null, '
+                             '"class=left"]') for line in lines)  # fmt: skip
+    empty = {**doc, "records": to_rows([])}
+    assert json.loads(dumps_run(empty)) == empty
+    old = {**doc, "schema": 1, "records": records}  # schema 1: a dict a record
+    assert json.loads(dumps_run(old)) == old and record_dicts(old) == records
+
+
+def test_a_schema_1_file_reads_and_resumes_as_schema_2(tmp_path):
+    import json
+
+    run = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
+    run.add([rec("a"), rec("a", "DAC", math.nan)])
+    d = json.loads(run.path.read_text())
+    run.lock.release()
+    d["schema"], d["records"] = 1, record_dicts(d)  # as schema 1 wrote it
+    run.path.write_text(json.dumps(d))
+    assert RunFile.load(tmp_path).records == run.records
+    again = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
+    assert again.records == run.records
+    assert json.loads(again.path.read_text())["schema"] == 2
+
+
+@pytest.mark.parametrize(
+    "records, why",
+    [({"fields": ["model"], "rows": [["a", 1]]}, "a row of 2 values for 1 fields"),
+     ({"rows": []}, "KeyError"), ({"fields": [], "rows": 3}, "TypeError")],
+)  # fmt: skip
+def test_a_malformed_records_block_is_one_line_naming_the_file(tmp_path, records, why):
+    import json
+
+    run = RunFile.open(tmp_path, RunHeader.new(**IDENTITY))
+    run.lock.release()
+    d = json.loads(run.path.read_text())
+    run.path.write_text(json.dumps({**d, "records": records}))
+    with pytest.raises(MpbenchError, match=rf"run.json: malformed run file .*{why}"):
+        RunFile.load(tmp_path)
 
 
 def test_a_run_of_the_old_file_name_content_hash_says_why_it_cannot_resume(tmp_path):

@@ -10,6 +10,7 @@ import pytest
 from mpbench.cli import main
 from mpbench.data.bulk import LoadOptions
 from mpbench.profile.settings import CostSettings
+from mpbench.run.record_rows import record_dicts
 from mpbench.run.suites import SUITES, run_suites
 
 DATA = "synthetic:scenes=60,seed=5"
@@ -79,7 +80,7 @@ def test_outputs_and_resume(run, capsys):
     int8 = [r for r in rows if r[:2] == ["lstm_mhsa", "torch-int8"]]
     assert "Runtimes:" in eff and len(int8) == 1
     assert int8[0][2] == "no" and int8[0][-2] == "FDE@1" and int8[0][-1][0] in "+-"
-    before = len(json.loads(run.path.read_text())["records"])
+    before = len(record_dicts(json.loads(run.path.read_text())))
     again = run_suites(
         MODELS, data=DATA, out=folder, cost=COST, quick=True,
         load_options=LoadOptions(cache_dir=folder / "cache", progress=False),

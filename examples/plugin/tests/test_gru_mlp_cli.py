@@ -23,6 +23,7 @@ pytest.importorskip(
 import torch
 
 from mpbench.cli import main
+from mpbench.run.record_rows import record_dicts
 
 MODEL = "gru_mlp"
 DIST = "mpbench-gru-example"  #: the plug-in's distribution (examples/plugin/pyproject.toml)
@@ -113,7 +114,7 @@ def test_every_suite_ran_with_the_checkpoint(flow):
     assert Path(weights["path"]).parts[-2:] == flow.checkpoint.parts[-2:], weights
     code = flow.run["models"][MODEL]["provenance"]  # the plug-in's distribution and version
     assert (code["distribution"], code["version"]) == (DIST, metadata.version(DIST)), code
-    ours = [r for r in flow.run["records"] if r["model"] == MODEL]
+    ours = [r for r in record_dicts(flow.run) if r["model"] == MODEL]
     assert {r["kind"] for r in ours} >= set(SUITES)
     timed = {r.get("runtime") for r in ours if r["kind"] == "latency"}
     assert timed >= set(RUNTIMES), timed
@@ -130,7 +131,7 @@ def accuracy(records: list[dict], model: str) -> dict:
 
 
 def test_predict_then_score_is_run(flow):
-    ran = accuracy(flow.run["records"], MODEL)
-    scored = accuracy(flow.scored["records"], SCORED_AS)
+    ran = accuracy(record_dicts(flow.run), MODEL)
+    scored = accuracy(record_dicts(flow.scored), SCORED_AS)
     assert {k[1] for k in ran} >= {1, 6} and ran
     assert scored == ran  # exactly: the same predictions, the same metrics
