@@ -12,6 +12,7 @@
 #   EPOCHS=5 scripts/train_default_checkpoints.sh set_transformer vectornet
 #   PROCS=2 scripts/train_default_checkpoints.sh         # data-parallel: torchrun, 2 processes
 #   SEEDS="0 1 2" OUT=runs/seeds/av1 scripts/train_default_checkpoints.sh   # OUT/<name>/seed<S>.pt
+#   MODEL_ARGS="scorer=endpoint" scripts/train_default_checkpoints.sh set_transformer  # shipped
 #   DATA=av1:../shared/data/argoverse1/av1-sample.tar.xz MAP=osm:../shared/data/osm/argoverse-navmap \
 #     SEEDS="0 1 2" OUT=runs/seeds/av1-sample scripts/train_default_checkpoints.sh
 #
@@ -23,7 +24,8 @@
 # epochs after its best on val), THREADS (torch threads per process, default: cores / PROCS),
 # PROCS (default 1), MPBENCH (default: the mpbench of this checkout's .venv, else on PATH),
 # PYTHON (default: the python beside MPBENCH), OUT (default mpbench/models/checkpoints/$TASK),
-# SEEDS (default 0), DATA (default synthetic), MAP (default auto).
+# SEEDS (default 0), DATA (default synthetic), MAP (default auto), MODEL_ARGS (model options
+# over the registry's defaults, KEY=VALUE separated by spaces, each given as --model-arg).
 # Results depend on the thread and process counts only through float rounding; each checkpoint
 # records its settings, world size and data hash, and its .json sidecar the per-epoch history.
 set -euo pipefail
@@ -48,6 +50,7 @@ OUT="${OUT:-$SHIPPED}"
 DATA="${DATA:-synthetic}"
 MAP="${MAP:-auto}"
 read -r -a SEED_LIST <<< "${SEEDS:-0}"
+read -r -a MODEL_ARG_LIST <<< "${MODEL_ARGS:-}"
 if [[ "$DATA" != synthetic* && "$(realpath -m "$OUT")" == "$(realpath -m mpbench/models/checkpoints)"* ]]; then
   echo "train_default_checkpoints.sh: DATA=$DATA is not synthetic: give an OUT outside $SHIPPED" >&2
   exit 2
@@ -89,6 +92,7 @@ for m in "${MODELS[@]}"; do
     if [[ ${#SEED_LIST[@]} -gt 1 ]]; then mkdir -p "$OUT/$m"; dest="$OUT/$m/seed$seed.pt"; fi
     args=("$m" --data "$DATA" --task "$TASK" --map "$MAP" --out "$dest" --epochs "$EPOCHS"
           --batch 64 --lr 1e-3 --seed "$seed" --threads "$THREADS")
+    for a in "${MODEL_ARG_LIST[@]}"; do args+=(--model-arg "$a"); done
     echo "+ $m: ${args[*]}" >&2
     if [[ "$PROCS" -gt 1 ]]; then
       OMP_NUM_THREADS="$THREADS" "$PYTHON" -m torch.distributed.run --standalone \

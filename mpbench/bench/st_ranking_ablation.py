@@ -86,6 +86,16 @@ VARIANTS = (
         (*_arg("scorer", "focal_endpoint"), "--delta", "2"),
     ),
     Variant(
+        "focal_query_endpoint",
+        "an MLP on the focal token, the mode's query and its end point",
+        _arg("scorer", "focal_query_endpoint"),
+    ),
+    Variant(
+        "focal_goal_endpoint",
+        "scorer_focal_endpoint plus the offset to the nearest goal point (goal models)",
+        _arg("scorer", "focal_goal_endpoint"),
+    ),
+    Variant(
         "mlp_no_turns",
         "scorer_mlp without quarter turns",
         (*_arg("scorer", "mlp"), "--p-rotate", "0"),

@@ -78,10 +78,20 @@ from mpbench.models.registry import register_model
 #: mode's query after the SAB (the first recipe); "mlp", an MLP (Linear, ReLU, Linear) on that
 #: query; "endpoint", an MLP on the query and the mode's own end point; "focal_endpoint", an MLP on
 #: the focal agent's encoded token and the mode's end point (VectorNet's scorer reads its context
-#: and the end point). End points enter detached: the ranking does not move the trajectories.
-SCORERS = ("linear", "mlp", "endpoint", "focal_endpoint")
-#: The scorers that read the mode's end point.
-ENDPOINT_SCORERS = ("endpoint", "focal_endpoint")
+#: and the end point); "focal_query_endpoint", an MLP on the focal token, the query and the end
+#: point; "focal_goal_endpoint" (goal models only), an MLP on the focal token, the end point and
+#: the offset from it to the nearest goal point and that distance (does the mode end where the
+#: drivable area says one can). End points enter detached: the ranking does not move the
+#: trajectories.
+SCORERS = (
+    "linear", "mlp", "endpoint", "focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint",
+)  # fmt: skip
+#: The scorers that read the mode's end point, and the number of values they read beside it
+#: (the focal token's, the query's: dim each; the nearest goal's offset and distance: 3).
+ENDPOINT_SCORERS = ("endpoint", "focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint")
+#: The scorers that read the focal agent's token, and those that read the nearest goal point.
+FOCAL_SCORERS = ("focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint")
+GOAL_SCORERS = ("focal_goal_endpoint",)
 #: The default: the best ranking of the ablation (`results/st_ranking_ablation/`, round 3).
 DEFAULT_SCORER = "focal_endpoint"
 
@@ -120,7 +130,8 @@ class SetTransformerNet(nn.Module):
         if scorer == "linear":
             self.score_head = nn.Linear(dim, 1)
         else:
-            width = dim + 2 * (scorer in ENDPOINT_SCORERS)
+            width = dim * (1 + (scorer == "focal_query_endpoint"))
+            width += 2 * (scorer in ENDPOINT_SCORERS) + 3 * (scorer in GOAL_SCORERS)
             self.score_head = nn.Sequential(nn.Linear(width, dim), nn.ReLU(), nn.Linear(dim, 1))
 
     def forward(self, traj: Tensor, agent_mask: Tensor, goals: Tensor | None = None):
@@ -133,18 +144,27 @@ class SetTransformerNet(nn.Module):
             q = self.goal_mab(q, self.goal_embed(goals * POS_SCALE))
         q = self.sab(self.pma.mab(q, tok, agent_mask))
         trajs = self.traj_head(q).unflatten(-1, (self.horizon, 2)).cumsum(dim=2)
-        return trajs, self.scores(q, tok[:, :1], trajs)
+        return trajs, self.scores(q, tok[:, :1], trajs, goals)
 
-    def scores(self, q: Tensor, focal: Tensor, trajs: Tensor) -> Tensor:
+    def scores(self, q: Tensor, focal: Tensor, trajs: Tensor, goals: Tensor | None) -> Tensor:
         """The modes' logits (B, K) from what `scorer` reads (`SCORERS`): the queries q (B, K,
-        dim) or the focal token (B, 1, dim), detached with `detach_scores` (the ranking's
-        gradient then trains the score head alone), and the end points of trajs (detached)."""
-        feat = focal.expand_as(q) if self.scorer == "focal_endpoint" else q
+        dim) and / or the focal token (B, 1, dim), detached with `detach_scores` (the ranking's
+        gradient then trains the score head alone), the end points of trajs (detached) and the
+        nearest of the goal points (B, G, 2) to each."""
+        parts = [focal.expand_as(q)] if self.scorer in FOCAL_SCORERS else []
+        if self.scorer not in ("focal_endpoint", "focal_goal_endpoint"):
+            parts.append(q)
         if self.detach_scores:
-            feat = feat.detach()
+            parts = [p.detach() for p in parts]
+        end = trajs[:, :, -1].detach()  # (B, K, 2) m
         if self.scorer in ENDPOINT_SCORERS:
-            feat = torch.cat([feat, trajs[:, :, -1].detach() * POS_SCALE], dim=-1)
-        return self.score_head(feat)[..., 0]
+            parts.append(end * POS_SCALE)
+        if self.scorer in GOAL_SCORERS:
+            offsets = goals[:, None] - end[:, :, None]  # (B, K, G, 2) m
+            dist, nearest = (offsets**2).sum(-1).min(-1)  # (B, K)
+            offset = offsets.gather(2, nearest[..., None, None].expand(-1, -1, 1, 2))[:, :, 0]
+            parts += [offset * POS_SCALE, dist[..., None].sqrt() * POS_SCALE]
+        return self.score_head(torch.cat(parts, dim=-1))[..., 0]
 
 
 class SetTransformer(TorchModel):
@@ -179,6 +199,8 @@ class SetTransformer(TorchModel):
             raise MpbenchError(
                 f"model {self.name!r}: scorer must be one of {', '.join(SCORERS)}, got {scorer!r}"
             )
+        if scorer in GOAL_SCORERS and not self.goals:
+            raise MpbenchError(f"model {self.name!r}: scorer {scorer!r} reads goal points")
         kw = dict(dim=dim, heads=heads, inducing=inducing, blocks=blocks, ln=ln, seed=seed,
                   scorer=scorer, detach_scores=bool(detach_scores),
                   quarter_turns=bool(quarter_turns))  # fmt: skip

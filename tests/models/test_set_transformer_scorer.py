@@ -8,7 +8,7 @@ import torch
 
 from mpbench.core.errors import MpbenchError
 from mpbench.models.registry import create_model
-from mpbench.models.set_transformer import ENDPOINT_SCORERS, SCORERS
+from mpbench.models.set_transformer import ENDPOINT_SCORERS, GOAL_SCORERS, SCORERS
 
 MODELS = ("set_transformer", "set_transformer_goals")
 AGENTS = 5
@@ -33,6 +33,10 @@ def _moved(grad: torch.Tensor | None) -> bool:
 @pytest.mark.parametrize("name", MODELS)
 @pytest.mark.parametrize("scorer", SCORERS)
 def test_each_scorer_builds_and_gives_one_finite_logit_per_mode(name, scorer):
+    if scorer in GOAL_SCORERS and name == "set_transformer":
+        with pytest.raises(MpbenchError, match=f"scorer '{scorer}' reads goal points"):
+            _model(name, scorer=scorer)
+        return
     model = _model(name, scorer=scorer)
     trajs, logits = model.module(*model.example_inputs(AGENTS))
     assert trajs.shape == (1, 6, 30, 2) and logits.shape == (1, 6)
@@ -48,7 +52,7 @@ def test_an_unknown_scorer_is_one_line_naming_the_choices():
 def test_end_points_enter_the_score_detached_and_only_where_named(scorer):
     """An end-point scorer's logits change when the trajectories move (it reads them), and give
     the trajectory head no gradient (the ranking does not move the modes)."""
-    model = _model("set_transformer", scorer=scorer)
+    model = _model("set_transformer_goals", scorer=scorer)
     module, inputs = model.module, model.example_inputs(AGENTS)
     with torch.no_grad():
         before = module(*inputs)[1].clone()
@@ -69,7 +73,28 @@ def test_detached_scores_train_the_score_head_alone(scorer):
         grads = _grads(model.module, inputs)
         assert all(_moved(g) for n, g in grads.items() if n.startswith("score_head."))
         assert _moved(grads["token.weight"]) != detach
-        assert _moved(grads["goal_embed.0.weight"]) == (not detach and scorer != "focal_endpoint")
+        reads_query = scorer not in ("focal_endpoint", "focal_goal_endpoint")
+        assert _moved(grads["goal_embed.0.weight"]) == (not detach and reads_query)
+
+
+def test_the_goal_scorer_reads_the_goal_nearest_each_end_point():
+    """focal_goal_endpoint's logits move when the goal nearest a mode's end point moves and not
+    when a goal nearest none moves (it reads the offset to the nearest goal and its distance)."""
+    module = _model("set_transformer_goals", scorer="focal_goal_endpoint").module
+    torch.manual_seed(0)
+    dim = module.token.out_features
+    q, focal = torch.zeros(1, 6, dim), torch.randn(1, 1, dim)  # it reads no query
+    trajs = torch.randn(1, 6, 30, 2) * 10  # m
+    goals = trajs[:, :1, -1].expand(1, 32, 2) + 1e4  # (1, G, 2): nearest to no mode ...
+    goals = goals.clone()
+    goals[0, 0] = trajs[0, 0, -1] + 0.5  # ... but goal 0, the nearest of every mode
+    with torch.no_grad():
+        base = module.scores(q, focal, trajs, goals)
+        far, near = goals.clone(), goals.clone()
+        far[0, 1] += 10.0
+        near[0, 0] += 0.5
+        assert torch.equal(module.scores(q, focal, trajs, far), base)
+        assert (module.scores(q, focal, trajs, near) != base).all()
 
 
 def test_checkpoints_written_before_the_options_load_as_the_linear_scorer(tmp_path):

@@ -458,6 +458,10 @@ def test_the_default_checkpoints_script_lists_every_trainable_torch_model(tmp_pa
     assert [line.split("--out ")[1].split()[0] for line in seeds.stdout.splitlines()] == [
         str(tmp_path / "vectornet" / f"seed{s}.pt") for s in (0, 1)
     ]
+    with_args = {**env, "MODEL_ARGS": "scorer=endpoint dim=32"}
+    args = subprocess.run(["bash", str(script), "set_transformer"], env=with_args,
+                          capture_output=True, text=True)  # fmt: skip
+    assert args.stdout.rstrip().endswith("--model-arg scorer=endpoint --model-arg dim=32")
     real = {**env, "DATA": "av1:x.tar.xz", "OUT": str(ROOT / "mpbench/models/checkpoints/av1")}
     refused = subprocess.run(["bash", str(script)], env=real, capture_output=True, text=True)
     assert refused.returncode == 2 and "is not synthetic: give an OUT outside" in refused.stderr
