@@ -96,6 +96,16 @@ VARIANTS = (
         _arg("scorer", "focal_goal_endpoint"),
     ),
     Variant(
+        "focal_detached",
+        "scorer_focal_endpoint on the detached focal token",
+        (*_arg("scorer", "focal_endpoint"), *_arg("detach_scores", "true")),
+    ),
+    Variant(
+        "focal_brier",
+        "scorer_focal_endpoint, selected on brier-minFDE@6",
+        (*_arg("scorer", "focal_endpoint"), "--select-metric", "brier-minFDE"),
+    ),
+    Variant(
         "mlp_no_turns",
         "scorer_mlp without quarter turns",
         (*_arg("scorer", "mlp"), "--p-rotate", "0"),
