@@ -19,6 +19,7 @@ from mpbench.report.lookup import (
     fmt,
     latency_cell,
     pick,
+    run_errors,
     runtime_settings,
     sweep_outliers,
     table_agents,
@@ -151,6 +152,7 @@ def table2(run: RunFile) -> Table:
     if not timed:
         notes.append("Latency not measured in this run (complexity suite only).")
     notes += unstable_notes(run, [c for row in rows for c in row[8:]])  # the latency cells
+    notes += run_errors(run, ("complexity", "latency"), "not measured")  # why a cell is empty
     table = Table(
         caption=f"The paper's Table 2, measured (N = {n} agents)",
         headers=headers,

@@ -48,6 +48,20 @@ def test_counts_only_writes_the_table_and_the_paper_check(counted):
     assert "| set_transformer_paper | — | — | — | — |" in check and "—x" not in check  # unmeasured
 
 
+def test_a_cell_not_measured_says_why(counted):
+    """A runtime the suite refused to time (its outputs off eager's) is an empty cell whose
+    note names the model and the reason, as in the efficiency table."""
+    from mpbench.report.layout import render_table
+    from mpbench.report.table2 import table2
+    from mpbench.run.records import RunError
+
+    run = RunFile.load(counted / "run.json")
+    why = "onnxruntime not timed: onnxruntime differs from torch eager by 0.5 of its outputs' scale"
+    run.errors.append(RunError("gohome", None, why, "latency"))
+    md = render_table(table2(run), "md")
+    assert f"- not measured: gohome failed (latency): {why}" in md
+
+
 def test_latency_on_one_runtime(tmp_path):
     run = run_table2(
         tmp_path, quick=True, runtimes=["torch-eager"], data=DATA, models=["set_transformer"]

@@ -23,7 +23,10 @@ from tests.report.helpers import balanced, columns, md_rows, tex_rows
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 SEEDS_RUN = RESULTS / "av1_sample"  #: accuracy of 3-seed means, one session
-FULL_RUN = RESULTS / "synthetic_default"  #: every suite, two sessions, an unstable timing
+FULL_RUN = RESULTS / "synthetic_default"  #: every suite, one session
+#: accuracy by two sessions: the baselines, then the learned models
+TWO_SESSIONS = RESULTS / "av2_scenarios"
+MODELS2 = ("vectornet", "constant_velocity")  #: of its second and first session
 
 
 @cache
@@ -94,17 +97,18 @@ def test_accuracy_rows_and_columns_chosen_in_order():
 
 
 def test_provenance_in_comments_not_columns():
-    run = load(FULL_RUN)
-    md = paper(FULL_RUN, models="vectornet,lstm_mhsa")
+    run = load(TWO_SESSIONS)
+    md = paper(TWO_SESSIONS, models="vectornet,constant_velocity")
     note = comment(md)
     assert run.header.content_hash in note
-    for s in run.sessions:
-        assert f"git {s['git_sha']}" in note and s["command"] in note
-    for m in ("vectornet", "lstm_mhsa"):
+    assert len({sessions.row_sessions(run.records, m, ("accuracy",)) for m in MODELS2}) == 2
+    for m in MODELS2:
         (i,) = sessions.row_sessions(run.records, m, ("accuracy",))
+        s = run.sessions[i]
+        assert f"git {s['git_sha']}" in note and s["command"] in note
         assert re.search(rf"session {i} wrote: [^\n]*\b{m}\b", note)
-    assert "rendered by: mpbench table" in note and "--models vectornet,lstm_mhsa" in note
-    tex = paper(FULL_RUN, fmt="tex", models="vectornet,lstm_mhsa")
+    assert "rendered by: mpbench table" in note and "--models vectornet,constant_velocity" in note
+    tex = paper(TWO_SESSIONS, fmt="tex", models="vectornet,constant_velocity")
     top = tex[: tex.index(r"\begin{table}")].splitlines()
     assert top and all(ln.startswith("% ") for ln in top)
     assert any(run.header.content_hash in ln for ln in top)
