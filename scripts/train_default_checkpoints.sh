@@ -25,7 +25,9 @@
 # PROCS (default 1), MPBENCH (default: the mpbench of this checkout's .venv, else on PATH),
 # PYTHON (default: the python beside MPBENCH), OUT (default mpbench/models/checkpoints/$TASK),
 # SEEDS (default 0), DATA (default synthetic), MAP (default auto), MODEL_ARGS (model options
-# over the registry's defaults, KEY=VALUE separated by spaces, each given as --model-arg).
+# over the registry's defaults, KEY=VALUE separated by spaces, each given as --model-arg),
+# RESUME (1: pass --resume, so that a killed run of the script goes on where each training
+# stopped and keeps the trainings that finished; default: train every model afresh).
 # Results depend on the thread and process counts only through float rounding; each checkpoint
 # records its settings, world size and data hash, and its .json sidecar the per-epoch history.
 set -euo pipefail
@@ -93,6 +95,7 @@ for m in "${MODELS[@]}"; do
     args=("$m" --data "$DATA" --task "$TASK" --map "$MAP" --out "$dest" --epochs "$EPOCHS"
           --batch 64 --lr 1e-3 --seed "$seed" --threads "$THREADS")
     for a in "${MODEL_ARG_LIST[@]}"; do args+=(--model-arg "$a"); done
+    if [[ "${RESUME:-0}" == 1 ]]; then args+=(--resume); fi
     echo "+ $m: ${args[*]}" >&2
     if [[ "$PROCS" -gt 1 ]]; then
       OMP_NUM_THREADS="$THREADS" "$PYTHON" -m torch.distributed.run --standalone \

@@ -462,6 +462,9 @@ def test_the_default_checkpoints_script_lists_every_trainable_torch_model(tmp_pa
     args = subprocess.run(["bash", str(script), "set_transformer"], env=with_args,
                           capture_output=True, text=True)  # fmt: skip
     assert args.stdout.rstrip().endswith("--model-arg scorer=endpoint --model-arg dim=32")
+    resumed = subprocess.run(["bash", str(script), "vectornet"], env={**env, "RESUME": "1"},
+                             capture_output=True, text=True)  # fmt: skip
+    assert resumed.stdout.rstrip().endswith("--resume") and "--resume" not in run.stdout
     real = {**env, "DATA": "av1:x.tar.xz", "OUT": str(ROOT / "mpbench/models/checkpoints/av1")}
     refused = subprocess.run(["bash", str(script)], env=real, capture_output=True, text=True)
     assert refused.returncode == 2 and "is not synthetic: give an OUT outside" in refused.stderr
