@@ -86,11 +86,11 @@ from mpbench.models.registry import register_model
 SCORERS = (
     "linear", "mlp", "endpoint", "focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint",
 )  # fmt: skip
-#: The scorers that read the mode's end point, and the number of values they read beside it
-#: (the focal token's, the query's: dim each; the nearest goal's offset and distance: 3).
-ENDPOINT_SCORERS = ("endpoint", "focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint")
-#: The scorers that read the focal agent's token, and those that read the nearest goal point.
+#: What each scorer reads: the mode's query (dim values), the focal agent's token (dim), the
+#: mode's end point (2), the offset to the goal point nearest it and that distance (3).
+QUERY_SCORERS = ("linear", "mlp", "endpoint", "focal_query_endpoint")
 FOCAL_SCORERS = ("focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint")
+ENDPOINT_SCORERS = ("endpoint", "focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint")
 GOAL_SCORERS = ("focal_goal_endpoint",)
 #: The default: the best ranking of the ablation (`results/st_ranking_ablation/`, round 3).
 DEFAULT_SCORER = "focal_endpoint"
@@ -130,7 +130,7 @@ class SetTransformerNet(nn.Module):
         if scorer == "linear":
             self.score_head = nn.Linear(dim, 1)
         else:
-            width = dim * (1 + (scorer == "focal_query_endpoint"))
+            width = dim * ((scorer in QUERY_SCORERS) + (scorer in FOCAL_SCORERS))
             width += 2 * (scorer in ENDPOINT_SCORERS) + 3 * (scorer in GOAL_SCORERS)
             self.score_head = nn.Sequential(nn.Linear(width, dim), nn.ReLU(), nn.Linear(dim, 1))
 
@@ -152,7 +152,7 @@ class SetTransformerNet(nn.Module):
         gradient then trains the score head alone), the end points of trajs (detached) and the
         nearest of the goal points (B, G, 2) to each."""
         parts = [focal.expand_as(q)] if self.scorer in FOCAL_SCORERS else []
-        if self.scorer not in ("focal_endpoint", "focal_goal_endpoint"):
+        if self.scorer in QUERY_SCORERS:
             parts.append(q)
         if self.detach_scores:
             parts = [p.detach() for p in parts]

@@ -29,14 +29,17 @@ ALWAYS = ("model", "metric", "value", "k", "split", "n", "kind", "min_criterion"
 
 
 def to_rows(records: list[dict]) -> dict:
-    """Record dicts (`Record.to_json`: unset optional fields absent) as a schema-2 block."""
+    """Record dicts (`Record.to_json`: unset optional fields absent) as a schema-2 block; a
+    field not in `ROW_FIELDS` (one added to `Record` since) goes after them, never dropped."""
+    extra = sorted({f for r in records for f in r} - set(ROW_FIELDS))
+    names = (*ROW_FIELDS, *extra)
     rows = []
     for r in records:
-        row = [r.get(f) for f in ROW_FIELDS]
+        row = [r.get(f) for f in names]
         while row and row[-1] is None:
             row.pop()
         rows.append(row)
-    return {"fields": list(ROW_FIELDS), "rows": rows}
+    return {"fields": list(names), "rows": rows}
 
 
 def from_rows(block: dict) -> list[dict]:

@@ -296,11 +296,8 @@ def dumps_run(doc: dict) -> str:
 
     parts = []
     for key, value in doc.items():
-        if key == "records" and isinstance(value, dict):
+        if key == "records" and isinstance(value, dict):  # schema 2's rows, a record a line
             text = dumps_rows(value, "  ")
-        elif key == "records" and value:
-            lines = ",\n".join("    " + json.dumps(r, separators=(", ", ": ")) for r in value)
-            text = "[\n" + lines + "\n  ]"
         else:
             text = block(value)
         parts.append(f"  {json.dumps(key)}: {text}")
