@@ -106,6 +106,16 @@ VARIANTS = (
         (*_arg("scorer", "focal_endpoint"), "--select-metric", "brier-minFDE"),
     ),
     Variant(
+        "focal_mirror",
+        "scorer_focal_endpoint, mirror images (p 0.5) in place of quarter turns",
+        (*_arg("scorer", "focal_endpoint"), "--p-rotate", "0", "--p-mirror", "0.5"),
+    ),
+    Variant(
+        "focal_turns_mirror",
+        "scorer_focal_endpoint, mirror images (p 0.5) as well as quarter turns",
+        (*_arg("scorer", "focal_endpoint"), "--p-mirror", "0.5"),
+    ),
+    Variant(
         "mlp_no_turns",
         "scorer_mlp without quarter turns",
         (*_arg("scorer", "mlp"), "--p-rotate", "0"),

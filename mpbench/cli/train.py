@@ -34,6 +34,7 @@ RECIPE_OPTIONS = (
     "seed",
     "stop_smoothing",
     "p_rotate",
+    "p_mirror",
 )
 DESCRIPTION = (
     "The paper's recipe: loss 0.75 NLL + ADE + 0.5 FDE, Adam, LR halved on "
@@ -137,6 +138,13 @@ def _add_schedule_options(tr: argparse.ArgumentParser) -> None:
         metavar="P",
         help="share of scenes turned by a quarter turn each epoch (default "
         f"{TrainSettings().p_rotate:g}; 0: none; models that refuse turns train with 0)",
+    )
+    tr.add_argument(
+        "--p-mirror",
+        type=float,
+        metavar="P",
+        help="share of scenes mirrored across the focal agent's heading (y -> -y) each epoch "
+        f"(default {TrainSettings().p_mirror:g}: none; not the paper's)",
     )
     tr.add_argument(
         "--resume",

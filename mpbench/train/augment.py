@@ -1,7 +1,8 @@
 """The paper's augmentations, on encoded batches in the focal agent's frame.
 
 (i) dropped history points, (ii) random 90-degree rotations, (iii) N(0, 0.2 m) perturbations of
-the observed positions. They act on `Batch.inputs` after encoding (the split is encoded once,
+the observed positions; and ours, off by default, (iv) mirror images across the focal agent's
+heading (y -> -y). They act on `Batch.inputs` after encoding (the split is encoded once,
 with its goal points and map features, and re-augmented every epoch), so the trainer must know
 which tensors and channels are what: a `Layout`, which a model gives as `model.augment_layout`
 (or the trainer derives from `mpbench.models.features`, see `layout_of`).
@@ -12,13 +13,16 @@ which tensors and channels are what: a `Layout`, which a model gives as `model.a
   of a separate bool (B, A, T) validity input, `agent_mask` of a bool (B, A) one. The focal
   agent is agent `focal` (index along the agent axis).
 - `Points`: points and vectors with no validity of their own (goal points, map polylines):
-  only rotated.
+  only turned and mirrored.
 
 Rotation by k * 90 degrees turns every xy and vector pair of every input and the target alike:
-exact (swaps and sign changes), so four quarter turns are the identity bit for bit. Channels that
-are not named (speeds, flags, types) are left alone; a model whose features hold angles or other
-frame-dependent scalars must say so with its own layout or turn rotation off (p_rotate=0, or
-`Layout.quarter_turns=False` for a model that should never be turned).
+exact (swaps and sign changes), so four quarter turns are the identity bit for bit. A mirror
+negates the y of every such pair (before any turn): the focal agent still drives along +x, so
+unlike a turn it keeps the scene one the model meets at test time, left and right swapped.
+Channels that are not named (speeds, flags, types) are left alone; a model whose features hold
+angles or other frame-dependent scalars must say so with its own layout or turn rotation and
+mirrors off (p_rotate=0 and p_mirror=0, or `Layout.quarter_turns=False` for a model that should
+never be turned: it can still be mirrored, which keeps its heading).
 
 Dropping zeroes every channel of the chosen (agent, step) entries of non-focal agents and marks
 them invalid (flags 0, mask False); an agent left with no valid step is cleared in `agent_mask`.
@@ -93,13 +97,27 @@ def rotate_pairs(x: torch.Tensor, k: torch.Tensor, starts) -> torch.Tensor:
     return out
 
 
+def mirror_pairs(x: torch.Tensor, m: torch.Tensor | None, starts) -> torch.Tensor:
+    """x (B, ..., C) with the y of the (x, y) pairs starting at channels `starts` negated where
+    m[b] (B,) bool is set (None: nowhere); a new tensor (x itself if nothing is mirrored)."""
+    if m is None or not len(starts) or not bool(m.any()):
+        return x
+    sign = torch.where(m, -1.0, 1.0).to(x.dtype).reshape((x.shape[0],) + (1,) * (x.ndim - 1))
+    out = x.clone()
+    for i in starts:
+        out[..., i + 1 : i + 2] = sign * x[..., i + 1 : i + 2]
+    return out
+
+
 def _agents_steps(t: torch.Tensor, tr: Tracks) -> tuple[int, int]:
     return t.shape[tr.agent_dim], t.shape[tr.time_dim]
 
 
 def draw(inputs: tuple, layout: Layout, s: TrainSettings, seed_key) -> dict:
-    """Random choices for one scene (inputs with batch size 1): "k" (1,) int64, and per Tracks
-    input "drop/i" (1, A, T) bool and "noise/i" (1, A, T, 2) float32."""
+    """Random choices for one scene (inputs with batch size 1): "k" (1,) int64, per Tracks
+    input "drop/i" (1, A, T) bool and "noise/i" (1, A, T, 2) float32, and "mirror" (1,) bool.
+    The mirror is drawn last and only if p_mirror > 0, so the other draws are those of a
+    recipe without it."""
     rng = np.random.default_rng(seed_key)
     k = int(rng.integers(1, 4)) if rng.random() < s.p_rotate else 0
     out = {"k": torch.tensor([k])}
@@ -115,6 +133,7 @@ def draw(inputs: tuple, layout: Layout, s: TrainSettings, seed_key) -> dict:
             noise[0, tr.focal, -1] = 0.0
         out[f"drop/{tr.index}"] = torch.from_numpy(drop)
         out[f"noise/{tr.index}"] = torch.from_numpy(noise)
+    out["mirror"] = torch.tensor([bool(s.p_mirror > 0 and rng.random() < s.p_mirror)])
     return out
 
 
@@ -153,7 +172,7 @@ def _valid(x: torch.Tensor, inputs: list, tr: Tracks) -> torch.Tensor:
 def apply(inputs: tuple, target: torch.Tensor, layout: Layout, draws: dict):
     """The augmented (inputs, target): draws as collated from `draw` over the batch."""
     out = list(inputs)
-    k = draws["k"]
+    k, mirror = draws["k"], draws.get("mirror")
     for tr in layout.tracks:
         x = _to_bat(out[tr.index], tr)
         valid = _valid(x, out, tr)
@@ -169,7 +188,8 @@ def apply(inputs: tuple, target: torch.Tensor, layout: Layout, draws: dict):
             for i, v in zip(tr.xy, tr.vectors, strict=True):
                 vel = step_velocity(x[..., i : i + 2], kept)
                 x[..., v : v + 2] = torch.where(touched, vel, x[..., v : v + 2])
-        x = rotate_pairs(x, k, tuple(tr.xy) + tuple(tr.vectors))
+        pairs = tuple(tr.xy) + tuple(tr.vectors)
+        x = rotate_pairs(mirror_pairs(x, mirror, pairs), k, pairs)
         out[tr.index] = _from_bat(x, tr)
         if tr.mask is not None:
             out[tr.mask] = out[tr.mask].masked_fill(drop, False)
@@ -178,8 +198,8 @@ def apply(inputs: tuple, target: torch.Tensor, layout: Layout, draws: dict):
             m = out[tr.agent_mask]
             out[tr.agent_mask] = m & alive if m.dtype == torch.bool else m * alive.to(m.dtype)
     for p in layout.points:
-        out[p.index] = rotate_pairs(out[p.index], k, p.xy)
-    return tuple(out), rotate_pairs(target, k, (0,))
+        out[p.index] = rotate_pairs(mirror_pairs(out[p.index], mirror, p.xy), k, p.xy)
+    return tuple(out), rotate_pairs(mirror_pairs(target, mirror, (0,)), k, (0,))
 
 
 def layout_of(model, inputs: tuple | None = None) -> Layout | None:

@@ -36,7 +36,9 @@ class TrainSettings:
     points and target alike); p_drop / drop_rate: in a scene chosen with p_drop, each observed
     point of a non-focal agent is dropped with drop_rate; p_noise / noise_m: in a scene chosen
     with p_noise, observed positions get N(0, noise_m) metres per coordinate. The paper gives the
-    augmentations and the 0.2 m, not how often they apply: the probabilities are ours.
+    augmentations and the 0.2 m, not how often they apply: the probabilities are ours. p_mirror
+    (ours, not the paper's; 0 by default): the scene is mirrored across the focal agent's
+    heading, y -> -y (inputs, goal points and target alike), before any turn.
 
     max_scenes / max_val_scenes: use only the first N scenes of train / val (quick runs, tests).
     num_threads: torch intra-op threads per process (None: torch's default).
@@ -63,6 +65,7 @@ class TrainSettings:
     plateau_patience: int = 3
     augment: bool = True
     p_rotate: float = 0.5
+    p_mirror: float = 0.0
     p_drop: float = 0.5
     drop_rate: float = 0.1
     p_noise: float = 0.5
@@ -80,7 +83,7 @@ class TrainSettings:
                 raise MpbenchError(
                     f"training setting {name} must be positive, got {getattr(self, name)!r}"
                 )
-        for name in ("p_rotate", "p_drop", "drop_rate", "p_noise"):
+        for name in ("p_rotate", "p_mirror", "p_drop", "drop_rate", "p_noise"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise MpbenchError(f"training setting {name} must be in [0, 1]")
         for name in (
