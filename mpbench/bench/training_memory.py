@@ -3,9 +3,11 @@
     python -m mpbench.bench.training_memory --out results/training_memory
 
 trains each model of `--models` (default `MODELS`, every shipped learned model) on the first
-`--scenes` synthetic train scenes at the AV2 task (5 s observed, 6 s predicted), validating on
-`--val-scenes`, for `--epochs` epochs (no early stop, 1 thread, the default recipe otherwise),
-once per allocator setting of `--allocators` (`mpbench.train.memory.ALLOCATORS`: `training`,
+`--scenes` synthetic train scenes at the AV2 task (5 s observed, 6 s predicted; a joint model,
+vectornet_joint, at its multi-agent task av2-multi, as it is trained: `training_task`),
+validating on `--val-scenes`, for `--epochs` epochs (no early stop, 1 thread, the default
+recipe otherwise), once per allocator setting of `--allocators`
+(`mpbench.train.memory.ALLOCATORS`: `training`,
 what `mpbench train` sets, against `keep_freed`, the setting before it). Each training is a
 process of its own (`--child`), which sets its allocator as `mpbench train` does (executed again
 with the tunables, then mallopt) and runs `mpbench train`'s loop; one model's settings run side
@@ -33,7 +35,7 @@ from pathlib import Path
 
 #: The shipped learned models (`mpbench/models/checkpoints/av2/`).
 MODELS = ("vectornet", "set_transformer", "set_transformer_goals", "set_transformer_paper",
-          "lstm_mhsa", "lstm_mhsa_goals")  # fmt: skip
+          "lstm_mhsa", "lstm_mhsa_goals", "vectornet_joint")  # fmt: skip
 ALLOCATORS = ("keep_freed", "training")  #: before, after
 SCENES, VAL_SCENES, EPOCHS = 4000, 200, 5
 #: A child's data limit (RLIMIT_DATA: the heap cannot grow past it), for a machine of 24 GB that
@@ -47,11 +49,18 @@ MALLINFO2 = ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblk
              "fordblks", "keepcost")  # fmt: skip
 
 
-def _status_kb(field: str) -> int:
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith(field):
-            return int(line.split()[1])
-    return 0
+def training_task(model: str) -> str:
+    """The task a model trains at here: AV2's, or its multi-agent form for a joint model."""
+    from mpbench.models.registry import model_info
+
+    return "av2-multi" if model_info(model).joint else "av2"
+
+
+def _status_kb(*fields: str) -> list[int]:
+    """The kB values of /proc/self/status `fields`, from one read (the peak VmHWM read apart
+    from VmRSS could be below it: the process grows between the reads); 0 where absent."""
+    lines = Path("/proc/self/status").read_text().splitlines()
+    return [next((int(ln.split()[1]) for ln in lines if ln.startswith(f)), 0) for f in fields]
 
 
 def _heap() -> dict:
@@ -74,13 +83,14 @@ def _heap() -> dict:
 def snapshot(t0: float) -> dict:
     """This process now: peak and current RSS, CPU seconds, minor faults, wall, the heap."""
     r = resource.getrusage(resource.RUSAGE_SELF)
+    peak_kb, rss_kb = _status_kb("VmHWM:", "VmRSS:")
     return {
         "wall_s": time.perf_counter() - t0,
         "user_s": r.ru_utime,
         "sys_s": r.ru_stime,
         "minor_faults": r.ru_minflt,
-        "peak_rss_gb": _status_kb("VmHWM:") * 1024 / GB,
-        "rss_gb": _status_kb("VmRSS:") * 1024 / GB,
+        "peak_rss_gb": peak_kb * 1024 / GB,
+        "rss_gb": rss_kb * 1024 / GB,
         **_heap(),
     }
 
@@ -121,7 +131,7 @@ def child(args: argparse.Namespace) -> int:
                              max_val_scenes=args.val_scenes, num_threads=1)  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         loop.train(args.child, "synthetic", "auto", Path(tmp) / "c.pt", settings,
-                   progress=False, task="av2")  # fmt: skip
+                   progress=False, task=training_task(args.child))  # fmt: skip
     return 0
 
 
@@ -157,6 +167,7 @@ def measure_model(model: str, args, work: Path) -> list[dict]:
         log.close()
         out = {
             "model": model,
+            "task": training_task(model),
             "allocator": name,
             "setting": asdict(SETTINGS[name]),
             "scenes": args.scenes,

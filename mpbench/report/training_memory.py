@@ -60,6 +60,12 @@ def _speed(rows: list[dict], row: dict, s: dict) -> str:
     return f"{summary(ref[0])['cpu_s'] / s['cpu_s']:.2f}" if ref and s["cpu_s"] else "-"
 
 
+def _name(row: dict) -> str:
+    """The model, with its task where that is not AV2's (a joint model's av2-multi)."""
+    task = row.get("task", "av2")  # rows before the joint model's have no task: AV2's
+    return row["model"] if task == "av2" else f"{row['model']} ({task})"
+
+
 def table(rows: list[dict]) -> str:
     head = ["model", "allocator", "scenes", "peak RSS (GB)", "after setup", "peak after each epoch",
             "heap free at end", "CPU s / epoch", "of it system", "wall s / epoch",
@@ -70,7 +76,7 @@ def table(rows: list[dict]) -> str:
         peak = f"{s['peak_gb']:.2f}" + (f" (stopped: {r['failed']})" if "failed" in r else "")
         free = "-" if s["heap_free_gb"] is None else f"{s['heap_free_gb']:.2f}"
         body.append([
-            r["model"], r["allocator"], f"{r['scenes']:,}", peak, f"{s['setup_gb']:.2f}",
+            _name(r), r["allocator"], f"{r['scenes']:,}", peak, f"{s['setup_gb']:.2f}",
             ", ".join(f"{x:.2f}" for x in s["by_epoch"]), free, f"{s['cpu_s']:.1f}",
             f"{s['sys_s']:.1f}", f"{s['wall_s']:.1f}", f"{s['faults']:,.0f}",
             _speed(rows, r, s),
@@ -89,7 +95,7 @@ def verdict(rows: list[dict]) -> str:
         within = f"{'within' if ok else 'over'} {TARGET_GB:g} GB"
         if "failed" in r:
             within += f"; stopped after {len(r.get('epochs', []))} epochs"
-        lines.append(f"- {r['model']} ({r['scenes']:,} scenes, {r['epochs_asked']} epochs "
+        lines.append(f"- {_name(r)} ({r['scenes']:,} scenes, {r['epochs_asked']} epochs "
                      f"asked): peak {s['peak_gb']:.2f} GB ({within}), CPU speed "
                      f"{speed} of before ({'at least' if fast else 'below'} "
                      f"{TARGET_SPEED:.0%})")  # fmt: skip
@@ -103,7 +109,8 @@ def render(rows: list[dict], command: str) -> str:
         "# Training memory at the AV2 task, by allocator setting",
         "",
         "Each row trains one model on the first N synthetic train scenes at the AV2 task (5 s "
-        f"observed, 6 s predicted) for {', '.join(map(str, epochs))} epochs (no early stop, "
+        "observed, 6 s predicted; a joint model at its multi-agent form av2-multi, as it is "
+        f"trained) for {', '.join(map(str, epochs))} epochs (no early stop, "
         "1 thread, the default recipe), in a process of its own; a model's settings ran side "
         f"by side, sharing the machine's load. `{BEFORE}`: mmap off, no trimming, glibc's "
         f"tcache on (what `mpbench train` set before); `{AFTER}`: the same with the tcache off "

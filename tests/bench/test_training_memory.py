@@ -57,3 +57,15 @@ def test_a_stopped_training_says_so():
 def test_a_snapshot_reads_this_process():
     s = snapshot(time.perf_counter())
     assert s["peak_rss_gb"] >= s["rss_gb"] > 0 and s["user_s"] > 0
+
+
+def test_a_joint_model_is_measured_at_its_own_task_and_its_rows_say_so():
+    from mpbench.bench.training_memory import MODELS, training_task
+
+    assert training_task("vectornet_joint") == "av2-multi" and training_task("vectornet") == "av2"
+    assert "vectornet_joint" in MODELS  # every shipped AV2 checkpoint, the joint one too
+    joint = [{**_row(a, c, p), "model": "vectornet_joint", "task": "av2-multi"}
+             for a, c, p in (("keep_freed", 10.0, [2.0]), ("training", 10.0, [1.9]))]  # fmt: skip
+    text = render(joint, "x")
+    assert "| vectornet_joint (av2-multi) | training " in text
+    assert "- vectornet_joint (av2-multi) (4,000 scenes" in text
