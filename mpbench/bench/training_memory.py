@@ -5,19 +5,18 @@
 trains each model of `--models` (default `MODELS`, every shipped learned model) on the first
 `--scenes` synthetic train scenes at the AV2 task (5 s observed, 6 s predicted; a joint model,
 vectornet_joint, at its multi-agent task av2-multi, as it is trained: `training_task`),
-validating on `--val-scenes`, for `--epochs` epochs (no early stop, 1 thread, the default
-recipe otherwise), once per allocator setting of `--allocators`
-(`mpbench.train.memory.ALLOCATORS`: `training`,
-what `mpbench train` sets, against `keep_freed`, the setting before it). Each training is a
-process of its own (`--child`), which sets its allocator as `mpbench train` does (executed again
-with the tunables, then mallopt) and runs `mpbench train`'s loop; one model's settings run side
-by side, so that they share the machine's load, one model after the other. After setup (data
-encoded) and after every epoch it records the process's peak RSS (VmHWM), its RSS, CPU user and
-system seconds, minor page faults, wall seconds and the heap (glibc's mallinfo2: its size and
-what is free in it). `training_memory.json` holds every row with its command and environment,
-written after each model, so an interrupted run resumes and skips what is done; README.md
-renders the table. A child over `--limit-gb` of heap fails its allocation and is recorded as
-such, instead of drawing the machine's OOM killer.
+validating on `--val-scenes`, for `--epochs` epochs (no early stop, 1 thread, the default recipe
+otherwise), once per allocator setting of `--allocators` (`mpbench.train.memory.ALLOCATORS`:
+`training`, what `mpbench train` sets, against `keep_freed`, the setting before it). Each
+training is a process of its own (`--child`), which sets its allocator as `mpbench train` does
+(executed again with the tunables, then mallopt) and runs `mpbench train`'s loop; one model's
+settings run side by side, so that they share the machine's load, one model after the other.
+After setup (data encoded) and after every epoch it records the process's peak RSS (VmHWM), its
+RSS, CPU user and system seconds, minor page faults, wall seconds and the heap (glibc's
+mallinfo2: its size and what is free in it). `training_memory.json` holds every row with its
+command and environment, written after each model, so an interrupted run resumes and skips what
+is done; README.md renders the table. A child over `--limit-gb` of heap fails its allocation and
+is recorded as such, instead of drawing the machine's OOM killer.
 """
 
 from __future__ import annotations
