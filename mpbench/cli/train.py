@@ -81,13 +81,14 @@ def _add_recipe_options(tr: argparse.ArgumentParser) -> None:
     tr.add_argument(
         "--patience",
         type=int,
-        help=f"stop after N epochs without a better val metric (default {d.patience}; 0: never)",
+        help="stop after N epochs in which neither the val metric nor its moving average "
+        f"improved (default {d.patience}; 0: never)",
     )
     tr.add_argument(
         "--stop-smoothing",
         type=float,
-        help="weight on the past of the moving average of the val metric that --patience counts "
-        f"on (default {d.stop_smoothing:g}; 0: the raw values)",
+        help="weight on the past of the val metric's moving average that --patience also "
+        f"counts on (default {d.stop_smoothing:g}; 0: the raw values alone)",
     )
     tr.add_argument("--batch", type=int, help=f"global batch (default {d.batch})")
     tr.add_argument("--lr", type=float, help=f"Adam learning rate (default {d.lr:g})")

@@ -25,9 +25,10 @@ class TrainSettings:
     Optimiser: Adam, lr 1e-3, default betas, batch 64 (the *global* batch: under torchrun each
     of W processes takes batch / W scenes of it). The paper decays the rate by 0.5 on plateaus;
     patience (epochs without improvement of the validation metric) is not given there: 3 here.
-    Training stops early after `patience` epochs without a better *smoothed* validation metric
-    (None: never; `mpbench.train.stopping`: an exponential moving average with weight
-    `stop_smoothing` on the past, 0 for the raw values), and at `epochs` at the latest: the cap
+    Training stops early after `patience` epochs in which neither the raw nor the *smoothed*
+    validation metric improved (None: never; `mpbench.train.stopping`: an exponential moving
+    average with weight `stop_smoothing` on the past, 0 for the raw values alone), and at
+    `epochs` at the latest: the cap
     is a bound, not the recipe (the paper does not say how long it trains). The epoch kept is
     the one of least raw validation metric.
 

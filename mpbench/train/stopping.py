@@ -7,6 +7,13 @@ while the model still improves (AV2 `lstm_mhsa` and `lstm_mhsa_goals` seed 2 sto
 epochs where seeds 0 and 1 ran 50 to 58, each the worst of its three). Smoothing the values
 first, s_1 = v_1 and s_t = a s_{t-1} + (1 - a) v_t (weight a = `TrainSettings.stop_smoothing`;
 0: the raw values), stops training only when the trend has not improved for `patience` epochs.
+A smoothed value alone can also end a run too early: one spike holds the average up for epochs
+while the raw value still improves (synthetic `lstm_mhsa_goals` seed 1 stopped 3 epochs after a
+new raw best, its average held above its minimum by two spikes; 12 of the 84 smoothed early
+stops among one machine's checkpoint sidecars ended within `patience` of the epoch they kept).
+So the count runs from the later of the two bests: training stops when neither the raw nor the
+smoothed value has improved for `patience` epochs, never within `patience` epochs of the epoch
+it keeps, and never before the trend has stalled. With weight 0 the two are the raw rule.
 """
 
 from __future__ import annotations
@@ -22,8 +29,12 @@ def smoothed(values: Sequence[float], weight: float) -> list[float]:
     return out
 
 
+def _since_least(values: Sequence[float]) -> int:
+    """Epochs since the least of `values` (0: the last is; the first of equal values counts)."""
+    return len(values) - 1 - min(range(len(values)), key=values.__getitem__)
+
+
 def epochs_since_best(values: Sequence[float], weight: float) -> int:
-    """Epochs since the least smoothed value (0: the last epoch's is the least so far; the first
-    of equal values counts)."""
-    s = smoothed(values, weight)
-    return len(s) - 1 - min(range(len(s)), key=s.__getitem__)
+    """Epochs since the later of the least raw and the least smoothed value (0: the last
+    epoch's is either)."""
+    return min(_since_least(list(values)), _since_least(smoothed(values, weight)))

@@ -387,15 +387,15 @@ class Trainer:
         return improved
 
     def stop_rule(self, epoch: int, val: dict) -> bool:
-        """Stop `patience` epochs after the best smoothed val value (None: never; the rule of
-        `mpbench.train.stopping`), said in meta["stopped"]."""
+        """Stop when neither the raw nor the smoothed val value has improved for `patience`
+        epochs (None: never; the rule of `mpbench.train.stopping`), said in meta["stopped"]."""
         s = self.s
         if s.patience is None:
             return False
         values = [row["val"]["value"] for row in self.progress.history]
         stop = epochs_since_best(values, s.stop_smoothing) >= s.patience
         if stop:
-            smooth = f" (smoothed, weight {s.stop_smoothing:g})" if s.stop_smoothing else ""
+            smooth = f", raw or smoothed (weight {s.stop_smoothing:g})," if s.stop_smoothing else ""
             self.meta["stopped"] = (
                 f"early: no better val {val['select']}{smooth} in {s.patience} epochs"
             )

@@ -22,3 +22,11 @@ def test_epochs_since_best_counts_from_the_least_smoothed_value():
 def test_a_smoothing_weight_outside_0_1_is_refused(weight):
     with pytest.raises(MpbenchError, match="stop_smoothing must be in"):
         TrainSettings(stop_smoothing=weight)
+
+
+def test_a_spike_does_not_end_a_run_whose_raw_value_still_improves():
+    spiky = [4.0, 10.0, 4.1, 3.9]  # smoothed 4, 7, 5.55, 4.725: its least is epoch 1
+    assert epochs_since_best(spiky, 0.5) == 0  # the raw value's new best counts
+    assert epochs_since_best([4.0, 10.0, 4.1, 4.05], 0.5) == 3  # neither improved since epoch 1
+    flat = [3.0, 5.0, 3.1, 3.2, 3.3]
+    assert epochs_since_best(flat, 0.5) == 4 == epochs_since_best(flat, 0.0)
