@@ -37,4 +37,4 @@ def _since_least(values: Sequence[float]) -> int:
 def epochs_since_best(values: Sequence[float], weight: float) -> int:
     """Epochs since the later of the least raw and the least smoothed value (0: the last
     epoch's is either)."""
-    return min(_since_least(list(values)), _since_least(smoothed(values, weight)))
+    return min(_since_least(values), _since_least(smoothed(values, weight)))
