@@ -39,6 +39,18 @@ class Variant:
     name: str
     what: str
     options: tuple[str, ...] = ()  #: `mpbench train` options over the recipe
+    #: a second stage: the variant whose checkpoint (same model and seed) it starts from
+    #: (`--init`); its row's epochs and minutes are its own stage's
+    init: str | None = None
+
+
+#: A ranking stage (`mpbench train --init`): the wider trajectory score head fitted alone on a
+#: trained model, on the ranking cross-entropy alone, its epoch selected on val brier-minFDE@6
+#: (minFDE@6 cannot move when the trajectories are frozen).
+RANK_STAGE = (
+    "--model-arg", "scorer=focal_query_trajectory", "--train-only", "score_head",
+    "--alpha", "0", "--beta", "0", "--gamma", "0", "--select-metric", "brier-minFDE",
+)  # fmt: skip
 
 
 def _arg(key: str, value: str) -> tuple[str, str]:
@@ -116,6 +128,18 @@ VARIANTS = (
         (*_arg("scorer", "focal_endpoint"), "--p-mirror", "0.5"),
     ),
     Variant(
+        "mirror_rank_stage",
+        "focal_mirror, then a ranking stage: a focal_query_trajectory head fitted alone",
+        RANK_STAGE,
+        init="focal_mirror",
+    ),
+    Variant(
+        "focal_rank_stage",
+        "scorer_focal_endpoint, then a ranking stage: a focal_query_trajectory head fitted alone",
+        RANK_STAGE,
+        init="scorer_focal_endpoint",
+    ),
+    Variant(
         "mlp_no_turns",
         "scorer_mlp without quarter turns",
         (*_arg("scorer", "mlp"), "--p-rotate", "0"),
@@ -182,12 +206,23 @@ VARIANTS = (
     ),
 )
 
+_VARIANTS = {v.name: v for v in VARIANTS}
 
-def command(model: str, v: Variant, seed: int, out: Path) -> list[str]:
+
+def checkpoint(work: Path, model: str, variant: str, seed: int) -> Path:
+    """Where one training's checkpoint lives under --work."""
+    return work / model / variant / f"seed{seed}.pt"
+
+
+def command(model: str, v: Variant, seed: int, work: Path) -> list[str]:
     """The `mpbench train` command of one training: the base recipe's model options spelled
-    out (`BASE`, the defaults the rows were trained against), then the variant's."""
+    out (`BASE`, the defaults the rows were trained against), then the variant's (a second
+    stage's after those of the stage it starts from, so that it builds the same model)."""
+    out = checkpoint(work, model, v.name, seed)
+    start = () if v.init is None else ("--init", str(checkpoint(work, model, v.init, seed)))
+    before = () if v.init is None else _VARIANTS[v.init].options
     return ["mpbench", "train", model, "--data", DATA, "--map", MAP, "--out", str(out),
-            *RECIPE, "--seed", str(seed), *BASE, *v.options]  # fmt: skip
+            *RECIPE, "--seed", str(seed), *BASE, *before, *v.options, *start]  # fmt: skip
 
 
 def figures(sidecar: Path) -> dict:
@@ -246,8 +281,10 @@ def run_one(model: str, v: Variant, seed: int, work: Path) -> dict:
     from mpbench.core.env import environment
     from mpbench.core.paths import shown_text
 
-    out = work / model / v.name / f"seed{seed}.pt"
-    argv = command(model, v, seed, out)
+    if v.init is not None:  # its first stage, trained (or read) first
+        run_one(model, _VARIANTS[v.init], seed, work)
+    out = checkpoint(work, model, v.name, seed)
+    argv = command(model, v, seed, work)
     sidecar = out.with_suffix(".json")
     if not _finished(sidecar):
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -263,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     from mpbench.core.env import environment, provenance
     from mpbench.core.paths import shown_json, shown_text
 
-    known = {v.name: v for v in VARIANTS}
+    known = _VARIANTS
     ap = argparse.ArgumentParser(prog="python -m mpbench.bench.st_ranking_ablation")
     ap.add_argument("--out", type=Path, required=True, help="ablation.md and ablation.json")
     ap.add_argument("--work", type=Path, required=True, help="checkpoints (outside the repo)")
@@ -291,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
                 key = (model, name, seed)
                 if any((r["model"], r["variant"], r["seed"]) == key for r in recorded()):
                     continue
-                sidecar = args.work / model / name / f"seed{seed}.json"
+                sidecar = checkpoint(args.work, model, name, seed).with_suffix(".json")
                 if args.collect and not _finished(sidecar):
                     continue
                 row = run_one(model, known[name], seed, args.work)

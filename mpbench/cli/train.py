@@ -30,6 +30,8 @@ RECIPE_OPTIONS = (
     "delta",
     "rank_temperature",
     "alpha",
+    "beta",
+    "gamma",
     "select_metric",
     "seed",
     "stop_smoothing",
@@ -110,6 +112,16 @@ def _add_recipe_options(tr: argparse.ArgumentParser) -> None:
         help=f"weight of the mixture NLL in the loss (default {d.alpha:g}; 0: no NLL)",
     )
     tr.add_argument(
+        "--beta",
+        type=float,
+        help=f"weight of the best mode's ADE in the loss (default {d.beta:g}; 0: none)",
+    )
+    tr.add_argument(
+        "--gamma",
+        type=float,
+        help=f"weight of the best mode's FDE in the loss (default {d.gamma:g}; 0: none)",
+    )
+    tr.add_argument(
         "--select-metric",
         choices=SELECT_METRICS,
         help="the val metric that selects the epoch, steps the plateaus and counts the patience: "
@@ -146,6 +158,21 @@ def _add_schedule_options(tr: argparse.ArgumentParser) -> None:
         metavar="P",
         help="share of scenes mirrored across the focal agent's heading (y -> -y) each epoch "
         f"(default {TrainSettings().p_mirror:g}: none; not the paper's)",
+    )
+    tr.add_argument(
+        "--init",
+        type=Path,
+        metavar="CKPT",
+        help="start from the weights of CKPT, a checkpoint of the same model and task (a "
+        "second stage, or fine-tuning); its content digest is recorded",
+    )
+    tr.add_argument(
+        "--train-only",
+        action="append",
+        default=[],
+        metavar="PREFIX",
+        help="train only the parameters under PREFIX (a module's dotted path, e.g. score_head); "
+        "the rest stays as --init gave it; repeatable",
     )
     tr.add_argument(
         "--resume",
@@ -187,6 +214,7 @@ def main(args: argparse.Namespace) -> int:
         model_args=_model_args(args.model_arg),
         resume=args.resume,
         ks=ks_of(args),
+        init=args.init,
     )
     if rank_zero():  # under torchrun, process 0 speaks
         val = info["val"]
@@ -211,6 +239,7 @@ def _settings(args: argparse.Namespace) -> TrainSettings:
         num_threads=args.threads,
         micro_batches=args.micro_batches,
         augment=not args.no_augment,
+        train_only=tuple(args.train_only),
     )
 
 

@@ -59,6 +59,7 @@ Deviations from the paper and its public code (mapfe4mp `social_set_transformer_
 
 from __future__ import annotations
 
+from itertools import pairwise
 from typing import ClassVar
 
 import torch
@@ -81,17 +82,26 @@ from mpbench.models.registry import register_model
 #: and the end point); "focal_query_endpoint", an MLP on the focal token, the query and the end
 #: point; "focal_goal_endpoint" (goal models only), an MLP on the focal token, the end point and
 #: the offset from it to the nearest goal point and that distance (does the mode end where the
-#: drivable area says one can). End points enter detached: the ranking does not move the
-#: trajectories.
+#: drivable area says one can); "focal_query_trajectory", a wider and deeper MLP (two hidden
+#: layers of 2 dim) on the focal token, the query and the mode's whole trajectory (the head a
+#: ranking stage fits on a trained model, `mpbench train --init CKPT --train-only score_head`:
+#: a small head on the end point alone could not rank the modes of a model trained with mirror
+#: images, `results/st_ranking_ablation/`). Trajectories and end points enter detached: the
+#: ranking does not move them.
 SCORERS = (
     "linear", "mlp", "endpoint", "focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint",
+    "focal_query_trajectory",
 )  # fmt: skip
 #: What each scorer reads: the mode's query (dim values), the focal agent's token (dim), the
-#: mode's end point (2), the offset to the goal point nearest it and that distance (3).
-QUERY_SCORERS = ("linear", "mlp", "endpoint", "focal_query_endpoint")
-FOCAL_SCORERS = ("focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint")
+#: mode's end point (2), the offset to the goal point nearest it and that distance (3), the
+#: mode's whole trajectory (2 H).
+QUERY_SCORERS = ("linear", "mlp", "endpoint", "focal_query_endpoint", "focal_query_trajectory")
+FOCAL_SCORERS = (
+    "focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint", "focal_query_trajectory",
+)  # fmt: skip
 ENDPOINT_SCORERS = ("endpoint", "focal_endpoint", "focal_query_endpoint", "focal_goal_endpoint")
 GOAL_SCORERS = ("focal_goal_endpoint",)
+TRAJECTORY_SCORERS = ("focal_query_trajectory",)
 #: The default: the best ranking of the ablation (`results/st_ranking_ablation/`, round 3).
 DEFAULT_SCORER = "focal_endpoint"
 
@@ -132,7 +142,9 @@ class SetTransformerNet(nn.Module):
         else:
             width = dim * ((scorer in QUERY_SCORERS) + (scorer in FOCAL_SCORERS))
             width += 2 * (scorer in ENDPOINT_SCORERS) + 3 * (scorer in GOAL_SCORERS)
-            self.score_head = nn.Sequential(nn.Linear(width, dim), nn.ReLU(), nn.Linear(dim, 1))
+            width += 2 * horizon * (scorer in TRAJECTORY_SCORERS)
+            hidden = [2 * dim, 2 * dim] if scorer in TRAJECTORY_SCORERS else [dim]
+            self.score_head = _mlp([width, *hidden, 1])
 
     def forward(self, traj: Tensor, agent_mask: Tensor, goals: Tensor | None = None):
         x = traj * self.scale
@@ -150,7 +162,7 @@ class SetTransformerNet(nn.Module):
         """The modes' logits (B, K) from what `scorer` reads (`SCORERS`): the queries q (B, K,
         dim) and / or the focal token (B, 1, dim), detached with `detach_scores` (the ranking's
         gradient then trains the score head alone), the end points of trajs (detached) and the
-        nearest of the goal points (B, G, 2) to each."""
+        nearest of the goal points (B, G, 2) to each, or the whole trajectories (detached)."""
         parts = [focal.expand_as(q)] if self.scorer in FOCAL_SCORERS else []
         if self.scorer in QUERY_SCORERS:
             parts.append(q)
@@ -159,12 +171,22 @@ class SetTransformerNet(nn.Module):
         end = trajs[:, :, -1].detach()  # (B, K, 2) m
         if self.scorer in ENDPOINT_SCORERS:
             parts.append(end * POS_SCALE)
+        if self.scorer in TRAJECTORY_SCORERS:
+            parts.append(trajs.detach().flatten(2) * POS_SCALE)
         if self.scorer in GOAL_SCORERS:
             offsets = goals[:, None] - end[:, :, None]  # (B, K, G, 2) m
             dist, nearest = (offsets**2).sum(-1).min(-1)  # (B, K)
             offset = offsets.gather(2, nearest[..., None, None].expand(-1, -1, 1, 2))[:, :, 0]
             parts += [offset * POS_SCALE, dist[..., None].sqrt() * POS_SCALE]
         return self.score_head(torch.cat(parts, dim=-1))[..., 0]
+
+
+def _mlp(widths: list[int]) -> nn.Sequential:
+    """Linear layers of `widths` (in, hidden..., out) with a ReLU between each two."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(pairwise(widths)):
+        layers += [nn.Linear(a, b)] + ([nn.ReLU()] if i < len(widths) - 2 else [])
+    return nn.Sequential(*layers)
 
 
 class SetTransformer(TorchModel):

@@ -63,6 +63,7 @@ def train(
     model_args: dict | None = None,
     resume: bool = False,
     ks: tuple[int, ...] | None = None,
+    init: Path | None = None,
 ) -> dict:
     """Train `model_name` for `task` (a Task or its spec; None: that of `load_options`, else
     the source's own) on the train split of `data`, validate on val after every epoch, keep the
@@ -72,7 +73,9 @@ def train(
     keyword arguments of the model's factory (its hyper-parameters; the checkpoint's config
     records them). `resume`: go on from the state a killed run of the same arguments left
     (`mpbench.train.resume`), if there is one. `ks`: the `--k` given, whose largest K up to the
-    model's modes selects the epoch (None: min(task.k_multi, modes))."""
+    model's modes selects the epoch (None: min(task.k_multi, modes)). `init`: a checkpoint of
+    the same model and task whose weights the training starts from (`mpbench.train.init`; with
+    `settings.train_only`, only those parameters train)."""
     from mpbench.core.device import is_cuda, resolve_device
     from mpbench.data.bulk import LoadOptions
 
@@ -93,6 +96,7 @@ def train(
             name=model_name, data=data, map_spec=map_spec, out=Path(out), settings=s,
             imports=imports, load_options=load_options, progress=progress, group=group,
             task=task, device=device, model_args=model_args or {}, resume=resume, select_ks=ks,
+            init=None if init is None else Path(init),
         )  # fmt: skip
         return Trainer(run).fit()
     finally:

@@ -3,7 +3,8 @@
 After each epoch, process 0 writes `CKPT.resume.pt` atomically beside the checkpoint: the
 weights, Adam's and the plateau schedule's state, the best epoch so far with its weights, the
 history, whether training has decided to stop, and the torch and numpy random states, with the
-run's identity (model, config, task, data and val hashes, settings, processes). A killed
+run's identity (model, config, task, data and val hashes, settings, processes, the content
+digest of the `--init` checkpoint). A killed
 training keeps every finished epoch: `--resume` with the same arguments continues after the
 last one and ends with the checkpoint an uninterrupted run writes (each epoch's batches and
 augmentations are drawn from (seed, epoch), so nothing else carries over). A state of another
@@ -26,7 +27,9 @@ from mpbench.train.settings import TrainSettings
 #: Settings that may change between a run and its resumption: they do not change what is
 #: computed, only how fast (float rounding aside).
 FREE_SETTINGS = ("num_threads",)
-IDENTITY_KEYS = ("task", "select_ks", "data", "data_hash", "val_hash", "map", "world_size")
+IDENTITY_KEYS = (
+    "task", "select_ks", "data", "data_hash", "val_hash", "map", "world_size", "init",
+)  # fmt: skip
 
 
 def state_path(out: Path) -> Path:

@@ -41,6 +41,10 @@ class TrainSettings:
     (ours, not the paper's; 0 by default): the scene is mirrored across the focal agent's
     heading, y -> -y (inputs, goal points and target alike), before any turn.
 
+    train_only: parameter-name prefixes (a module's dotted path, e.g. "score_head") that train;
+    every other parameter is frozen (`mpbench.train.init`; empty: all train). It needs a
+    starting checkpoint (`mpbench train --init`): frozen random weights are never the recipe.
+
     max_scenes / max_val_scenes: use only the first N scenes of train / val (quick runs, tests).
     num_threads: torch intra-op threads per process (None: torch's default).
     micro_batches: each process's share of a global batch is run in this many pieces, their
@@ -72,6 +76,7 @@ class TrainSettings:
     p_noise: float = 0.5
     noise_m: float = 0.2
     seed: int = 0
+    train_only: tuple[str, ...] = ()
     max_scenes: int | None = None
     max_val_scenes: int | None = None
     num_threads: int | None = None
@@ -108,6 +113,9 @@ class TrainSettings:
             raise MpbenchError("training setting stop_smoothing must be in [0, 1)")
         if not 0.0 < self.plateau_factor < 1.0:
             raise MpbenchError("training setting plateau_factor must be in (0, 1)")
+        if not all(isinstance(p, str) and p for p in self.train_only):
+            raise MpbenchError("training setting train_only must be parameter-name prefixes")
+        object.__setattr__(self, "train_only", tuple(self.train_only))  # a list from JSON
         for name in ("max_scenes", "max_val_scenes", "num_threads", "micro_batches", "patience"):
             value = getattr(self, name)
             if value is not None and value < 1:

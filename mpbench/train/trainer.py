@@ -73,6 +73,8 @@ class Run:
     resume: bool  #: go on from a killed run's state, if there is one
     #: `--k`: the epoch is selected at the largest up to the modes (None: the task's rule)
     select_ks: tuple[int, ...] | None = None
+    #: `--init`: the checkpoint whose weights the model starts from (`mpbench.train.init`)
+    init: Path | None = None
 
 
 @dataclass
@@ -115,6 +117,7 @@ class Trainer:
     meta: dict  #: what the checkpoint records besides the best epoch and the history
     loss: object  #: `loss_of(model)`: the single-agent loss, or the joint one
     ident: dict  #: what a resumed run must share (`resume.identity`)
+    started_from: dict  #: what the checkpoint records of `--init` ({} without)
 
     def __init__(self, run: Run) -> None:
         self.run = run
@@ -135,6 +138,7 @@ class Trainer:
     def setup(self) -> None:
         """The model, the data, the optimiser, the meta, and a killed run's state if resuming."""
         self.model = self.make_model()
+        self.started_from = self.start_from()
         self.loss = loss_of(self.model)
         select_k(self.model.modes, self.run.task, self.run.select_ks)  # a bad --k: before data
         self.data = self.load_data()
@@ -153,6 +157,22 @@ class Trainer:
         torch.manual_seed(self.s.seed)
         np.random.seed(self.s.seed)  # noqa: NPY002 (for models that draw from the global generator)
         return make_model(self.run.name, self.run.task, self.run.model_args)
+
+    def start_from(self) -> dict:
+        """The `--init` checkpoint's weights loaded and the parameters outside `train_only`
+        frozen (`mpbench.train.init`); what the checkpoint records of it ({} without)."""
+        from mpbench.train import init
+
+        r, only = self.run, self.s.train_only
+        if only and r.init is None:
+            raise MpbenchError("--train-only needs --init: the frozen weights must be trained ones")
+        if r.init is not None and Path(r.init).resolve() == r.out.resolve():
+            raise MpbenchError(f"--init {r.init}: the same file as --out; write elsewhere")
+        module = self.model.module
+        init.check_prefixes(module, only, r.name)
+        started = {} if r.init is None else init.start_from(module, r.name, r.task, r.init, only)
+        init.freeze_outside(module, only)
+        return started
 
     def load_data(self) -> TrainData:
         """Train and val loaded (checked the same train split in every process, and disjoint
@@ -208,7 +228,8 @@ class Trainer:
 
             ids = None if r.device is None else [r.device.index]
             self.net = DistributedDataParallel(self.module, device_ids=ids)
-        self.opt = torch.optim.Adam(self.module.parameters(), lr=s.lr, weight_decay=s.weight_decay)
+        trained = [p for p in self.module.parameters() if p.requires_grad]
+        self.opt = torch.optim.Adam(trained, lr=s.lr, weight_decay=s.weight_decay)
         self.plateau = torch.optim.lr_scheduler.ReduceLROnPlateau(
             self.opt, mode="min", factor=s.plateau_factor, patience=s.plateau_patience
         )
@@ -231,6 +252,7 @@ class Trainer:
             "world_size": r.group.world,
             **({"device": str(r.device)} if r.device is not None else {}),
             "encode_seconds": d.encode_seconds,
+            **self.started_from,
             "augment": "off" if self.layout is None else repr(self.layout),
             "settings": asdict(self.s),
             "mpbench_version": mpbench.__version__,

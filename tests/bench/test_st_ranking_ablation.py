@@ -17,7 +17,7 @@ from mpbench.models.registry import create_model
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=lambda v: v.name)
 def test_each_variant_is_a_train_command_that_builds_its_model(variant, tmp_path):
-    argv = command("set_transformer_goals", variant, 1, tmp_path / "s.pt")
+    argv = command("set_transformer_goals", variant, 1, tmp_path)
     args = build_parser().parse_args(argv[1:])
     settings = _settings(args)
     assert settings.seed == 1 and settings.num_threads == 1
@@ -82,3 +82,33 @@ def test_a_killed_training_goes_on_with_resume_and_an_ended_one_is_read(tmp_path
     assert len(calls) == 1 and calls[0][-1] == "--resume" and "--resume" not in row["command"]
     ab.run_one("set_transformer", ab.VARIANTS[0], 0, tmp_path)
     assert len(calls) == 1  # ended: read, not trained again
+
+
+def test_a_second_stage_starts_from_its_first_stages_checkpoint(tmp_path, monkeypatch):
+    """A ranking stage's command builds its first stage's model (those options first, its own
+    win) and names that stage's checkpoint as --init; the first stage is trained before it."""
+    from mpbench.bench import st_ranking_ablation as ab
+
+    stage = next(v for v in VARIANTS if v.name == "mirror_rank_stage")
+    argv = command("set_transformer", stage, 2, tmp_path)
+    args = build_parser().parse_args(argv[1:])
+    assert args.init == tmp_path / "set_transformer" / "focal_mirror" / "seed2.pt"
+    assert args.out == tmp_path / "set_transformer" / "mirror_rank_stage" / "seed2.pt"
+    s = _settings(args)
+    assert (s.p_rotate, s.p_mirror, s.alpha, s.beta, s.gamma) == (0.0, 0.5, 0.0, 0.0, 0.0)
+    assert s.train_only == ("score_head",) and s.select_metric == "brier-minFDE"
+    assert _model_args(args.model_arg)["scorer"] == "focal_query_trajectory"
+
+    trained = []
+    val = {"mode_top1": 0.5, "k1": {"FDE": 5.0}, "k6": {"minFDE": 2.5}}
+
+    def train(argv, check):  # stands in for `mpbench train`: writes the sidecar of its --out
+        out = argv[argv.index("--out") + 1]
+        trained.append(out)
+        info = {"val": val, "epoch": 1, "history": [{"train_seconds": 1, "val_seconds": 1}],
+                "stopped": "x"}  # fmt: skip
+        ab.Path(out).with_suffix(".json").write_text(json.dumps(info))
+
+    monkeypatch.setattr(ab, "subprocess", SimpleNamespace(run=train))
+    ab.run_one("set_transformer", stage, 0, tmp_path)
+    assert [ab.Path(t).parent.name for t in trained] == ["focal_mirror", "mirror_rank_stage"]

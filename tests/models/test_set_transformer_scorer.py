@@ -8,7 +8,12 @@ import torch
 
 from mpbench.core.errors import MpbenchError
 from mpbench.models.registry import create_model
-from mpbench.models.set_transformer import ENDPOINT_SCORERS, GOAL_SCORERS, SCORERS
+from mpbench.models.set_transformer import (
+    ENDPOINT_SCORERS,
+    GOAL_SCORERS,
+    SCORERS,
+    TRAJECTORY_SCORERS,
+)
 
 MODELS = ("set_transformer", "set_transformer_goals")
 AGENTS = 5
@@ -43,6 +48,24 @@ def test_each_scorer_builds_and_gives_one_finite_logit_per_mode(name, scorer):
     assert torch.isfinite(logits).all() and model.config["scorer"] == scorer
 
 
+@pytest.mark.parametrize("task", ["av1", "av2"])
+def test_the_trajectory_scorer_reads_every_step_of_each_mode_through_two_wide_layers(task):
+    """Its head: Linear(2 dim + 2 H, 2 dim), ReLU, Linear(2 dim, 2 dim), ReLU, Linear(2 dim, 1);
+    a mode's logit moves when one of its middle steps does (not only its end point)."""
+    model = _model("set_transformer", scorer="focal_query_trajectory", task=task)
+    dim, horizon = model.config["dim"], model.task.horizon
+    shapes = [tuple(p.shape) for p in model.module.score_head.parameters()]
+    assert shapes == [(2 * dim, 2 * dim + 2 * horizon), (2 * dim,), (2 * dim, 2 * dim),
+                      (2 * dim,), (1, 2 * dim), (1,)]  # fmt: skip
+    net, q, focal = model.module, torch.randn(1, 6, dim), torch.randn(1, 1, dim)
+    trajs = torch.randn(1, 6, horizon, 2)
+    moved = trajs.clone()
+    moved[0, 2, horizon // 2] += 1.0  # mode 2's middle step
+    before, after = net.scores(q, focal, trajs, None), net.scores(q, focal, moved, None)
+    assert torch.equal(before[0, [0, 1, 3, 4, 5]], after[0, [0, 1, 3, 4, 5]])
+    assert not torch.equal(before[0, 2], after[0, 2])
+
+
 def test_an_unknown_scorer_is_one_line_naming_the_choices():
     with pytest.raises(MpbenchError, match="scorer must be one of linear, mlp, endpoint"):
         _model("set_transformer", scorer="nope")
@@ -50,15 +73,16 @@ def test_an_unknown_scorer_is_one_line_naming_the_choices():
 
 @pytest.mark.parametrize("scorer", SCORERS)
 def test_end_points_enter_the_score_detached_and_only_where_named(scorer):
-    """An end-point scorer's logits change when the trajectories move (it reads them), and give
-    the trajectory head no gradient (the ranking does not move the modes)."""
+    """An end-point or trajectory scorer's logits change when the trajectories move (it reads
+    them), and give the trajectory head no gradient (the ranking does not move the modes)."""
     model = _model("set_transformer_goals", scorer=scorer)
     module, inputs = model.module, model.example_inputs(AGENTS)
     with torch.no_grad():
         before = module(*inputs)[1].clone()
         module.traj_head.bias.add_(1.0)  # every mode's end point moves
         after = module(*inputs)[1]
-    assert (not torch.equal(before, after)) == (scorer in ENDPOINT_SCORERS)
+    reads = scorer in ENDPOINT_SCORERS + TRAJECTORY_SCORERS
+    assert (not torch.equal(before, after)) == reads
     assert not _moved(_grads(module, inputs)["traj_head.weight"])
 
 
