@@ -34,7 +34,12 @@ default since the ablation's third round: 0.44 ± 0.01, 5.85 m; with goals 0.40-
 0.35 ± 0.02): the end points are what tell the modes apart, the scene what says which fits.
 Checkpoints written before load as the Linear head they were trained with (`legacy_config`).
 `quarter_turns=False` (never turned in training, as VectorNet) improves minFDE@6 on real data
-(2.8 -> 2.3-2.6 m) but lowers top-1 (0.3): a choice, not the default.
+(2.8 -> 2.3-2.6 m) but lowers top-1 (0.3): a choice, not the default. A ranking stage on a
+trained model (`mpbench train --init CKPT --train-only score_head --model-arg
+scorer=focal_query_trajectory --alpha 0 --beta 0 --gamma 0 --select-metric brier-minFDE`: a
+wider head on the focal token, each mode's query and its whole trajectory, fitted alone) ranks
+as VectorNet does on the AV1 sample's val part (top-1 0.45 / 0.47 with goals, K = 1 FDE 5.8 /
+5.5 m): the recipe of `results/av1_sample/`.
 
 Deviations from the paper and its public code (mapfe4mp `social_set_transformer_mm.py`,
 ~100.6 k parameters: a 40-d token of 20 displacements per agent, two ISAB of width 64, 4 heads,
