@@ -103,7 +103,9 @@ def write_sidecar(path: Path, info: dict) -> Path:
 def training_summary(ckpt: dict) -> dict | None:
     """How a checkpoint's training went, from what `mpbench train` saved with it: epochs run of
     the cap, the epoch kept, why it stopped, the selection metric on val and the mode ranking's
-    top-1 there, and the seconds its epochs took; None for a checkpoint saved otherwise."""
+    top-1 there, and the seconds its epochs took, and for a second stage (`mpbench train
+    --init`) the content digest of the checkpoint it started from and that one's kept epoch;
+    None for a checkpoint saved otherwise."""
     history = ckpt.get("history")
     if not isinstance(history, list) or not history:
         return None
@@ -122,6 +124,7 @@ def training_summary(ckpt: dict) -> dict | None:
         "seconds": round(seconds, 1),
         "threads": settings.get("num_threads"),
         "world_size": ckpt.get("world_size"),
+        **{k: ckpt[k] for k in ("init", "init_epoch") if ckpt.get(k) is not None},
     }
 
 

@@ -125,4 +125,24 @@ def training_table(run: RunFile) -> Table:
         "and the minutes the epochs took."
     )
     align = ["left", "left", "left"] + ["right"] * (len(HEADERS) - 3)
-    return Table(caption, HEADERS, rows, align=align, raw=raw, csv_headers=CSV_HEADERS)
+    notes = [n for model in trained_models(run) if (n := _stage_note(model, run))]
+    return Table(caption, HEADERS, rows, align=align, notes=notes, raw=raw,
+                 csv_headers=CSV_HEADERS)  # fmt: skip
+
+
+def _stage_note(model: str, run: RunFile) -> str | None:
+    """What a reader must know of `model`'s checkpoints that are a second stage (`mpbench
+    train --init`): their epochs, kept epoch and minutes are that stage's alone."""
+    staged = [w for w in checkpoints_of(run, model) if w["training"].get("init")]
+    if not staged:
+        return None
+    starts = ", ".join(
+        f"{Path(w.get('path', '')).name} from {w['training']['init'][:12]} (its epoch "
+        f"{fmt(w['training'].get('init_epoch'), 'd')})"
+        for w in staged
+    )
+    return (
+        f"{model}: a second stage (`mpbench train --init`) of a trained checkpoint, named by its "
+        f"content digest and kept epoch: {starts}; epochs, kept and minutes above are that "
+        "stage's alone"
+    )

@@ -63,3 +63,18 @@ def test_a_run_without_trained_checkpoints_has_no_training_table(tmp_path):
     run = RunFile(tmp_path / "run.json", header)
     run.add([Record("cv", "FDE", 8.0, 1, "test", 10)], {"cv": {"family": "baseline"}})
     assert not has_training(run) and training_table(run).rows == []
+
+
+def test_a_second_stage_is_noted_with_the_checkpoint_it_started_from(tmp_path):
+    header = RunHeader(data="synthetic", split="test", content_hash="abc", map="auto", settings={})
+    run = RunFile(tmp_path / "run.json", header)
+    staged = _weights("/x/st/seed0.pt", 42, 50, "early", 3.2)
+    staged["training"].update(init="1234567890abcdef", init_epoch=32)
+    meta = {
+        "st": {"weights": staged},
+        "one": {"weights": _weights("/ckpt/one.pt", 7, 15, None, 3.1)},
+    }
+    run.add([Record(m, "minFDE", 3.0, 6, "test", 10) for m in ("st", "one")], meta)
+    notes = training_table(run).notes
+    assert len(notes) == 1 and notes[0].startswith("st: a second stage (`mpbench train --init`)")
+    assert "seed0.pt from 1234567890ab (its epoch 32)" in notes[0]

@@ -139,3 +139,12 @@ def test_the_options_reach_the_run_and_the_settings():
     assert TrainSettings.from_dict({"train_only": ["head"]}).train_only == ("head",)
     with pytest.raises(MpbenchError, match="train_only must be parameter-name prefixes"):
         TrainSettings(train_only=("",))
+
+
+def test_the_training_summary_names_the_start_of_a_second_stage(tmp_path, cache, first):
+    from mpbench.models.checkpoint import read_checkpoint, training_summary
+
+    _stage2(tmp_path / "b.pt", cache, first, train_only=("head",))
+    summary = training_summary(read_checkpoint(tmp_path / "b.pt"))
+    assert summary["init"] == digest_file(first) and summary["init_epoch"] == 1
+    assert "init" not in training_summary(read_checkpoint(first))
