@@ -40,11 +40,12 @@ def check_prefixes(module: nn.Module, prefixes, model_name: str) -> None:
 
 
 def freeze_outside(module: nn.Module, prefixes) -> int:
-    """Freeze every parameter of `module` outside `prefixes` (all train if there are none);
-    the number of values left to train."""
+    """Freeze every parameter of `module` outside `prefixes` (none if there are no prefixes;
+    one the model froze itself stays frozen); the number of values left to train."""
     n = 0
     for name, p in module.named_parameters():
-        p.requires_grad_(not prefixes or under(name, prefixes))
+        if prefixes and not under(name, prefixes):
+            p.requires_grad_(False)
         n += p.numel() if p.requires_grad else 0
     return n
 

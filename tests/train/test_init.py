@@ -88,7 +88,12 @@ def test_freezing_leaves_only_the_prefix_to_the_optimiser():
         "head.weight",
         "head.bias",
     ]
-    assert init_mod.freeze_outside(module, ()) == sum(p.numel() for p in module.parameters())
+    fresh = create_model("standin_train", pretrained=False).module
+    fresh.goal.weight.requires_grad_(False)  # frozen by the model itself: stays so
+    assert init_mod.freeze_outside(fresh, ()) == sum(
+        p.numel() for n, p in fresh.named_parameters() if n != "goal.weight"
+    )
+    assert not fresh.goal.weight.requires_grad
 
 
 @pytest.mark.parametrize(
