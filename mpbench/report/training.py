@@ -110,12 +110,15 @@ def has_training(run: RunFile) -> bool:
 
 def training_table(run: RunFile) -> Table:
     """One row per checkpoint behind the run's learned models (see the module docstring)."""
-    rows, raw = [], []
+    rows, raw, notes = [], [], []
     for model in trained_models(run):
-        for w in checkpoints_of(run, model):
+        weights = checkpoints_of(run, model)
+        for w in weights:
             cells, full = _row(model, w)
             rows.append(cells)
             raw.append(full)
+        if note := _stage_note(model, weights):
+            notes.append(note)
     caption = (
         "How the learned models' checkpoints were trained (as recorded in each checkpoint by "
         "`mpbench train`): epochs run of the cap, the epoch kept (best on the selection split), "
@@ -125,15 +128,14 @@ def training_table(run: RunFile) -> Table:
         "and the minutes the epochs took."
     )
     align = ["left", "left", "left"] + ["right"] * (len(HEADERS) - 3)
-    notes = [n for model in trained_models(run) if (n := _stage_note(model, run))]
     return Table(caption, HEADERS, rows, align=align, notes=notes, raw=raw,
                  csv_headers=CSV_HEADERS)  # fmt: skip
 
 
-def _stage_note(model: str, run: RunFile) -> str | None:
-    """What a reader must know of `model`'s checkpoints that are a second stage (`mpbench
-    train --init`): their epochs, kept epoch and minutes are that stage's alone."""
-    staged = [w for w in checkpoints_of(run, model) if w["training"].get("init")]
+def _stage_note(model: str, weights: list[dict]) -> str | None:
+    """What a reader must know of those of `model`'s checkpoints (`weights`) that are a second
+    stage (`mpbench train --init`): their epochs, kept epoch and minutes are that stage's."""
+    staged = [w for w in weights if w["training"].get("init")]
     if not staged:
         return None
     starts = ", ".join(
