@@ -1,9 +1,9 @@
 """The Trainer behind `mpbench.train.loop.train`: one training as short steps over typed state.
 
 `Run` holds a training's arguments, resolved by `train`. `Trainer(run).fit()` runs
-- `setup`: the model (seeded), this process's data (`TrainData`: its encoded shard of the train
-  split, val on process 0), the augmentation layout, the optimiser and plateau schedule, the
-  meta the checkpoint records, and a killed run's state when resuming (`restore`);
+- `setup`: the model (seeded), the `--init` start, this process's data, the augmentation
+  layout, the optimiser and plateau schedule, the meta the checkpoint records (the three from
+  `mpbench.train.prepare`), and a killed run's state when resuming (`restore`);
 - `epoch` after epoch: `train_epoch` (its batches' `piece`s), `validate`, `keep_if_best` (which
   writes the checkpoint), `stop_rule`, `save_state` (the resume state);
 - `finish`: the best weights back in the module and the final checkpoint with the whole history.
@@ -20,7 +20,7 @@ import copy
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -39,13 +39,12 @@ from mpbench.models.checkpoint import (
 )
 from mpbench.run.distributed import Group
 from mpbench.train import augment as aug
-from mpbench.train import resume
-from mpbench.train.build import load_scenes, make_model, seen_digests
-from mpbench.train.data import EncodedSplit, Shards, check_collation, encode_split
+from mpbench.train import prepare, resume
+from mpbench.train.build import make_model
 from mpbench.train.loss import loss_of
 from mpbench.train.settings import TrainSettings
 from mpbench.train.stopping import epochs_since_best
-from mpbench.train.validate import SELECT_SPLIT, evaluate, on_device, select_k
+from mpbench.train.validate import evaluate, on_device, select_k
 
 if TYPE_CHECKING:
     from mpbench.data.bulk import LoadOptions
@@ -78,21 +77,6 @@ class Run:
 
 
 @dataclass
-class TrainData:
-    """This process's data: its shard of the train split encoded, val encoded (process 0 only,
-    else None), and what the checkpoint records of them."""
-
-    shards: Shards
-    train: EncodedSplit
-    val: EncodedSplit | None
-    train_hash: str
-    val_hash: str
-    val_scenes: int
-    seen: dict  #: the digests of the scenes trained and selected on (`SEEN`)
-    encode_seconds: float
-
-
-@dataclass
 class Progress:
     """What the epochs have done: one history row each, the best epoch ({"epoch", "val"}) and
     its weights, and the next epoch to run."""
@@ -112,7 +96,7 @@ class Trainer:
     net: torch.nn.Module  #: the module, or its DistributedDataParallel copy under torchrun
     opt: torch.optim.Adam
     plateau: torch.optim.lr_scheduler.ReduceLROnPlateau
-    data: TrainData
+    data: prepare.TrainData
     layout: aug.Layout | None  #: None: no augmentations
     meta: dict  #: what the checkpoint records besides the best epoch and the history
     loss: object  #: `loss_of(model)`: the single-agent loss, or the joint one
@@ -138,13 +122,13 @@ class Trainer:
     def setup(self) -> None:
         """The model, the data, the optimiser, the meta, and a killed run's state if resuming."""
         self.model = self.make_model()
-        self.started_from = self.start_from()
+        self.started_from = prepare.start_from(self.run, self.model)
         self.loss = loss_of(self.model)
         select_k(self.model.modes, self.run.task, self.run.select_ks)  # a bad --k: before data
-        self.data = self.load_data()
+        self.data = prepare.load_data(self.run, self.model, self.lead)
         self.layout = self.augment_layout()
         self.make_optimizer()
-        self.meta = self.describe()
+        self.meta = prepare.describe(self.run, self.data, self.layout, self.s, self.started_from)
         self.ident = resume.identity(self.run.name, self.model.config, self.meta)
         if self.run.resume:
             self.restore()
@@ -157,55 +141,6 @@ class Trainer:
         torch.manual_seed(self.s.seed)
         np.random.seed(self.s.seed)  # noqa: NPY002 (for models that draw from the global generator)
         return make_model(self.run.name, self.run.task, self.run.model_args)
-
-    def start_from(self) -> dict:
-        """The `--init` checkpoint's weights loaded and the parameters outside `train_only`
-        frozen (`mpbench.train.init`); what the checkpoint records of it ({} without)."""
-        from mpbench.train import init
-
-        r, only = self.run, self.s.train_only
-        if only and r.init is None:
-            raise MpbenchError("--train-only needs --init: the frozen weights must be trained ones")
-        if r.init is not None and Path(r.init).resolve() == r.out.resolve():
-            raise MpbenchError(f"--init {r.init}: the same file as --out; write elsewhere")
-        module = self.model.module
-        init.check_prefixes(module, only, r.name)
-        started = {} if r.init is None else init.start_from(module, r.name, r.task, r.init, only)
-        init.freeze_outside(module, only)
-        return started
-
-    def load_data(self) -> TrainData:
-        """Train and val loaded (checked the same train split in every process, and disjoint
-        from val), this process's stretch of train encoded, and val on process 0."""
-        from mpbench.core.log import say
-        from mpbench.data.identity import check_disjoint
-        from mpbench.maps.provider import open_maps
-
-        r, s, group = self.run, self.s, self.run.group
-        show = r.progress and self.lead
-        if show:  # a log file gets no progress bars (tqdm draws on a terminal only)
-            say(f"{r.name}: loading splits train and {SELECT_SPLIT} of {r.data}")
-        train, train_hash = load_scenes(r.data, "train", s.max_scenes, r.load_options, group,
-                                        r.task)  # fmt: skip
-        val, val_hash = load_scenes(r.data, SELECT_SPLIT, s.max_val_scenes, r.load_options,
-                                    group, r.task)  # fmt: skip
-        group.agree((len(train), train_hash), "the train split (scenes, content hash)")
-        check_disjoint(train, f"split train of {r.data}", val, f"split {SELECT_SPLIT}")
-        seen = seen_digests(train, val)
-        shards = Shards(len(train), s.batch, group.world, s.micro_batches)
-        held = shards.held(group.rank)
-        maps = open_maps(r.map_spec)
-        t_enc = time.perf_counter()
-        own = train[held]  # a view: a Dataset or list slice
-        check_collation(self.model, own, maps)
-        if show:
-            say(f"{r.name}: encoding {len(own)} train and {len(val)} {SELECT_SPLIT} scenes")
-        tr = encode_split(self.model, own, maps, "train", show, held.start)
-        va = encode_split(self.model, val, maps, "val", show) if self.lead else None
-        encode_s = time.perf_counter() - t_enc
-        if show:
-            say(f"{r.name}: encoded in {encode_s:.0f} s; training")
-        return TrainData(shards, tr, va, train_hash, val_hash, len(val), seen, encode_s)
 
     def augment_layout(self) -> aug.Layout | None:
         """The model's input layout for the augmentations (None: off); a model that refuses
@@ -233,31 +168,6 @@ class Trainer:
         self.plateau = torch.optim.lr_scheduler.ReduceLROnPlateau(
             self.opt, mode="min", factor=s.plateau_factor, patience=s.plateau_patience
         )
-
-    def describe(self) -> dict:
-        """What the checkpoint records of the run besides the epochs."""
-        import mpbench
-
-        r, d = self.run, self.data
-        return {
-            "task": r.task.to_json(),
-            "selected_on": SELECT_SPLIT,
-            **({"select_ks": list(r.select_ks)} if r.select_ks is not None else {}),
-            "data": r.data,
-            "data_hash": d.train_hash,
-            "val_hash": d.val_hash,
-            "map": r.map_spec,
-            "train_scenes": d.shards.n,
-            "val_scenes": d.val_scenes,
-            "world_size": r.group.world,
-            **({"device": str(r.device)} if r.device is not None else {}),
-            "encode_seconds": d.encode_seconds,
-            **self.started_from,
-            "augment": "off" if self.layout is None else repr(self.layout),
-            "settings": asdict(self.s),
-            "mpbench_version": mpbench.__version__,
-            "torch_version": str(torch.__version__),
-        }
 
     def restore(self) -> None:
         """Go on from the state a killed run of the same identity left (process 0 reads it, all

@@ -16,7 +16,7 @@ import torch
 
 from mpbench.core.errors import MpbenchError
 from mpbench.data.bulk import LoadOptions
-from mpbench.train import TrainSettings, loop, read_checkpoint, train, trainer
+from mpbench.train import TrainSettings, loop, prepare, read_checkpoint, train
 from mpbench.train.data import Shards
 from tests.train.standin import (  # noqa: F401 (fixtures)
     DATA,
@@ -31,14 +31,14 @@ ROOT = Path(__file__).resolve().parents[2]
 SPY = """
 import json, os, sys
 from mpbench.cli import main
-from mpbench.train import trainer
-real = trainer.encode_split
+from mpbench.train import prepare
+real = prepare.encode_split
 def spy(model, scenes, maps, name, progress=False, start=0):
     out = real(model, scenes, maps, name, progress, start)
     with open(os.path.join(os.environ["SPY_DIR"], os.environ["RANK"] + ".jsonl"), "a") as f:
         f.write(json.dumps([name, start, list(out.scene_ids)]) + "\\n")
     return out
-trainer.encode_split = spy
+prepare.encode_split = spy
 sys.exit(main(["train", *sys.argv[1:]]))
 """
 
@@ -69,7 +69,7 @@ def test_micro_batches_give_the_gradient_of_the_whole_batch(tmp_path, cache, mon
     def joined(n, batch, world, micro):
         return _Joined(n, batch, world, 2)
 
-    monkeypatch.setattr(trainer, "Shards", joined)
+    monkeypatch.setattr(prepare, "Shards", joined)
     one = train_standin(tmp_path / "one.pt", cache, epochs=2, max_scenes=32)
     w1, w2 = (read_checkpoint(tmp_path / f)["state_dict"] for f in ("one.pt", "two.pt"))
     assert one["epoch"] == two["epoch"]
@@ -88,14 +88,14 @@ def test_two_processes_train_as_one_on_the_same_global_batch(tmp_path, cache, mo
               "--cache-dir", str(cache), "--threads", threads]  # fmt: skip
     settings = TrainSettings(epochs=2, batch=16, max_scenes=32, micro_batches=2, num_threads=1)
     encoded = {}
-    real = trainer.encode_split
+    real = prepare.encode_split
 
     def spy(model, scenes, maps, split, progress=False, start=0):
         out = real(model, scenes, maps, split, progress, start)
         encoded[split] = list(out.scene_ids)
         return out
 
-    monkeypatch.setattr(trainer, "encode_split", spy)
+    monkeypatch.setattr(prepare, "encode_split", spy)
     one = train(name, DATA, "auto", tmp_path / "one.pt", settings,
                 load_options=LoadOptions(cache_dir=cache), progress=False)  # fmt: skip
     (tmp_path / "spy.py").write_text(SPY)
