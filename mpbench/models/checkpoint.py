@@ -100,12 +100,17 @@ def write_sidecar(path: Path, info: dict) -> Path:
     return atomic_write_json(sidecar_path(path), jsonable(info))
 
 
+#: What the summary copies from the checkpoint where it has them: a second stage's start
+#: (`--init`'s digest and kept epoch), the epochs a resumed training went on after, and the
+#: code of each stretch (`mpbench.train.prepare.stretch`).
+SUMMARY_KEYS = ("init", "init_epoch", "resumed_after", "trained_by")
+
+
 def training_summary(ckpt: dict) -> dict | None:
     """How a checkpoint's training went, from what `mpbench train` saved with it: epochs run of
     the cap, the epoch kept, why it stopped, the selection metric on val and the mode ranking's
-    top-1 there, and the seconds its epochs took, and for a second stage (`mpbench train
-    --init`) the content digest of the checkpoint it started from and that one's kept epoch;
-    None for a checkpoint saved otherwise."""
+    top-1 there, the seconds its epochs took, and `SUMMARY_KEYS` (the code that trained it,
+    its resumes, a second stage's start); None for a checkpoint saved otherwise."""
     history = ckpt.get("history")
     if not isinstance(history, list) or not history:
         return None
@@ -124,7 +129,7 @@ def training_summary(ckpt: dict) -> dict | None:
         "seconds": round(seconds, 1),
         "threads": settings.get("num_threads"),
         "world_size": ckpt.get("world_size"),
-        **{k: ckpt[k] for k in ("init", "init_epoch") if ckpt.get(k) is not None},
+        **{k: ckpt[k] for k in SUMMARY_KEYS if ckpt.get(k) is not None},
     }
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from mpbench.report.layout import Table
 from mpbench.report.lookup import MISSING, fmt, models_of, raw_cell
+from mpbench.report.sessions import SHORT_SHA
 from mpbench.run.records import RunFile
 
 HEADERS = [
@@ -26,6 +27,7 @@ HEADERS = [
     "val selection",
     "val top-1 mode",
     "minutes (threads x processes)",
+    "trained by (git)",
 ]
 
 
@@ -35,6 +37,22 @@ def checkpoints_of(run: RunFile, model: str) -> list[dict]:
     seeds = run.details.get("accuracy", {}).get(model, {}).get("seeds")
     found = [s.get("weights") for s in seeds] if seeds else [run.models[model].get("weights")]
     return [w for w in found if isinstance(w, dict) and w.get("training")]
+
+
+def _trained_by(t: dict) -> str:
+    """The trainer's git revision of each stretch of a training (`trained_by`: the start, then
+    each resume, from "epoch N" on), "?" for a stretch run before the checkpoint kept it; "—"
+    where it keeps none."""
+    if not t.get("trained_by"):
+        return MISSING
+    by_start = {s.get("after_epoch"): s.get("trainer") or {} for s in t["trained_by"]}
+    parts = []
+    for after in [0, *(t.get("resumed_after") or [])]:
+        code = by_start.get(after)
+        sha = "?" if not code or not code.get("git_sha") else code["git_sha"][:SHORT_SHA]
+        dirty = "-dirty" if code and code.get("git_dirty") else ""
+        parts.append(sha + dirty + (f" (epoch {after + 1} on)" if after else ""))
+    return ", ".join(parts)
 
 
 def _stopped(text: str | None) -> str:
@@ -59,6 +77,7 @@ def _row(model: str, w: dict) -> tuple[list[str], list[str]]:
         select,
         fmt(t.get("mode_top1"), ".2f"),
         f"{minutes:.1f} ({procs})",
+        _trained_by(t),
     ]
     full = [
         model,
@@ -75,6 +94,7 @@ def _row(model: str, w: dict) -> tuple[list[str], list[str]]:
         str(t.get("threads") or ""),
         str(t.get("world_size") or 1),
         str(w.get("sha1", "")),
+        _trained_by(t).replace(MISSING, ""),
     ]
     return cells, full
 
@@ -94,6 +114,7 @@ CSV_HEADERS = [
     "threads",
     "world_size",
     "sha1",
+    "trained_by",
 ]
 
 
@@ -127,9 +148,16 @@ def training_table(run: RunFile) -> Table:
         "at the cap, the selection value and the mode ranking's top-1 accuracy on that split, "
         "and the minutes the epochs took."
     )
-    align = ["left", "left", "left"] + ["right"] * (len(HEADERS) - 3)
-    return Table(caption, HEADERS, rows, align=align, notes=notes, raw=raw,
-                 csv_headers=CSV_HEADERS)  # fmt: skip
+    headers, csv_headers = HEADERS, CSV_HEADERS
+    align = ["left", "left", "left"] + ["right"] * (len(HEADERS) - 4) + ["left"]
+    if all(row[-1] == MISSING for row in rows):  # checkpoints written before they kept it
+        headers, csv_headers, align = HEADERS[:-1], CSV_HEADERS[:-1], align[:-1]
+        rows, raw = [r[:-1] for r in rows], [r[:-1] for r in raw]
+    else:
+        caption += " Trained by: mpbench's git revision of each stretch of the training (a "
+        caption += "resumed one names each resume's)."
+    return Table(caption, headers, rows, align=align, notes=notes, raw=raw,
+                 csv_headers=csv_headers)  # fmt: skip
 
 
 def _stage_note(model: str, weights: list[dict]) -> str | None:

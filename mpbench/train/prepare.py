@@ -1,5 +1,6 @@
 """What a training starts from, before its first epoch: the `--init` weights, the data
-(`TrainData`) and what the checkpoint records of the run (`describe`).
+(`TrainData`), what the checkpoint records of the run (`describe`) and of the code that ran
+each stretch of it (`stretch`).
 
 Free functions of a `mpbench.train.trainer.Run` and the model, called by `Trainer.setup` in this
 order; the optimiser, the augmentation layout and the resume state stay in the Trainer, whose
@@ -123,4 +124,23 @@ def describe(
         "settings": asdict(settings),
         "mpbench_version": mpbench.__version__,
         "torch_version": str(torch.__version__),
+    }
+
+
+def stretch(name: str, after_epoch: int) -> dict:
+    """The code that trains model `name` in this process, from after `after_epoch` (0: from
+    the start; a resumed run goes on after its last finished epoch): when it started (UTC),
+    mpbench's git revision (the trainer) and the model's code (`registry.model_provenance`: for
+    a plug-in its distribution's version or a digest of its source). The checkpoint keeps one
+    per stretch under "trained_by", so that it says which code trained it."""
+    from datetime import UTC, datetime
+
+    from mpbench.core.env import git_revision
+    from mpbench.models.registry import model_provenance
+
+    return {
+        "after_epoch": after_epoch,
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+        "trainer": git_revision(),
+        "model": model_provenance(name),
     }

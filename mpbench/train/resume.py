@@ -2,13 +2,15 @@
 
 After each epoch, process 0 writes `CKPT.resume.pt` atomically beside the checkpoint: the
 weights, Adam's and the plateau schedule's state, the best epoch so far with its weights, the
-history, whether training has decided to stop, and the torch and numpy random states, with the
-run's identity (model, config, task, data and val hashes, settings, processes, the content
-digest of the `--init` checkpoint). A killed
-training keeps every finished epoch: `--resume` with the same arguments continues after the
-last one and ends with the checkpoint an uninterrupted run writes (each epoch's batches and
-augmentations are drawn from (seed, epoch), so nothing else carries over). A state of another
-run is an error naming what differs. The file is removed once the checkpoint is final.
+history, whether training has decided to stop, the code of each stretch so far (the
+checkpoint's "trained_by"), and the torch and numpy random states, with the run's identity
+(model, config, task, data and val hashes, settings, processes, the content digest of the
+`--init` checkpoint). A killed training keeps every finished epoch: `--resume` with the same
+arguments continues after the last one and ends with the weights and history an uninterrupted
+run writes (each epoch's batches and augmentations are drawn from (seed, epoch), so nothing
+else carries over); its checkpoint says where it was resumed ("resumed_after") and by which
+code. A state of another run is an error naming what differs. The file is removed once the
+checkpoint is final; `--resume` of a finished training leaves its checkpoint as it is.
 """
 
 from __future__ import annotations
@@ -58,6 +60,9 @@ class LoopState:
     best_state: dict | None
     stopped: str | None = None
     resumed_after: list = field(default_factory=list)
+    #: the code of each stretch so far (`mpbench.train.prepare.stretch`); [] in a state
+    #: written before it was kept
+    trained_by: list = field(default_factory=list)
     torch_rng: torch.Tensor | None = None  #: filled by `save`, read by `restore_random`
     numpy_rng: dict | None = None
 
@@ -70,6 +75,7 @@ def save(path: Path, state: LoopState, ident: dict) -> None:
         **vars(state),
         "history": jsonable(state.history),
         "best": jsonable(state.best),
+        "trained_by": jsonable(state.trained_by),
         "torch_rng": torch.get_rng_state(),
         "numpy_rng": {
             "key": torch.from_numpy(key.astype(np.int64)),
@@ -101,7 +107,7 @@ def load(path: Path, ident: dict) -> LoopState | None:
             f"--resume: {path} was written by another run (it differs in {', '.join(differ)}); "
             "resume with the same arguments, or delete it to start again"
         )
-    return LoopState(**{k: blob[k] for k in LoopState.__dataclass_fields__})
+    return LoopState(**{k: blob[k] for k in LoopState.__dataclass_fields__ if k in blob})
 
 
 def finished(out: Path, ident: dict) -> dict | None:

@@ -108,6 +108,7 @@ class Trainer:
         self.s = run.settings  # `setup` may drop p_rotate (the model's own recipe)
         self.lead = run.group.rank == 0
         self.progress = Progress()
+        self.finished_before = False  #: `--resume` found the training finished: nothing to write
 
     def fit(self) -> dict:
         """Train; the sidecar's contents, with "seconds" and "out"."""
@@ -129,6 +130,7 @@ class Trainer:
         self.layout = self.augment_layout()
         self.make_optimizer()
         self.meta = prepare.describe(self.run, self.data, self.layout, self.s, self.started_from)
+        self.meta["trained_by"] = [prepare.stretch(self.run.name, 0)]
         self.ident = resume.identity(self.run.name, self.model.config, self.meta)
         if self.run.resume:
             self.restore()
@@ -190,6 +192,7 @@ class Trainer:
         p.history, p.best, p.best_state = state.history, state.best, state.best_state
         p.first = state.epoch + 1
         self.meta["resumed_after"] = [*state.resumed_after, state.epoch]
+        self.meta["trained_by"] = [*state.trained_by, prepare.stretch(self.run.name, state.epoch)]
         if self.lead:
             say(f"{self.run.name}: resumed after epoch {state.epoch}")
         if state.stopped:  # it had decided to stop; only the final write was missing
@@ -197,16 +200,16 @@ class Trainer:
 
     def take_finished(self, ckpt: dict) -> None:
         """Take the finished checkpoint `ckpt` of this run as the result: no epoch is trained,
-        and `finish` writes the same weights and history again."""
+        and `finish` leaves the file as it is (its meta, "trained_by" included, is the result's)."""
         from mpbench.core.log import say
 
         p = self.progress
         p.history, p.best_state = ckpt["history"], ckpt["state_dict"]
         p.best = {"epoch": ckpt["epoch"], "val": ckpt["val"]}
         p.first = self.s.epochs + 1
-        self.meta["stopped"] = ckpt["stopped"]
-        if ckpt.get("resumed_after"):
-            self.meta["resumed_after"] = ckpt["resumed_after"]
+        kept = ("state_dict", SEEN, "history", "epoch", "val", "model", "config")
+        self.meta = {k: v for k, v in ckpt.items() if k not in kept}
+        self.finished_before = True
         if self.lead:
             say(f"{self.run.name}: {self.run.out} is already trained; nothing to resume")
 
@@ -350,6 +353,7 @@ class Trainer:
         state = resume.LoopState(
             epoch, self.module.state_dict(), self.opt.state_dict(), self.plateau.state_dict(),
             p.history, p.best, p.best_state, meta.get("stopped"), meta.get("resumed_after", []),
+            meta["trained_by"],
         )  # fmt: skip
         resume.save(resume.state_path(self.run.out), state, self.ident)
 
@@ -365,7 +369,7 @@ class Trainer:
         self.module.load_state_dict(p.best_state)
         info = {"model": r.name, "config": self.model.config, **meta, **p.best,
                 "history": p.history}  # fmt: skip
-        if self.lead:  # the best weights again, now with the whole history
+        if self.lead and not self.finished_before:  # the best weights, with the whole history
             self.save_checkpoint()
             resume.state_path(r.out).unlink(missing_ok=True)
         info["seconds"] = time.perf_counter() - start

@@ -78,3 +78,21 @@ def test_a_second_stage_is_noted_with_the_checkpoint_it_started_from(tmp_path):
     notes = training_table(run).notes
     assert len(notes) == 1 and notes[0].startswith("st: a second stage (`mpbench train --init`)")
     assert "seed0.pt from 1234567890ab (its epoch 32)" in notes[0]
+
+
+def test_the_trained_by_column_names_each_stretchs_git_where_checkpoints_keep_it(tmp_path):
+    """A column only where some checkpoint says which code trained it: the start's revision,
+    then each resume's from its epoch on, "?" for a stretch run before it was kept."""
+    assert "trained by (git)" not in training_table(make_run(tmp_path)).headers
+    run = make_run(tmp_path)
+    t = run.models["one"]["weights"]["training"]
+    code = {"git_sha": "a" * 40, "git_dirty": False}
+    t["resumed_after"] = [4, 9]
+    t["trained_by"] = [{"after_epoch": 0, "trainer": code},
+                       {"after_epoch": 9, "trainer": {**code, "git_sha": "b" * 40,
+                                                      "git_dirty": True}}]  # fmt: skip
+    table = training_table(run)
+    assert table.headers[-1] == "trained by (git)" and "Trained by" in table.caption
+    by = {r[1]: r[-1] for r in table.rows}
+    assert by["one.pt"] == "aaaaaaa, ? (epoch 5 on), bbbbbbb-dirty (epoch 10 on)"
+    assert by["seed0.pt"] == "—"

@@ -55,6 +55,11 @@ def test_a_killed_training_resumes_to_the_uninterrupted_checkpoint(tmp_path, cac
     b = read_checkpoint(out)["state_dict"]
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert not state_path(out).exists()  # removed once the checkpoint is final
+    stretches = read_checkpoint(out)["trained_by"]  # the code of the start and of the resume
+    assert [s["after_epoch"] for s in stretches] == [0, 2]
+    assert all(s["model"]["module"] == "tests.train.standin" for s in stretches)
+    assert all("git_sha" in s["trainer"] and s["started"].endswith("+00:00") for s in stretches)
+    assert [s["after_epoch"] for s in whole["trained_by"]] == [0]
 
 
 def test_resume_without_a_state_starts_afresh(tmp_path, cache):
@@ -80,7 +85,8 @@ def test_a_state_of_other_settings_or_a_damaged_one_is_a_one_line_error(
 
 def test_a_state_written_before_a_setting_existed_resumes_at_its_default(tmp_path):
     """An upgrade that adds a setting (as rank_temperature was added) keeps a training in
-    progress resumable when the setting is at its default, and not when it is changed."""
+    progress resumable when the setting is at its default, and not when it is changed; a state
+    written before the stretches' code was kept resumes without it."""
     ident = resume.identity("m", {}, {"settings": vars(TrainSettings()), "task": "av2"})
     old = {**ident, "settings": {k: v for k, v in ident["settings"].items()
                                  if k != "rank_temperature"}}  # fmt: skip
@@ -88,7 +94,11 @@ def test_a_state_written_before_a_setting_existed_resumes_at_its_default(tmp_pat
                              best=None, best_state=None)  # fmt: skip
     path = tmp_path / "m.resume.pt"
     resume.save(path, state, old)
-    assert resume.load(path, ident).epoch == 3
+    blob = torch.load(path, weights_only=True)
+    del blob["trained_by"]  # nor did it keep the code of its stretches then
+    torch.save(blob, path)
+    loaded = resume.load(path, ident)
+    assert (loaded.epoch, loaded.trained_by) == (3, [])
     changed = resume.identity(
         "m", {}, {"settings": vars(TrainSettings(rank_temperature=2.0)), "task": "av2"}
     )
@@ -107,7 +117,10 @@ def test_resuming_a_finished_training_keeps_its_result(tmp_path, cache, monkeypa
         raise AssertionError("an epoch was trained")
 
     monkeypatch.setattr(trainer.Trainer, "epoch", no_epochs)
+    before = out.read_bytes()
     again = _train(out, cache, resume=True, epochs=2)
+    assert out.read_bytes() == before  # left as it is: it keeps the code that trained it
+    assert again["trained_by"] == first["trained_by"]
     assert _without_seconds(again["history"]) == _without_seconds(first["history"])
     assert (again["epoch"], again["stopped"]) == (first["epoch"], first["stopped"])
     kept = read_checkpoint(out)["state_dict"]
