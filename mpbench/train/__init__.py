@@ -8,9 +8,10 @@
   process encodes and holds only its own), each epoch's seeded batches of them.
 - `loop.train`: the loop, validation each epoch, the best checkpoint; data-parallel processes
   under `torchrun` (gloo): `torchrun --nproc_per_node=W -m mpbench train MODEL ...` takes the
-  arguments of `mpbench train`. It runs a `trainer.Trainer` on the `trainer.Run` of its
-  arguments: setup (model, data, shards, encoding, optimiser, resume), one epoch, validate
-  (`validate.evaluate`), the stop rule, save; `build` makes the model and loads the splits.
+  arguments of `mpbench train`. It runs a `trainer.Trainer` on the `prepare.Run` of its
+  arguments: setup (model, data, shards, encoding, optimiser, resume; what it starts from in
+  `prepare`), one epoch, validate (`validate.evaluate`), the stop rule, save; `build` makes the
+  model and loads the splits.
 - `resume`: the loop's state after every epoch, for `mpbench train --resume`.
 - checkpoints are a file format of the models' (`mpbench.models.checkpoint`: written here, read
   wherever a model loads its weights); `checkpoint_info` and `read_checkpoint` are handed on.

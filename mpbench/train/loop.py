@@ -1,7 +1,7 @@
 """`mpbench train`: the loop, validation, the best checkpoint, and data-parallel processes.
 
 `train` resolves its arguments (task, device, settings, the process group) into a
-`mpbench.train.trainer.Run` and runs a `Trainer` on it, whose steps are setup, one epoch,
+`mpbench.train.prepare.Run` and runs a `Trainer` on it, whose steps are setup, one epoch,
 validate (`mpbench.train.validate`), the stop rule and save (`mpbench.train.trainer`).
 
 A model is trained for a task (`mpbench.core.task.Task`; default: the source's own): it is created
@@ -45,8 +45,9 @@ import torch
 
 from mpbench.core.task import Task, resolve_task
 from mpbench.run.distributed import Group
+from mpbench.train.prepare import Run
 from mpbench.train.settings import TrainSettings
-from mpbench.train.trainer import Run, Trainer
+from mpbench.train.trainer import Trainer
 
 
 def train(

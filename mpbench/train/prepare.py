@@ -1,8 +1,8 @@
-"""What a training starts from, before its first epoch: the `--init` weights, the data
-(`TrainData`), what the checkpoint records of the run (`describe`) and of the code that ran
-each stretch of it (`stretch`).
+"""What a training starts from, before its first epoch: its arguments (`Run`), the `--init`
+weights, the data (`TrainData`), what the checkpoint records of the run (`describe`) and of the
+code that ran each stretch of it (`stretch`).
 
-Free functions of a `mpbench.train.trainer.Run` and the model, called by `Trainer.setup` in this
+Free functions of a `Run` and the model, called by `mpbench.train.trainer.Trainer.setup` in this
 order; the optimiser, the augmentation layout and the resume state stay in the Trainer, whose
 state they are.
 """
@@ -10,6 +10,7 @@ state they are.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,14 +18,39 @@ from typing import TYPE_CHECKING
 import torch
 
 from mpbench.core.errors import MpbenchError
+from mpbench.run.distributed import Group
 from mpbench.train.build import load_scenes, seen_digests
 from mpbench.train.data import EncodedSplit, Shards, check_collation, encode_split
+from mpbench.train.settings import TrainSettings
 from mpbench.train.validate import SELECT_SPLIT
 
 if TYPE_CHECKING:
+    from mpbench.core.task import Task
+    from mpbench.data.bulk import LoadOptions
     from mpbench.train import augment as aug
-    from mpbench.train.settings import TrainSettings
-    from mpbench.train.trainer import Run
+
+
+@dataclass(frozen=True)
+class Run:
+    """One training's arguments, as `mpbench.train.loop.train` resolved them."""
+
+    name: str  #: the registered model
+    data: str  #: the source spec
+    map_spec: str
+    out: Path  #: the checkpoint (its sidecar and resume state beside it)
+    settings: TrainSettings
+    imports: Sequence[str]  #: modules that register models
+    load_options: LoadOptions  #: with the task set
+    progress: bool
+    group: Group
+    task: Task
+    device: torch.device | None  #: None: the CPU
+    model_args: dict
+    resume: bool  #: go on from a killed run's state, if there is one
+    #: `--k`: the epoch is selected at the largest up to the modes (None: the task's rule)
+    select_ks: tuple[int, ...] | None = None
+    #: `--init`: the checkpoint whose weights the model starts from (`mpbench.train.init`)
+    init: Path | None = None
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """The Trainer behind `mpbench.train.loop.train`: one training as short steps over typed state.
 
-`Run` holds a training's arguments, resolved by `train`. `Trainer(run).fit()` runs
+`prepare.Run` holds a training's arguments, resolved by `train`. `Trainer(run).fit()` runs
 - `setup`: the model (seeded), the `--init` start, this process's data, the augmentation
   layout, the optimiser and plateau schedule, the meta the checkpoint records (the three from
   `mpbench.train.prepare`), and a killed run's state when resuming (`restore`);
@@ -19,17 +19,13 @@ import contextlib
 import copy
 import math
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from mpbench.core.device import place
 from mpbench.core.errors import MpbenchError
-from mpbench.core.task import Task
 from mpbench.models.checkpoint import (
     SEEN,
     jsonable,
@@ -37,43 +33,15 @@ from mpbench.models.checkpoint import (
     without_weights,
     write_sidecar,
 )
-from mpbench.run.distributed import Group
 from mpbench.train import augment as aug
 from mpbench.train import prepare, resume
 from mpbench.train.build import make_model
 from mpbench.train.loss import loss_of
-from mpbench.train.settings import TrainSettings
 from mpbench.train.stopping import epochs_since_best
 from mpbench.train.validate import evaluate, on_device, select_k
 
-if TYPE_CHECKING:
-    from mpbench.data.bulk import LoadOptions
-
 #: The loss terms averaged over each epoch's training scenes, in the history.
 TERMS = ("loss", "nll", "ce", "ade", "fde")
-
-
-@dataclass(frozen=True)
-class Run:
-    """One training's arguments, as `mpbench.train.loop.train` resolved them."""
-
-    name: str  #: the registered model
-    data: str  #: the source spec
-    map_spec: str
-    out: Path  #: the checkpoint (its sidecar and resume state beside it)
-    settings: TrainSettings
-    imports: Sequence[str]  #: modules that register models
-    load_options: LoadOptions  #: with the task set
-    progress: bool
-    group: Group
-    task: Task
-    device: torch.device | None  #: None: the CPU
-    model_args: dict
-    resume: bool  #: go on from a killed run's state, if there is one
-    #: `--k`: the epoch is selected at the largest up to the modes (None: the task's rule)
-    select_ks: tuple[int, ...] | None = None
-    #: `--init`: the checkpoint whose weights the model starts from (`mpbench.train.init`)
-    init: Path | None = None
 
 
 @dataclass
@@ -103,7 +71,7 @@ class Trainer:
     ident: dict  #: what a resumed run must share (`resume.identity`)
     started_from: dict  #: what the checkpoint records of `--init` ({} without)
 
-    def __init__(self, run: Run) -> None:
+    def __init__(self, run: prepare.Run) -> None:
         self.run = run
         self.s = run.settings  # `setup` may drop p_rotate (the model's own recipe)
         self.lead = run.group.rank == 0
