@@ -12,22 +12,25 @@
 #   EPOCHS=5 scripts/train_default_checkpoints.sh set_transformer vectornet
 #   PROCS=2 scripts/train_default_checkpoints.sh         # data-parallel: torchrun, 2 processes
 #   SEEDS="0 1 2" OUT=runs/seeds/av1 scripts/train_default_checkpoints.sh   # OUT/<name>/seed<S>.pt
+#   SEEDS=2 OUT=runs/seeds/av1 scripts/train_default_checkpoints.sh lstm_mhsa  # one more seed
 #   MODEL_ARGS="scorer=endpoint" scripts/train_default_checkpoints.sh set_transformer  # shipped
 #   DATA=av1:../shared/data/argoverse1/av1-sample.tar.xz MAP=osm:../shared/data/osm/argoverse-navmap \
 #     SEEDS="0 1 2" OUT=runs/seeds/av1-sample scripts/train_default_checkpoints.sh
 #
-# Several SEEDS write one folder per model, which `mpbench run --checkpoints OUT` scores as one
-# row (the mean and std over the seeds). DATA other than synthetic needs an OUT outside the
+# SEEDS, when set (even to one seed), write one folder per model, OUT/<name>/seed<S>.pt, which
+# `mpbench run --checkpoints OUT` scores as one row (the mean and std over the seeds); unset,
+# seed 0 is written as OUT/<name>.pt, the shipped layout. DATA other than synthetic needs an OUT outside the
 # package: weights trained on Argoverse data are never shipped (CC BY-NC-SA 4.0).
 #
 # Environment: TASK (av1 or av2, default av1), EPOCHS (default 100, a cap: training stops 8
 # epochs after its best on val), THREADS (torch threads per process, default: cores / PROCS),
 # PROCS (default 1), MPBENCH (default: the mpbench of this checkout's .venv, else on PATH),
 # PYTHON (default: the python beside MPBENCH), OUT (default mpbench/models/checkpoints/$TASK),
-# SEEDS (default 0), DATA (default synthetic), MAP (default auto), MODEL_ARGS (model options
-# over the registry's defaults, KEY=VALUE separated by spaces, each given as --model-arg),
-# RESUME (1: pass --resume, so that a killed run of the script goes on where each training
-# stopped and keeps the trainings that finished; default: train every model afresh).
+# SEEDS (default: seed 0, as OUT/<name>.pt), DATA (default synthetic), MAP (default auto),
+# MODEL_ARGS (model options over the registry's defaults, KEY=VALUE separated by spaces, each
+# given as --model-arg), RESUME (1: pass --resume, so that a killed run of the script goes on
+# where each training stopped and keeps the trainings that finished; default: train every
+# model afresh).
 # Results depend on the thread and process counts only through float rounding; each checkpoint
 # records its settings, world size and data hash, and its .json sidecar the per-epoch history.
 set -euo pipefail
@@ -91,7 +94,7 @@ mkdir -p "$OUT"
 for m in "${MODELS[@]}"; do
   for seed in "${SEED_LIST[@]}"; do
     dest="$OUT/$m.pt"
-    if [[ ${#SEED_LIST[@]} -gt 1 ]]; then mkdir -p "$OUT/$m"; dest="$OUT/$m/seed$seed.pt"; fi
+    if [[ -n "${SEEDS:-}" ]]; then mkdir -p "$OUT/$m"; dest="$OUT/$m/seed$seed.pt"; fi
     args=("$m" --data "$DATA" --task "$TASK" --map "$MAP" --out "$dest" --epochs "$EPOCHS"
           --batch 64 --lr 1e-3 --seed "$seed" --threads "$THREADS")
     for a in "${MODEL_ARG_LIST[@]}"; do args+=(--model-arg "$a"); done

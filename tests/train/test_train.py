@@ -361,6 +361,10 @@ def test_the_default_checkpoints_script_lists_every_trainable_torch_model(tmp_pa
     assert [line.split("--out ")[1].split()[0] for line in seeds.stdout.splitlines()] == [
         str(tmp_path / "vectornet" / f"seed{s}.pt") for s in (0, 1)
     ]
+    one = subprocess.run(["bash", str(script), "vectornet"], env={**env, "SEEDS": "2"},
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert f"--out {tmp_path / 'vectornet' / 'seed2.pt'} " in one.stdout  # one seed: its folder
+    assert f"--out {tmp_path / 'vectornet.pt'} " in run.stdout  # SEEDS unset: the shipped layout
     with_args = {**env, "MODEL_ARGS": "scorer=endpoint dim=32"}
     args = subprocess.run(["bash", str(script), "set_transformer"], env=with_args,
                           capture_output=True, text=True)  # fmt: skip
