@@ -67,6 +67,11 @@ class LoopState:
     numpy_rng: dict | None = None
 
 
+#: What every state holds; the others were added later (a state written before lacks them).
+REQUIRED = ("epoch", "module", "optimizer", "plateau", "history", "best", "best_state",
+            "torch_rng", "numpy_rng")  # fmt: skip
+
+
 def save(path: Path, state: LoopState, ident: dict) -> None:
     """Write `state` with the run's identity and the current random states, atomically."""
     key, pos, has_gauss, gauss = np.random.get_state()[1:]  # noqa: NPY002 (the global stream)
@@ -107,6 +112,9 @@ def load(path: Path, ident: dict) -> LoopState | None:
             f"--resume: {path} was written by another run (it differs in {', '.join(differ)}); "
             "resume with the same arguments, or delete it to start again"
         )
+    lacking = [k for k in REQUIRED if k not in blob]
+    if lacking:
+        raise MpbenchError(f"--resume: {path} is not a resume state (no {', '.join(lacking)})")
     return LoopState(**{k: blob[k] for k in LoopState.__dataclass_fields__ if k in blob})
 
 

@@ -99,6 +99,10 @@ def test_a_state_written_before_a_setting_existed_resumes_at_its_default(tmp_pat
     torch.save(blob, path)
     loaded = resume.load(path, ident)
     assert (loaded.epoch, loaded.trained_by) == (3, [])
+    del blob["history"]  # a key every state holds: not a state
+    torch.save(blob, path)
+    with pytest.raises(MpbenchError, match=r"is not a resume state \(no history\)"):
+        resume.load(path, ident)
     changed = resume.identity(
         "m", {}, {"settings": vars(TrainSettings(rank_temperature=2.0)), "task": "av2"}
     )
