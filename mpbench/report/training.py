@@ -67,6 +67,7 @@ def _row(model: str, w: dict) -> tuple[list[str], list[str]]:
     select = f"{t['select']} {fmt(t.get('val'), '.3f')}" if t.get("select") else MISSING
     minutes = t["seconds"] / 60.0
     procs = f"{fmt(t.get('threads'), 'd')} x {fmt(t.get('world_size') or 1, 'd')}"
+    by = _trained_by(t)
     cells = [
         model,
         Path(w.get("path", "")).name or MISSING,
@@ -77,7 +78,7 @@ def _row(model: str, w: dict) -> tuple[list[str], list[str]]:
         select,
         fmt(t.get("mode_top1"), ".2f"),
         f"{minutes:.1f} ({procs})",
-        _trained_by(t),
+        by,
     ]
     full = [
         model,
@@ -94,7 +95,7 @@ def _row(model: str, w: dict) -> tuple[list[str], list[str]]:
         str(t.get("threads") or ""),
         str(t.get("world_size") or 1),
         str(w.get("sha1", "")),
-        _trained_by(t).replace(MISSING, ""),
+        "" if by == MISSING else by,
     ]
     return cells, full
 

@@ -1,6 +1,6 @@
 """What a training starts from, before its first epoch: its arguments (`Run`), the `--init`
-weights, the data (`TrainData`), what the checkpoint records of the run (`describe`) and of the
-code that ran each stretch of it (`stretch`).
+weights (`init_weights`), the data (`TrainData`), what the checkpoint records of the run
+(`describe`) and of the code that ran each stretch of it (`stretch`).
 
 Free functions of a `Run` and the model, called by `mpbench.train.trainer.Trainer.setup` in this
 order; the optimiser, the augmentation layout and the resume state stay in the Trainer, whose
@@ -68,7 +68,7 @@ class TrainData:
     encode_seconds: float
 
 
-def start_from(run: Run, model) -> dict:
+def init_weights(run: Run, model) -> dict:
     """The `--init` checkpoint's weights loaded into `model` and the parameters outside
     `--train-only` frozen (`mpbench.train.init`); what the checkpoint records of it ({} without)."""
     from mpbench.train import init

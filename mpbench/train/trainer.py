@@ -91,7 +91,7 @@ class Trainer:
     def setup(self) -> None:
         """The model, the data, the optimiser, the meta, and a killed run's state if resuming."""
         self.model = self.make_model()
-        self.started_from = prepare.start_from(self.run, self.model)
+        self.started_from = prepare.init_weights(self.run, self.model)
         self.loss = loss_of(self.model)
         select_k(self.model.modes, self.run.task, self.run.select_ks)  # a bad --k: before data
         self.data = prepare.load_data(self.run, self.model, self.lead)
@@ -160,7 +160,8 @@ class Trainer:
         p.history, p.best, p.best_state = state.history, state.best, state.best_state
         p.first = state.epoch + 1
         self.meta["resumed_after"] = [*state.resumed_after, state.epoch]
-        self.meta["trained_by"] = [*state.trained_by, prepare.stretch(self.run.name, state.epoch)]
+        this = {**self.meta["trained_by"][-1], "after_epoch": state.epoch}  # made by setup
+        self.meta["trained_by"] = [*state.trained_by, this]
         if self.lead:
             say(f"{self.run.name}: resumed after epoch {state.epoch}")
         if state.stopped:  # it had decided to stop; only the final write was missing
